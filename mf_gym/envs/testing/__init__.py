@@ -1,0 +1,69 @@
+"""Small analytic chains for tests and examples: fast, with known optimal policies."""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any
+
+from mf_gym.core import MultiFidelityEnv
+from mf_gym.envs.testing.chainwalk import (
+    ChainWalkLevel,
+    chainwalk_grid,
+    chainwalk_reward,
+    chainwalk_terminal,
+)
+
+__all__ = ["ChainWalkLevel", "make_chainwalk", "make_chainwalk3"]
+
+#: Default cost of one sample per ChainWalk level (lowest first).
+CHAINWALK_COSTS = (1.0, 10.0, 100.0)
+
+
+def make_chainwalk(
+    n: int = 10,
+    start: int = 3,
+    obstacle: int = 5,
+    render_mode: str | None = None,
+    **chain_kwargs: Any,
+) -> MultiFidelityEnv:
+    """ChainWalk with two levels: no obstacle (cost 1), then an obstacle (cost 10).
+
+    Optimal policy (γ = 0.95): right everywhere at level 0; at level 1 left below the obstacle
+    and right above it.
+    """
+    envs = [
+        ChainWalkLevel(n, start, None, render_mode=render_mode),
+        ChainWalkLevel(n, start, obstacle, render_mode=render_mode),
+    ]
+    chain_kwargs.setdefault("costs", CHAINWALK_COSTS[:2])
+    return MultiFidelityEnv(
+        envs,
+        reward_fn=partial(chainwalk_reward, n=n),
+        terminal_fn=partial(chainwalk_terminal, n=n),
+        grid=chainwalk_grid(n),
+        **chain_kwargs,
+    )
+
+
+def make_chainwalk3(
+    n: int = 10,
+    start: int = 3,
+    obstacle: int = 5,
+    slip: float = 0.1,
+    render_mode: str | None = None,
+    **chain_kwargs: Any,
+) -> MultiFidelityEnv:
+    """ChainWalk with three levels: no obstacle, an obstacle, an obstacle and slipping moves."""
+    envs = [
+        ChainWalkLevel(n, start, None, render_mode=render_mode),
+        ChainWalkLevel(n, start, obstacle, render_mode=render_mode),
+        ChainWalkLevel(n, start, obstacle, slip=slip, render_mode=render_mode),
+    ]
+    chain_kwargs.setdefault("costs", CHAINWALK_COSTS)
+    return MultiFidelityEnv(
+        envs,
+        reward_fn=partial(chainwalk_reward, n=n),
+        terminal_fn=partial(chainwalk_terminal, n=n),
+        grid=chainwalk_grid(n),
+        **chain_kwargs,
+    )

@@ -1,0 +1,71 @@
+"""Every chain and every level, registered with Gymnasium as ``mf_gym/<Name>-v0``.
+
+Entry points are strings, so registering imports no simulator: pymunk, pybullet and highway-env
+load only when an environment that needs them is made.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+
+__all__ = ["CHAIN_IDS", "ENV_SPECS", "LEVEL_IDS", "register_all"]
+
+
+class EnvSpec(NamedTuple):
+    id: str
+    entry_point: str
+    max_episode_steps: int | None
+    kwargs: dict[str, Any]
+    is_chain: bool
+
+
+def _chain(name: str, entry: str, steps: int | None, **kwargs: Any) -> EnvSpec:
+    return EnvSpec(f"mf_gym/{name}-v0", entry, steps, kwargs, True)
+
+
+def _level(name: str, entry: str, steps: int | None, **kwargs: Any) -> EnvSpec:
+    return EnvSpec(f"mf_gym/{name}-v0", entry, steps, kwargs, False)
+
+
+ENV_SPECS: tuple[EnvSpec, ...] = (
+    # ChainWalk: the analytic test chain.
+    _chain("ChainWalk", "mf_gym.envs.testing:make_chainwalk", 50),
+    _chain("ChainWalk3", "mf_gym.envs.testing:make_chainwalk3", 50),
+    _level("ChainWalk-Low", "mf_gym.envs.testing:ChainWalkLevel", 50),
+    _level("ChainWalk-High", "mf_gym.envs.testing:ChainWalkLevel", 50, obstacle=5),
+    _level("ChainWalk-Slippery", "mf_gym.envs.testing:ChainWalkLevel", 50, obstacle=5, slip=0.1),
+    # GridNav: the model-based experiments (grid world -> pymunk -> pybullet).
+    _chain("GridNav", "mf_gym.envs.gridnav:make_gridnav", 200),
+    _chain("GridNav3", "mf_gym.envs.gridnav:make_gridnav3", 200),
+    _level("GridNav-Grid", "mf_gym.envs.gridnav:GridNavGrid", 200),
+    _level("GridNav-Physics", "mf_gym.envs.gridnav:GridNavPhysics", 200),
+    _level("GridNav-Bullet", "mf_gym.envs.gridnav:GridNavBullet", 200),
+    # LaserNav: the model-free experiments (kinematic -> pymunk -> pybullet).
+    _chain("LaserNav", "mf_gym.envs.lasernav:make_lasernav", 500),
+    _chain("LaserNav180", "mf_gym.envs.lasernav:make_lasernav", 500, n_beams=180),
+    _level("LaserNav-Kinematic", "mf_gym.envs.lasernav:LaserNavKinematic", 500),
+    _level("LaserNav-Physics", "mf_gym.envs.lasernav:LaserNavPhysics", 500),
+    _level("LaserNav-Bullet", "mf_gym.envs.lasernav:LaserNavBullet", 500),
+    # Highway: deep-RL baselines on highway-env (levels cannot be placed; a switch resets).
+    _chain("Highway", "mf_gym.envs.highway:make_highway", None),
+    _level("Highway-Fast", "mf_gym.envs.highway:HighwayFast", None),
+    _level("Highway-Full", "mf_gym.envs.highway:HighwayFull", None),
+)
+
+CHAIN_IDS: tuple[str, ...] = tuple(s.id for s in ENV_SPECS if s.is_chain)
+LEVEL_IDS: tuple[str, ...] = tuple(s.id for s in ENV_SPECS if not s.is_chain)
+
+
+def register_all() -> None:
+    """Register every spec that is not registered yet (safe to call more than once)."""
+    for spec in ENV_SPECS:
+        if spec.id in gym.registry:
+            continue
+        gym.register(
+            id=spec.id,
+            entry_point=spec.entry_point,
+            max_episode_steps=spec.max_episode_steps,
+            kwargs=dict(spec.kwargs),
+        )
