@@ -26,7 +26,7 @@ TerminalFn = Callable[[NDArray[np.float64]], bool]
 
 
 class ChainError(ValueError):
-    """A chain that cannot work: levels that disagree, bad maps or costs, a state a level refuses."""
+    """A chain that cannot work: levels disagree, bad maps or costs, a state a level refuses."""
 
 
 class InvalidObservationError(RuntimeError):
@@ -233,7 +233,7 @@ class MultiFidelityEnv(gym.Env):
         if isinstance(base, spaces.Box) and len(base.shape) == 1:
             low = np.append(base.low, -1.0).astype(base.dtype)
             high = np.append(base.high, 1.0).astype(base.dtype)
-            return spaces.Box(low, high, dtype=base.dtype)  # type: ignore[arg-type]
+            return spaces.Box(low, high, dtype=base.dtype)
         raise ChainError(
             f"agent switching supports Discrete or 1-D Box actions, level 0 has {base}"
         )
@@ -246,7 +246,7 @@ class MultiFidelityEnv(gym.Env):
         if isinstance(base, spaces.Box) and len(base.shape) == 1:
             low = np.concatenate([base.low, np.zeros(d)]).astype(base.dtype)
             high = np.concatenate([base.high, np.ones(d)]).astype(base.dtype)
-            return spaces.Box(low, high, dtype=base.dtype)  # type: ignore[arg-type]
+            return spaces.Box(low, high, dtype=base.dtype)
         if isinstance(base, spaces.Discrete):
             return spaces.Discrete(int(base.n) * d, start=int(base.start))
         raise ChainError(
@@ -284,7 +284,9 @@ class MultiFidelityEnv(gym.Env):
             raise ChainError(f"{_level_name(self.current_env, self.fidelity)} has no get_state()")
         return np.asarray(self.current_env.get_state(), dtype=np.float64)  # type: ignore[attr-defined]
 
-    def map_state(self, state: NDArray[np.float64], source: int, target: int) -> NDArray[np.float64]:
+    def map_state(
+        self, state: NDArray[np.float64], source: int, target: int
+    ) -> NDArray[np.float64]:
         """Carry a state of level ``source`` to level ``target`` hop by hop through the maps."""
         s = np.asarray(state, dtype=np.float64)
         for i in range(source, target, -1):
@@ -415,7 +417,7 @@ class MultiFidelityEnv(gym.Env):
             return -1, None
         if switch > 1.0 / 3.0:
             return 1, None
-        return 0, a_arr[:-1].astype(base.dtype)  # type: ignore[union-attr]
+        return 0, a_arr[:-1].astype(base.dtype)
 
     def _observe(self, obs: Any) -> Any:
         if self.switching == "algorithm":

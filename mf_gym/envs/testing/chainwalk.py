@@ -90,7 +90,7 @@ class ChainWalkLevel(gym.Env):
             pos = float(np.asarray(state, dtype=np.float64).reshape(-1)[0])
             if not 0.0 <= pos <= self.n - 1:
                 raise ValueError(f"ChainWalk state {pos} is outside [0, {self.n - 1}]")
-            self._pos = int(round(pos))
+            self._pos = round(pos)
         return self._obs(), {}
 
     def step(

@@ -1,0 +1,1 @@
+"""The experiments of the paper as code, and the ``mfrl`` command."""
