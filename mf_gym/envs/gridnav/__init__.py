@@ -1,0 +1,135 @@
+"""GridNav: the paper's model-based experiments, a 21 × 21 grid world below real physics engines.
+
+Navigate from the start cell ``(1, 1)`` to the goal cell ``(19, 19)`` of a 21 m × 21 m arena:
+reward ``0`` per step, ``-50`` for hitting a wall or the border (the episode goes on), ``+100``
+for reaching the goal (the episode ends). Actions are ``Discrete(4)`` velocity commands, north,
+east, south, west, each meant to move the robot one 1 m cell. The state is the position
+``(x, y)`` in metres, the same coordinates at every level; the observation is that position
+(``Box(0, 21, (2,), float32)`` at every level).
+
+Levels, lowest fidelity first, with their default cost per step (:data:`GRIDNAV_COSTS`):
+
+=========================  ======================================================  =====
+level                      what it is                                              cost
+=========================  ======================================================  =====
+:class:`GridNavGrid`       point robot on cell centres, two walls, optional noise      1
+:class:`GridNavPhysics`    pymunk disc with mass and traction, four walls             10
+:class:`GridNavBullet`     pybullet cylinder: ground friction, lag, sensor noise     100
+=========================  ======================================================  =====
+
+Chains: :func:`make_gridnav` (Grid → Physics, as in the paper) and :func:`make_gridnav3`
+(Grid → Physics → Bullet). Down to the grid a state goes to its cell's centre
+(:class:`~mf_gym.spaces.CellCenterMap`); between the physics levels it crosses unchanged. A state
+that lands inside a wall of the target level (a grid cell that is a wall only at the physics
+levels) is moved to the nearest position where the robot fits. The chain's ``reward_fn`` and
+``terminal_fn`` are those of the top level's layout; they are functions of the states alone and
+equal every level's own reward (how hits are recognised: :mod:`mf_gym.envs.gridnav.layout`).
+The registered ids end episodes after 200 steps.
+
+Example:
+    >>> import gymnasium as gym
+    >>> import mf_gym
+    >>> env = gym.make("mf_gym/GridNav-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> chain = env.unwrapped
+    >>> obs, *_ = env.step(1)  # east, at the grid level
+    >>> obs.tolist(), chain.reward_fn([1.5, 1.5], 1, obs)
+    ([2.5, 1.5], 0.0)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from mf_gym.core import MultiFidelityEnv
+from mf_gym.envs.gridnav.bullet import GridNavBullet
+from mf_gym.envs.gridnav.grid import GridNavGrid
+from mf_gym.envs.gridnav.layout import (
+    ALL_WALLS,
+    GOAL_REWARD,
+    GRID_WALLS,
+    HIT_REWARD,
+    GridNavLayout,
+)
+from mf_gym.envs.gridnav.physics import GridNavPhysics
+from mf_gym.spaces import CellCenterMap, IdentityMap
+
+__all__ = [
+    "ALL_WALLS",
+    "GOAL_REWARD",
+    "GRIDNAV_COSTS",
+    "GRID_WALLS",
+    "HIT_REWARD",
+    "GridNavBullet",
+    "GridNavGrid",
+    "GridNavLayout",
+    "GridNavPhysics",
+    "make_gridnav",
+    "make_gridnav3",
+]
+
+#: Default cost of one sample per GridNav level (grid, pymunk, pybullet).
+GRIDNAV_COSTS = (1.0, 10.0, 100.0)
+
+
+def make_gridnav(
+    noise: float = 0.0,
+    diagonals: bool = False,
+    render_mode: str | None = None,
+    **chain_kwargs: Any,
+) -> MultiFidelityEnv:
+    """The paper's grid chain: a 21 × 21 grid world with two walls, then pymunk with four.
+
+    Args:
+        noise: Displacement noise of the grid level, in cells (the fidelity experiment's knob).
+        diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
+        render_mode: ``None`` or ``"rgb_array"``, for every level.
+        **chain_kwargs: Passed to :class:`~mf_gym.core.MultiFidelityEnv` (``costs`` defaults to
+            ``(1, 10)``).
+    """
+    layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
+    envs = [
+        GridNavGrid(noise, diagonals=diagonals, render_mode=render_mode),
+        GridNavPhysics(diagonals=diagonals, render_mode=render_mode),
+    ]
+    chain_kwargs.setdefault("costs", GRIDNAV_COSTS[:2])
+    return MultiFidelityEnv(
+        envs,
+        state_maps=[CellCenterMap(layout.grid)],
+        reward_fn=layout.reward,
+        terminal_fn=layout.terminal,
+        grid=layout.grid,
+        **chain_kwargs,
+    )
+
+
+def make_gridnav3(
+    noise: float = 0.0,
+    diagonals: bool = False,
+    render_mode: str | None = None,
+    **chain_kwargs: Any,
+) -> MultiFidelityEnv:
+    """Three levels: the grid world, pymunk, then pybullet (ground friction, lag, sensor noise).
+
+    Args:
+        noise: Displacement noise of the grid level, in cells.
+        diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
+        render_mode: ``None`` or ``"rgb_array"``, for every level.
+        **chain_kwargs: Passed to :class:`~mf_gym.core.MultiFidelityEnv` (``costs`` defaults to
+            ``(1, 10, 100)``).
+    """
+    layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
+    envs = [
+        GridNavGrid(noise, diagonals=diagonals, render_mode=render_mode),
+        GridNavPhysics(diagonals=diagonals, render_mode=render_mode),
+        GridNavBullet(diagonals=diagonals, render_mode=render_mode),
+    ]
+    chain_kwargs.setdefault("costs", GRIDNAV_COSTS)
+    return MultiFidelityEnv(
+        envs,
+        state_maps=[CellCenterMap(layout.grid), IdentityMap()],
+        reward_fn=layout.reward,
+        terminal_fn=layout.terminal,
+        grid=layout.grid,
+        **chain_kwargs,
+    )
