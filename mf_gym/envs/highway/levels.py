@@ -1,0 +1,106 @@
+"""The two Highway levels: highway-env's ``HighwayEnv`` at two simulation budgets.
+
+Both levels drive the same task (4 lanes, 40 s, policy frequency 1 Hz, ``Kinematics``
+observation of 5 vehicles × 5 features as float32, ``DiscreteMetaAction``) so that they share
+observation and action spaces; they differ in what they simulate:
+
+* :class:`HighwayFast`: like ``highway-fast-v0``: simulation frequency 5 Hz, 20 other vehicles,
+  only the ego vehicle checks collisions.
+* :class:`HighwayFull`: like ``highway-v0``: simulation frequency 15 Hz, 50 other vehicles, every
+  vehicle checks collisions.
+
+Neither can be placed in a state (no ``get_state``): a chain resets them on a switch.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # headless rgb_array rendering via pygame
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+from highway_env import utils
+from highway_env.envs.highway_env import HighwayEnv
+
+__all__ = ["SHARED_CONFIG", "HighwayFast", "HighwayFull"]
+
+#: Configuration both levels share: the task, the observation and the action.
+SHARED_CONFIG: dict[str, Any] = {
+    "observation": {"type": "Kinematics"},
+    "action": {"type": "DiscreteMetaAction"},
+    "lanes_count": 4,
+    "duration": 40,
+    "policy_frequency": 1,
+    "ego_spacing": 2,
+    "offscreen_rendering": True,
+}
+
+
+class HighwayFull(HighwayEnv):
+    """Highway, high fidelity: highway-env's ``highway-v0`` simulation (15 Hz, 50 vehicles).
+
+    Args:
+        config: Overrides of the configuration (see highway-env); changing the observation,
+            action, lanes or policy frequency at one level only breaks the chain.
+        render_mode: ``None`` or ``"rgb_array"``.
+    """
+
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": ["rgb_array"],
+        "render_fps": 1,
+    }
+
+    @classmethod
+    def default_config(cls) -> dict[str, Any]:
+        config: dict[str, Any] = super().default_config()
+        utils.update_config(
+            config, {**SHARED_CONFIG, "simulation_frequency": 15, "vehicles_count": 50}
+        )
+        return config
+
+    def __init__(self, config: dict[str, Any] | None = None, render_mode: str | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        super().__init__(config=config, render_mode=render_mode)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Start an episode; ``options["state"]`` is refused (these levels cannot be placed).
+
+        Raises:
+            ValueError: When ``options`` holds a ``"state"``.
+        """
+        if options and "state" in options:
+            raise ValueError(f"{type(self).__name__} cannot be placed in a state")
+        obs, info = super().reset(seed=seed, options=options)
+        # highway-env fills the reset info's "action" from an unseeded sample: no action was taken.
+        info["action"] = None
+        return obs, info
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Everything but the pygame viewer, which cannot be pickled (rebuilt on render)."""
+        state = self.__dict__.copy()
+        state["viewer"] = None
+        state["_record_video_wrapper"] = None
+        return state
+
+
+class HighwayFast(HighwayFull):
+    """Highway, low fidelity: like ``highway-fast-v0`` (5 Hz, 20 vehicles, ego collisions only).
+
+    Args are those of :class:`HighwayFull`.
+    """
+
+    @classmethod
+    def default_config(cls) -> dict[str, Any]:
+        config = super().default_config()
+        config.update({"simulation_frequency": 5, "vehicles_count": 20})
+        return config
+
+    def _create_vehicles(self) -> None:
+        super()._create_vehicles()
+        for vehicle in self.road.vehicles:
+            if vehicle not in self.controlled_vehicles:
+                vehicle.check_collisions = False
