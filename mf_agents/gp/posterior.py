@@ -220,8 +220,15 @@ class IncrementalPosterior:
             qs.Vt_alpha[:] = 0.0
             qs.Vt_beta[:] = 0.0
         bs = self.factor.block_size
-        for s in range(0, X.shape[0], bs):
-            self._extend(X[s : s + bs], Y[s : s + bs], jit[s : s + bs])
+        try:
+            for s in range(0, X.shape[0], bs):
+                self._extend(X[s : s + bs], Y[s : s + bs], jit[s : s + bs])
+        except CholeskyError:
+            # keep the data so the caller can refactorise again (e.g. with the old kernel)
+            n = X.shape[0]
+            self._X[:n], self._Y[:n], self._jit[:n] = X, Y, jit
+            self.n = n
+            raise
         self._since_refresh = 0
 
     def set_targets(self, Y: FloatArray) -> None:
