@@ -39,7 +39,7 @@ def make_highway(
         >>> env = gym.make("mf_gym/Highway-v0")
         >>> obs, info = env.reset(seed=0)
         >>> obs.shape, obs.dtype.name
-        ((5, 5), 'float32')
+        ((25,), 'float32')
     """
     envs = [
         HighwayFast(config=config, render_mode=render_mode),

@@ -1,8 +1,11 @@
 """The two Highway levels: highway-env's ``HighwayEnv`` at two simulation budgets.
 
-Both levels drive the same task (4 lanes, 40 s, policy frequency 1 Hz, ``Kinematics``
-observation of 5 vehicles × 5 features as float32, ``DiscreteMetaAction``) so that they share
-observation and action spaces; they differ in what they simulate:
+Both levels drive the same task (4 lanes, 40 s, policy frequency 1 Hz, ``DiscreteMetaAction``,
+``Kinematics`` observation of 5 vehicles × 5 features) so that they share observation and action
+spaces. The observation is flattened to a 1-D float32 vector (shape ``(25,)``, in ``[-1, 1]`` with
+highway-env's default normalised and clipped features), so that a chain can append the level
+in agent-switching mode and SB3's ``MlpPolicy`` takes it as it is. They differ in what they
+simulate:
 
 * :class:`HighwayFast`: like ``highway-fast-v0``: simulation frequency 5 Hz, 20 other vehicles,
   only the ego vehicle checks collisions.
@@ -20,10 +23,16 @@ from typing import Any
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # headless rgb_array rendering via pygame
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-from highway_env import utils
+import numpy as np
+from gymnasium import spaces
+from highway_env import utils  # after the SDL settings; registers highway-env's envs
 from highway_env.envs.highway_env import HighwayEnv
+from numpy.typing import NDArray
 
 __all__ = ["SHARED_CONFIG", "HighwayFast", "HighwayFull"]
+
+#: Kinematics features that highway-env normalises (and by default clips) into [-1, 1].
+_BOUNDED_FEATURES = frozenset({"presence", "x", "y", "vx", "vy"})
 
 #: Configuration both levels share: the task, the observation and the action.
 SHARED_CONFIG: dict[str, Any] = {
@@ -62,11 +71,34 @@ class HighwayFull(HighwayEnv):
     def __init__(self, config: dict[str, Any] | None = None, render_mode: str | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        self.metadata = dict(self.metadata)  # highway-env writes render_fps into it
         super().__init__(config=config, render_mode=render_mode)
+
+    def define_spaces(self) -> None:
+        """highway-env's spaces, with the observation flattened to one float32 vector."""
+        super().define_spaces()
+        shape = (int(np.prod(self.observation_type.space().shape)),)
+        obs_config = self.config["observation"]
+        bounded = (
+            obs_config.get("type") == "Kinematics"
+            and obs_config.get("normalize", True)
+            and obs_config.get("clip", True)
+            and _BOUNDED_FEATURES.issuperset(obs_config.get("features", _BOUNDED_FEATURES))
+        )
+        bound = 1.0 if bounded else np.inf
+        self.observation_space = spaces.Box(-bound, bound, shape=shape, dtype=np.float32)
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = super().step(action)
+        return self._flat(obs), float(reward), bool(terminated), bool(truncated), info
+
+    @staticmethod
+    def _flat(obs: Any) -> NDArray[np.float32]:
+        return np.asarray(obs, dtype=np.float32).reshape(-1)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Start an episode; ``options["state"]`` is refused (these levels cannot be placed).
 
         Raises:
@@ -77,7 +109,7 @@ class HighwayFull(HighwayEnv):
         obs, info = super().reset(seed=seed, options=options)
         # highway-env fills the reset info's "action" from an unseeded sample: no action was taken.
         info["action"] = None
-        return obs, info
+        return self._flat(obs), info
 
     def __getstate__(self) -> dict[str, Any]:
         """Everything but the pygame viewer, which cannot be pickled (rebuilt on render)."""
