@@ -1,0 +1,6 @@
+"""Pieces shared by the multi-fidelity learners: the SB3 base class and the switching rules."""
+
+from mf_agents.common.base import GreedyPolicy, MultiFidelityAlgorithm
+from mf_agents.common.switching import SwitchEvent, SwitchingRule
+
+__all__ = ["GreedyPolicy", "MultiFidelityAlgorithm", "SwitchEvent", "SwitchingRule"]

@@ -1,0 +1,354 @@
+"""The Stable-Baselines3 base shared by learners that choose the fidelity level themselves.
+
+A subclass supplies four pieces: how it picks an action at a level, how uncertain a level is
+about a pair (the posterior std the switching rules read), how it absorbs one transition, and the
+greedy action it would take in the real world. This base runs the loop of DESIGN.md §5 — pick
+(level, action), step that level, absorb, switch — with SB3's logger, callbacks, progress bar and
+save/load.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from abc import abstractmethod
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.type_aliases import MaybeCallback
+from stable_baselines3.common.utils import safe_mean
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from mf_agents.common.switching import SwitchEvent, SwitchingRule
+from mf_gym import MultiFidelityEnv
+
+__all__ = ["GreedyPolicy", "MultiFidelityAlgorithm"]
+
+SelfMFA = TypeVar("SelfMFA", bound="MultiFidelityAlgorithm")
+
+
+class GreedyPolicy:
+    """The policy of a GP or tabular learner: greedy on its top-level Q estimate.
+
+    Holds no parameters of its own; it asks the learner, so it is always current. It has SB3's
+    ``BasePolicy.predict`` signature.
+    """
+
+    def __init__(self, model: MultiFidelityAlgorithm) -> None:
+        self.model = model
+
+    def predict(
+        self,
+        observation: Any,
+        state: tuple[NDArray[Any], ...] | None = None,
+        episode_start: NDArray[Any] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[Any], tuple[NDArray[Any], ...] | None]:
+        obs_space = self.model.observation_space
+        obs = np.asarray(observation)
+        single = obs_space is not None and obs.shape == obs_space.shape
+        batch = obs[None] if single else obs
+        actions = np.asarray(
+            [self.model._greedy_action(o, deterministic=deterministic) for o in batch]
+        )
+        return (actions[0] if single else actions), state
+
+
+class MultiFidelityAlgorithm(BaseAlgorithm):
+    """Base for learners that act in a :class:`~mf_gym.MultiFidelityEnv` and pick the level.
+
+    Args:
+        env: The chain: a ``MultiFidelityEnv``, possibly inside Gymnasium wrappers (as
+            ``gymnasium.make`` returns it), or its registered id.
+        sigma_th: σ_th of the switching rules.
+        sigma_sum_th: σ_th^sum of the switching rules.
+        window: L of the switching rules.
+        gamma: Discount γ.
+        top_only: Learn in the top level only (the single-fidelity baselines).
+        stats_window_size: Episodes averaged in ``rollout/ep_rew_mean``.
+        tensorboard_log: Folder for tensorboard logs (SB3's).
+        verbose: 0 silent, 1 info.
+        seed: Seeds the learner and the chain.
+        device: Accepted for SB3 compatibility (the GP engine works in float64 on the CPU).
+        _init_setup_model: Build the models now (``load`` passes ``False``).
+    """
+
+    policy_aliases: ClassVar[dict[str, type[Any]]] = {"GreedyPolicy": GreedyPolicy}
+
+    def __init__(
+        self,
+        env: gym.Env | str | None,
+        *,
+        sigma_th: float,
+        sigma_sum_th: float,
+        window: int,
+        gamma: float = 0.95,
+        top_only: bool = False,
+        policy: str | type[Any] = "GreedyPolicy",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if isinstance(env, gym.Env):
+            self._check_chain(env)
+        super().__init__(
+            policy=policy,
+            env=env,
+            learning_rate=0.0,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=False,
+            monitor_wrapper=True,
+            seed=seed,
+            supported_action_spaces=(spaces.Discrete,),
+        )
+        if not 0.0 <= gamma < 1.0:
+            raise ValueError(f"gamma must be in [0, 1), got {gamma}")
+        self.gamma = float(gamma)
+        self.sigma_th = float(sigma_th)
+        self.sigma_sum_th = float(sigma_sum_th)
+        self.window = int(window)
+        self.top_only = bool(top_only)
+        self.n_fidelities = self.chain.n_fidelities if self.env is not None else 0
+        SwitchingRule(max(self.n_fidelities, 1), sigma_th, sigma_sum_th, window)  # validates
+        self.switch_history: list[SwitchEvent] = []
+        self.samples_per_fidelity = np.zeros(self.n_fidelities, dtype=np.int64)
+        self._obs: Any = None
+        self._learned: dict[str, Any] | None = None
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ the chain
+    @staticmethod
+    def _check_chain(env: gym.Env) -> None:
+        if not isinstance(env.unwrapped, MultiFidelityEnv):
+            raise TypeError(
+                f"{type(env.unwrapped).__name__} is not a MultiFidelityEnv: multi-fidelity "
+                "learners need a chain (for one simulator, wrap it with Direct)"
+            )
+        if env.unwrapped.switching != "algorithm":
+            raise ValueError("these learners switch levels themselves: use switching='algorithm'")
+
+    @property
+    def gym_env(self) -> gym.Env:
+        """The chain as one ``gymnasium.Env`` (with its wrappers: time limit, monitor)."""
+        if not isinstance(self.env, DummyVecEnv) or self.env.num_envs != 1:
+            raise TypeError("multi-fidelity learners act in exactly one chain, not a VecEnv")
+        return self.env.envs[0]
+
+    @property
+    def chain(self) -> MultiFidelityEnv:
+        """The :class:`~mf_gym.MultiFidelityEnv` under the wrappers."""
+        chain = self.gym_env.unwrapped
+        self._check_chain(chain)
+        assert isinstance(chain, MultiFidelityEnv)
+        return chain
+
+    def set_env(self, env: Any, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset=force_reset)
+        self._check_chain(self.gym_env)
+        self._obs = None
+
+    @property
+    def top(self) -> int:
+        """Index of the top level (the real world)."""
+        return self.n_fidelities - 1
+
+    # ------------------------------------------------------------------ what subclasses supply
+    @abstractmethod
+    def _build_models(self) -> None:
+        """Create empty per-level models (called by ``_setup_model``)."""
+
+    @abstractmethod
+    def _select_action(self, obs: Any, level: int) -> int:
+        """The action to take at ``level`` (exploration included)."""
+
+    @abstractmethod
+    def _uncertainty(self, obs: Any, action: int, level: int) -> float:
+        """Posterior std of ``level``'s model at (obs, action), as the switching rules read it."""
+
+    @abstractmethod
+    def _absorb(
+        self, level: int, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool
+    ) -> None:
+        """Add one transition to ``level``'s data and update its model (and planner)."""
+
+    @abstractmethod
+    def _greedy_action(self, obs: Any, deterministic: bool = True) -> int:
+        """The action the learner would take in the top level."""
+
+    @abstractmethod
+    def _learned_state(self) -> dict[str, Any]:
+        """Everything learned, as plain arrays (data, hyperparameters), for ``save``."""
+
+    @abstractmethod
+    def _restore_learned(self, state: dict[str, Any]) -> None:
+        """Rebuild the models from :meth:`_learned_state` (caches recomputed)."""
+
+    # ------------------------------------------------------------------ SB3 plumbing
+    def _setup_model(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+        self.set_random_seed(self.seed)
+        self.policy = GreedyPolicy(self)  # type: ignore[assignment]
+        self._switching = SwitchingRule(
+            max(self.n_fidelities, 1), self.sigma_th, self.sigma_sum_th, self.window
+        )
+        self._build_models()
+        if self._learned is not None:
+            self._restore_learned(self._learned)
+            self._switching.history = list(self.switch_history)
+            self._learned = None
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_rng", "_switching", "_obs", *self._live()]
+
+    def _live(self) -> list[str]:
+        """Attributes holding live models (caches); saved through :meth:`_learned_state`."""
+        return []
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return [], []
+
+    def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
+        """Save the learner; the models go in as data and hyperparameters, not caches."""
+        self._learned = self._learned_state()
+        try:
+            super().save(path, exclude=exclude, include=include)
+        finally:
+            self._learned = None
+
+    def predict(
+        self,
+        observation: Any,
+        state: tuple[NDArray[Any], ...] | None = None,
+        episode_start: NDArray[Any] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[Any], tuple[NDArray[Any], ...] | None]:
+        """The greedy top-level action for one observation or a batch (SB3's signature)."""
+        return self.policy.predict(observation, state, episode_start, deterministic)
+
+    # ------------------------------------------------------------------ learning
+    def learn(
+        self: SelfMFA,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "run",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfMFA:
+        """Learn for ``total_timesteps`` samples, counted over all levels.
+
+        Args:
+            total_timesteps: Samples to take (every level counts; see ``samples_per_fidelity``).
+            callback: SB3 callback(s); one whose ``on_step()`` returns ``False`` stops learning.
+            log_interval: Dump the logger every this many episodes.
+            tb_log_name: Name of the tensorboard run.
+            reset_num_timesteps: Start counting from zero (else continue).
+            progress_bar: Show SB3's progress bar (tqdm and rich).
+
+        Returns:
+            The learner itself.
+        """
+        total_timesteps, cb = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        cb.on_training_start(locals(), globals())
+        env, chain = self.gym_env, self.chain
+        if self._obs is None or reset_num_timesteps:
+            start = self.top if self.top_only else 0
+            self._obs, _ = env.reset(seed=self.seed, options={"fidelity": start})
+            self._switching.arrive()
+            self._ep_reward, self._ep_len = 0.0, 0
+        cb.on_rollout_start()
+        continue_training = True
+        while self.num_timesteps < total_timesteps and continue_training:
+            continue_training = self._one_step(env, chain, cb, log_interval)
+        cb.on_rollout_end()
+        cb.on_training_end()
+        return self
+
+    def _one_step(
+        self, env: gym.Env, chain: MultiFidelityEnv, cb: BaseCallback, log_interval: int
+    ) -> bool:
+        level = chain.fidelity
+        obs = self._obs
+        action = self._select_action(obs, level)
+        rule = self._switching
+        if not self.top_only:
+            std_here = self._uncertainty(obs, action, level)
+            std_below = self._uncertainty(obs, action, level - 1) if level > 0 else None
+            target = rule.before_action(level, std_here, std_below)
+            if target is not None:
+                self._switch(chain, level, target, "down: pair unknown below")
+                return True
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        self.num_timesteps += 1
+        self.samples_per_fidelity[level] += 1
+        self._absorb(level, obs, action, float(reward), next_obs, bool(terminated))
+        self._ep_reward += float(reward)
+        self._ep_len += 1
+        target = None
+        if not self.top_only:
+            target = rule.after_action(level, self._uncertainty(obs, action, level))
+        self._obs = next_obs
+        cb.update_locals(locals())
+        keep_going = cb.on_step()
+        if terminated or truncated:
+            self._end_episode(info, log_interval)
+            self._obs, _ = env.reset(options={"fidelity": chain.fidelity})
+        if target is not None:
+            self._switch(chain, level, target, "up: window known")
+        return bool(keep_going) and self._keep_learning()
+
+    def _keep_learning(self) -> bool:
+        """``False`` once the learner has converged by its own criterion."""
+        return True
+
+    def _switch(self, chain: MultiFidelityEnv, level: int, target: int, reason: str) -> None:
+        self._obs, _ = chain.set_fidelity(target)
+        self._switching.record(self.num_timesteps, level, target, reason)
+        self.switch_history = list(self._switching.history)
+
+    def _end_episode(self, info: dict[str, Any], log_interval: int) -> None:
+        self._episode_num += 1
+        self._update_info_buffer([info])
+        if "episode" not in info:
+            self.ep_info_buffer.extend(  # type: ignore[union-attr]
+                [{"r": self._ep_reward, "l": self._ep_len, "t": 0.0}]
+            )
+        self._ep_reward, self._ep_len = 0.0, 0
+        if log_interval and self._episode_num % log_interval == 0:
+            self._dump_logs()
+
+    def _dump_logs(self) -> None:
+        elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
+        if self.ep_info_buffer:
+            self.logger.record(
+                "rollout/ep_rew_mean", safe_mean([e["r"] for e in self.ep_info_buffer])
+            )
+            self.logger.record(
+                "rollout/ep_len_mean", safe_mean([e["l"] for e in self.ep_info_buffer])
+            )
+        self.logger.record("time/episodes", self._episode_num, exclude="tensorboard")
+        self.logger.record("time/fps", fps)
+        self.logger.record("time/time_elapsed", int(elapsed), exclude="tensorboard")
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        chain = self.chain
+        self.logger.record("fidelity/level", chain.fidelity)
+        for k in range(self.n_fidelities):
+            self.logger.record(f"fidelity/samples_{k}", int(self.samples_per_fidelity[k]))
+        self.logger.record("fidelity/cost", float(self.samples_per_fidelity @ chain.costs))
+        self.logger.record("fidelity/switches", len(self.switch_history))
+        self.logger.dump(step=self.num_timesteps)

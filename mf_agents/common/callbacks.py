@@ -1,0 +1,55 @@
+"""Callbacks that record what the experiments plot."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+__all__ = ["LearningCurveCallback"]
+
+
+class LearningCurveCallback(BaseCallback):
+    """Records, every ``every`` samples, the level, the per-level sample counts and (for learners
+    that have ``value``) the top-level value of ``probe_obs`` and the greedy actions at
+    ``probe_obs_set``.
+
+    Args:
+        every: Samples between two records.
+        probe_obs: An observation whose value ``V(s0)`` is recorded (e.g. the start).
+        probe_obs_set: Observations whose greedy actions are recorded, shape ``(k, ...)``.
+
+    Attributes:
+        records: One dict per record: ``step``, ``level``, ``samples`` (per level), ``value``,
+            ``actions``.
+    """
+
+    def __init__(
+        self,
+        every: int = 1,
+        probe_obs: Any = None,
+        probe_obs_set: Any = None,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        self.every = int(every)
+        self.probe_obs = probe_obs
+        self.probe_obs_set = None if probe_obs_set is None else np.asarray(probe_obs_set)
+        self.records: list[dict[str, Any]] = []
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps % self.every:
+            return True
+        model: Any = self.model
+        rec: dict[str, Any] = {
+            "step": self.num_timesteps,
+            "level": int(model.chain.fidelity),
+            "samples": np.asarray(model.samples_per_fidelity).copy(),
+        }
+        if self.probe_obs is not None and hasattr(model, "value"):
+            rec["value"] = float(model.value(self.probe_obs))
+        if self.probe_obs_set is not None:
+            rec["actions"] = np.asarray(model.predict(self.probe_obs_set, deterministic=True)[0])
+        self.records.append(rec)
+        return True

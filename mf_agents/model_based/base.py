@@ -1,0 +1,225 @@
+"""What the model-based learners share: per-level transition models on a grid and the planner.
+
+The planner needs the chain's known reward and terminal functions and a grid over the states
+(DESIGN.md §6); when not given they come from ``env.unwrapped``. These learners treat the
+observation as the state, so the chain's observation space must be a 1-D ``Box`` of the grid's
+dimension.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from mf_agents.common.base import MultiFidelityAlgorithm
+from mf_agents.model_based.planner import MultiFidelityValueIteration
+from mf_gym import Grid
+
+__all__ = ["ModelBasedAlgorithm", "TransitionModel"]
+
+TransitionModel = Any  # GPTransitionModel | TabularTransitionModel (duck-typed)
+
+
+class ModelBasedAlgorithm(MultiFidelityAlgorithm):
+    """Learns a transition model per level and plans with multi-fidelity value iteration.
+
+    Args:
+        env: The chain (see :class:`~mf_agents.common.base.MultiFidelityAlgorithm`).
+        beta: β_i, the optimism bonus added to ``Q_{i-1}`` for pairs unknown at level ``i``:
+            a float for every level, or one entry per level (``beta[0]`` unused).
+        v_max: Value of a pair no level knows (default ``max R / (1 - γ)``).
+        reward_fn: ``reward_fn(s, a, s_next)``; default the chain's.
+        terminal_fn: ``terminal_fn(s)``; default the chain's.
+        grid: The planner's :class:`~mf_gym.Grid`; default the chain's.
+        convergence_tol: Stop learning once the mean top-level value changes by less than this
+            fraction between two checks (``None``: run the whole budget).
+        check_every: Top-level samples between two such checks.
+        **kwargs: ``sigma_th``, ``sigma_sum_th``, ``window``, ``gamma`` and the SB3 options of
+            the base class.
+
+    Raises:
+        ValueError: When ``beta`` has the wrong length or a negative entry, or the grid does not
+            fit the observation space.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env | str | None,
+        *,
+        beta: float | Sequence[float] = 0.0,
+        v_max: float | None = None,
+        reward_fn: Callable[..., float] | None = None,
+        terminal_fn: Callable[..., bool] | None = None,
+        grid: Grid | None = None,
+        convergence_tol: float | None = None,
+        check_every: int = 50,
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        self.beta_arg = beta
+        self.v_max_arg = v_max
+        self.reward_fn = reward_fn
+        self.terminal_fn = terminal_fn
+        self.grid = grid
+        self.convergence_tol = convergence_tol
+        self.check_every = int(check_every)
+        super().__init__(env, _init_setup_model=False, **kwargs)
+        if self.env is not None:
+            chain = self.chain
+            self.reward_fn = reward_fn or chain.reward_fn
+            self.terminal_fn = terminal_fn or chain.terminal_fn
+            self.grid = grid or chain.grid
+            for name in ("reward_fn", "terminal_fn", "grid"):
+                if getattr(self, name) is None:
+                    raise ValueError(f"{type(self).__name__} needs {name}: the chain has none")
+            self._check_grid()
+            self.beta = self._beta_array(beta)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _beta_array(self, beta: float | Sequence[float]) -> NDArray[np.float64]:
+        d = self.n_fidelities
+        arr = np.atleast_1d(np.asarray(beta, dtype=np.float64))
+        if arr.size == 1 and np.ndim(beta) == 0:
+            arr = np.full(d, float(arr[0]))
+        if arr.shape != (d,):
+            raise ValueError(f"beta needs one entry per level ({d}), got {len(arr)}")
+        if np.any(arr < 0) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"beta must be finite and >= 0, got {arr.tolist()}")
+        return arr
+
+    def _check_grid(self) -> None:
+        assert self.grid is not None
+        space = self.observation_space
+        if not isinstance(space, spaces.Box) or space.shape != (self.grid.ndim,):
+            raise ValueError(
+                f"grid of dimension {self.grid.ndim} does not fit the observation space {space}"
+            )
+        if not isinstance(self.action_space, spaces.Discrete):
+            raise ValueError(f"model-based learners need Discrete actions, got {self.action_space}")
+
+    # ------------------------------------------------------------------ setup
+    @abstractmethod
+    def _make_model(self, level: int) -> TransitionModel:
+        """An empty transition model for ``level``."""
+
+    def _live(self) -> list[str]:
+        return ["models", "planner"]
+
+    @property
+    def levels(self) -> list[int]:
+        """The levels this learner plans over (only the top for the single-level baselines)."""
+        return [self.top] if self.top_only else list(range(self.n_fidelities))
+
+    def _build_models(self) -> None:
+        assert self.grid is not None and isinstance(self.action_space, spaces.Discrete)
+        grid, A = self.grid, int(self.action_space.n)
+        self.models = {k: self._make_model(k) for k in self.levels}
+        centers = grid.centers()
+        self._reward_table = self._tabulate_reward(centers, A)
+        self._terminal = np.array([bool(self.terminal_fn(c)) for c in centers])  # type: ignore[misc]
+        v_max = self.v_max_arg
+        if v_max is None:
+            v_max = float(self._reward_table.max()) / (1.0 - self.gamma)
+        self.v_max = float(v_max)
+        beta = self.beta[self.levels]
+        self.planner = MultiFidelityValueIteration(
+            grid, A, self._reward_table, self._terminal, self.gamma, beta, self.v_max
+        )
+        self._last_check: float | None = None
+        self._top_since_check = 0
+        self._converged = False
+        self._replan()
+
+    def _tabulate_reward(self, centers: NDArray[np.float64], n_actions: int) -> NDArray[np.float64]:
+        n = len(centers)
+        table = np.empty((n, n_actions, n))
+        fn = self.reward_fn
+        assert fn is not None
+        for c in range(n):
+            for a in range(n_actions):
+                for c2 in range(n):
+                    table[c, a, c2] = fn(centers[c], a, centers[c2])
+        return table
+
+    def _replan(self) -> None:
+        P = [self.models[k].probabilities() for k in self.levels]
+        known = [self.models[k].std() <= self.sigma_th for k in self.levels]
+        self.planner.plan(P, known)
+
+    def _plan_index(self, level: int) -> int:
+        return self.levels.index(level)
+
+    # ------------------------------------------------------------------ the four hooks
+    def _cell(self, obs: Any) -> int:
+        assert self.grid is not None
+        return int(self.grid.cell_of(np.asarray(obs, dtype=np.float64)))
+
+    def _argmax(self, q: NDArray[np.float64], deterministic: bool) -> int:
+        best = np.flatnonzero(q >= q.max() - 1e-9)
+        if deterministic or len(best) == 1:
+            return int(best[0])
+        return int(self._rng.choice(best))
+
+    def _select_action(self, obs: Any, level: int) -> int:
+        q = self.planner.Q[self._plan_index(level)][self._cell(obs)]
+        return self._argmax(q, deterministic=False)
+
+    def _uncertainty(self, obs: Any, action: int, level: int) -> float:
+        return float(self.models[level].std()[self._cell(obs), int(action)])
+
+    def _absorb(
+        self, level: int, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool
+    ) -> None:
+        self.models[level].add(
+            np.asarray(obs, dtype=np.float64), int(action), np.asarray(next_obs, dtype=np.float64)
+        )
+        self._replan()
+        if level == self.top and self.convergence_tol is not None:
+            self._top_since_check += 1
+            if self._top_since_check >= self.check_every:
+                self._top_since_check = 0
+                value = float(np.mean(self.planner.values(self._plan_index(self.top))))
+                last = self._last_check
+                if last is not None and abs(value - last) <= self.convergence_tol * abs(last):
+                    self._converged = True
+                self._last_check = value
+
+    def _keep_learning(self) -> bool:
+        return not self._converged
+
+    def _greedy_action(self, obs: Any, deterministic: bool = True) -> int:
+        q = self.planner.Q[self._plan_index(self.top)][self._cell(obs)]
+        return self._argmax(q, deterministic=deterministic)
+
+    def value(self, obs: Any, level: int | None = None) -> float:
+        """The planner's ``V(s)`` at a level (default the top), e.g. ``V(s0)`` for the plots."""
+        k = self.top if level is None else level
+        return float(self.planner.values(self._plan_index(k))[self._cell(obs)])
+
+    def q_values(self, level: int | None = None) -> NDArray[np.float64]:
+        """``Q(c, a)`` of a level (default the top), shape ``(n_cells, n_actions)``."""
+        return self.planner.Q[self._plan_index(self.top if level is None else level)].copy()
+
+    # ------------------------------------------------------------------ save / load
+    def _learned_state(self) -> dict[str, Any]:
+        return {
+            "models": {k: m.state_dict() for k, m in self.models.items()},
+            "Q": [q.copy() for q in self.planner.Q],
+            "last_check": self._last_check,
+            "converged": self._converged,
+        }
+
+    def _restore_learned(self, state: dict[str, Any]) -> None:
+        for k, s in state["models"].items():
+            self.models[int(k)].load_state_dict(s)
+        self.planner.Q = [np.array(q) for q in state["Q"]]
+        self._last_check = state["last_check"]
+        self._converged = bool(state["converged"])
+        self._replan()

@@ -1,0 +1,158 @@
+"""Transition models of one level over the planner's grid: a GP one and a tabular one.
+
+Both answer the planner's two questions for every (cell, action) pair — the distribution of the
+next cell, ``probabilities()`` of shape ``(n_cells, n_actions, n_cells)``, and how uncertain the
+model is, ``std()`` of shape ``(n_cells, n_actions)`` — and keep them cached, recomputing only the
+action whose data changed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mf_agents.gp import ExactGP, SEKernel
+from mf_agents.model_based.planner import gaussian_cell_probabilities
+from mf_gym import Grid
+
+__all__ = ["GPTransitionModel", "TabularTransitionModel"]
+
+
+class GPTransitionModel:
+    """One GP per action over the state, learning the displacement ``s' - s``.
+
+    Inputs and outputs are measured in cells (divided by the grid's cell width), so the default
+    kernel is unitless. The outputs (one per state dimension) share the kernel and one Cholesky
+    factor; the GP of each action keeps the cell centres as a registered query set, so an added
+    sample costs O(n²) and refreshing that action's mean and std at every cell O(n·m).
+    ``std()`` is the posterior standard deviation of the latent displacement; the next-cell
+    distribution uses the predictive std (latent and noise).
+
+    Args:
+        grid: The planner's grid.
+        n_actions: Number of discrete actions.
+        kernel: Kernel in cell units (default: length scale 0.7, output scale 1, noise 1e-2).
+    """
+
+    def __init__(self, grid: Grid, n_actions: int, kernel: SEKernel | None = None) -> None:
+        self.grid, self.n_actions = grid, int(n_actions)
+        self.kernel = kernel if kernel is not None else SEKernel(0.7, 1.0, 1e-2)
+        d = grid.ndim
+        self._centers = grid.centers()
+        self._query = (self._centers - grid.low) / grid.width
+        self.gps = [ExactGP(d, d, kernel=self.kernel) for _ in range(self.n_actions)]
+        self._qids = [gp.register_queries(self._query) for gp in self.gps]
+        n = grid.n_cells
+        self._std = np.full((n, self.n_actions), np.sqrt(self.kernel.outputscale))
+        self._P = np.zeros((n, self.n_actions, n))
+        for a in range(self.n_actions):
+            self._refresh(a)
+
+    def _scaled(self, states: NDArray[np.float64]) -> NDArray[np.float64]:
+        return (np.asarray(states, dtype=np.float64) - self.grid.low) / self.grid.width
+
+    def add(self, state: NDArray[np.float64], action: int, next_state: NDArray[np.float64]) -> None:
+        """Absorb one transition ``(s, a, s')``."""
+        a = int(action)
+        x = self._scaled(state)
+        self.gps[a].add(x, self._scaled(next_state) - x)
+        self._refresh(a)
+
+    def _refresh(self, a: int) -> None:
+        mean, std = self.gps[a].predict_registered(self._qids[a])
+        self._std[:, a] = std
+        predictive = np.sqrt(std**2 + self.kernel.noise)
+        next_cells = self._centers + mean * self.grid.width
+        scaled_std = predictive * float(np.mean(self.grid.width))
+        self._P[:, a, :] = gaussian_cell_probabilities(self.grid, next_cells, scaled_std)
+
+    def probabilities(self) -> NDArray[np.float64]:
+        """Next-cell distribution per pair, shape ``(n_cells, n_actions, n_cells)``."""
+        return self._P
+
+    def std(self) -> NDArray[np.float64]:
+        """Posterior std of the displacement per pair (cell units), ``(n_cells, n_actions)``."""
+        return self._std
+
+    def state_dict(self) -> dict[str, Any]:
+        """The data of every action's GP and the kernel."""
+        return {
+            "kernel": self.kernel.to_dict(),
+            "X": [gp.X for gp in self.gps],
+            "Y": [gp.Y for gp in self.gps],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Rebuild every GP from saved data (factors and caches recomputed)."""
+        self.kernel = SEKernel.from_dict(state["kernel"])
+        d = self.grid.ndim
+        self.gps = [ExactGP(d, d, kernel=self.kernel) for _ in range(self.n_actions)]
+        for a, (X, Y) in enumerate(zip(state["X"], state["Y"], strict=True)):
+            if len(X):
+                self.gps[a].add(X, Y)
+        self._qids = [gp.register_queries(self._query) for gp in self.gps]
+        for a in range(self.n_actions):
+            self._refresh(a)
+
+    @property
+    def n(self) -> int:
+        """Samples absorbed, all actions together."""
+        return sum(gp.n for gp in self.gps)
+
+
+class TabularTransitionModel:
+    """Counts of observed next cells per (cell, action): RMax's model.
+
+    A pair is known after ``m`` visits; its ``std()`` is 0 then and 1 before, so the switching
+    rules of the GP learners apply unchanged.
+
+    Args:
+        grid: The planner's grid.
+        n_actions: Number of discrete actions.
+        m: Visits after which a pair is known.
+    """
+
+    def __init__(self, grid: Grid, n_actions: int, m: int = 5) -> None:
+        if m < 1:
+            raise ValueError(f"m must be >= 1, got {m}")
+        self.grid, self.n_actions, self.m = grid, int(n_actions), int(m)
+        n = grid.n_cells
+        self.counts = np.zeros((n, self.n_actions, n), dtype=np.int64)
+        self._P = np.zeros((n, self.n_actions, n))
+
+    def add(self, state: NDArray[np.float64], action: int, next_state: NDArray[np.float64]) -> None:
+        """Count one transition."""
+        c, c2 = int(self.grid.cell_of(state)), int(self.grid.cell_of(next_state))
+        self.counts[c, int(action), c2] += 1
+        row = self.counts[c, int(action)]
+        self._P[c, int(action)] = row / row.sum()
+
+    def visits(self) -> NDArray[np.int64]:
+        """Visits per pair, shape ``(n_cells, n_actions)``."""
+        return self.counts.sum(axis=2)
+
+    def probabilities(self) -> NDArray[np.float64]:
+        """Empirical next-cell distribution per pair (zero rows for unvisited pairs)."""
+        return self._P
+
+    def std(self) -> NDArray[np.float64]:
+        """0 for known pairs, 1 for unknown ones, shape ``(n_cells, n_actions)``."""
+        return (self.visits() < self.m).astype(np.float64)
+
+    def state_dict(self) -> dict[str, Any]:
+        """The counts."""
+        return {"counts": self.counts.copy(), "m": self.m}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore the counts."""
+        self.counts = np.asarray(state["counts"], dtype=np.int64).copy()
+        self.m = int(state["m"])
+        totals = self.counts.sum(axis=2, keepdims=True)
+        self._P = np.divide(self.counts, totals, out=np.zeros(self.counts.shape), where=totals > 0)
+
+    @property
+    def n(self) -> int:
+        """Samples counted."""
+        return int(self.counts.sum())

@@ -1,0 +1,144 @@
+"""Multi-fidelity value iteration over a grid (the planner of Algorithm 1, DESIGN.md §3).
+
+Each level ``i`` has a transition distribution over grid cells for every (cell, action) pair,
+``P_i`` of shape ``(n_cells, n_actions, n_cells)``, and a mask of the pairs it *knows*. For level
+``i`` and pair ``(c, a)``:
+
+* if some level ``k >= i`` knows ``(c, a)``, back up with the highest such level's model:
+  ``Q_i(c, a) = Σ_c' P_k(c' | c, a) [R(c, a, c') + γ (1 - T(c')) V_i(c')]``;
+* otherwise the pair is unknown: ``Q_i(c, a) = Q_{i-1}(ρ_i(c), a) + β_i``, and at the lowest
+  level the optimistic ``v_max`` (RMax's optimism).
+
+``V_i(c) = max_a Q_i(c, a)``, and ``V_i = 0`` at terminal cells. Every level is planned on the
+chain's one grid; ``cell_maps[i-1]`` sends a cell of level ``i`` to its cell at level ``i - 1``
+(``ρ_i`` applied to cell centres).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import ndtr
+
+from mf_gym import Grid
+
+__all__ = ["MultiFidelityValueIteration", "gaussian_cell_probabilities"]
+
+
+def gaussian_cell_probabilities(
+    grid: Grid, mean: NDArray[np.float64], std: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Project independent Gaussians on the grid's cells.
+
+    The outer cells extend to infinity, so each row sums to one (states beyond the box count in
+    the border cells).
+
+    Args:
+        grid: The grid.
+        mean: Means of the next states, shape ``(m, d)``.
+        std: One standard deviation per row, shape ``(m,)`` (the dimensions share it).
+
+    Returns:
+        Shape ``(m, n_cells)``, rows summing to one.
+    """
+    m = mean.shape[0]
+    s = np.maximum(np.asarray(std, dtype=np.float64), 1e-9)[:, None]
+    out = np.ones((m, 1))
+    for dim, n in enumerate(grid.shape):
+        edges = grid.low[dim] + grid.width[dim] * np.arange(n + 1, dtype=np.float64)
+        cdf = ndtr((edges[None, :] - mean[:, dim : dim + 1]) / s)
+        cdf[:, 0], cdf[:, -1] = 0.0, 1.0
+        p = np.diff(cdf, axis=1)
+        out = (out[:, :, None] * p[:, None, :]).reshape(m, -1)
+    return out
+
+
+class MultiFidelityValueIteration:
+    """Value iteration across the levels of a chain, warm-started between calls.
+
+    Args:
+        grid: The discretisation shared by every level.
+        n_actions: Number of discrete actions.
+        reward: ``R(c, a, c')``, shape ``(n_cells, n_actions, n_cells)``.
+        terminal: ``T(c')``, shape ``(n_cells,)``, true where an episode ends.
+        gamma: Discount γ.
+        beta: β_i per level (``beta[0]`` unused), length ``d``.
+        v_max: Optimistic value of a pair no level knows, at the lowest level.
+        cell_maps: ``cell_maps[i-1][c]`` is the level-``i-1`` cell of level-``i`` cell ``c``.
+        tol: Stop iterating when no value moves by more than this.
+        max_iter: At most this many sweeps per level per call.
+    """
+
+    def __init__(
+        self,
+        grid: Grid,
+        n_actions: int,
+        reward: NDArray[np.float64],
+        terminal: NDArray[np.bool_],
+        gamma: float,
+        beta: NDArray[np.float64],
+        v_max: float,
+        cell_maps: list[NDArray[np.int64]] | None = None,
+        tol: float = 1e-3,
+        max_iter: int = 1000,
+    ) -> None:
+        n = grid.n_cells
+        if reward.shape != (n, n_actions, n):
+            raise ValueError(f"reward must have shape {(n, n_actions, n)}, got {reward.shape}")
+        self.grid, self.n_actions = grid, n_actions
+        self.reward, self.terminal = reward, np.asarray(terminal, dtype=bool)
+        self.gamma, self.beta, self.v_max = gamma, np.asarray(beta, dtype=np.float64), v_max
+        self.d = len(self.beta)
+        ident = np.arange(n)
+        self.cell_maps = cell_maps if cell_maps is not None else [ident] * (self.d - 1)
+        self.tol, self.max_iter = tol, max_iter
+        self.Q = [np.full((n, n_actions), v_max, dtype=np.float64) for _ in range(self.d)]
+        self.sweeps = 0
+
+    def plan(
+        self, P: list[NDArray[np.float64]], known: list[NDArray[np.bool_]]
+    ) -> list[NDArray[np.float64]]:
+        """Recompute ``Q_i`` for every level from the levels' models.
+
+        Args:
+            P: Per level, shape ``(n_cells, n_actions, n_cells)``.
+            known: Per level, shape ``(n_cells, n_actions)``.
+
+        Returns:
+            ``Q_i`` per level, shape ``(n_cells, n_actions)``.
+        """
+        n, A = self.grid.n_cells, self.n_actions
+        alive = (~self.terminal).astype(np.float64)
+        P_all = np.stack(P)
+        # sources[i][c, a]: the highest level >= i that knows (c, a); -1 where none does.
+        sources: list[NDArray[np.int64]] = [np.empty(0, dtype=np.int64)] * self.d
+        source = np.full((n, A), -1, dtype=np.int64)
+        for i in range(self.d - 1, -1, -1):
+            source = np.where((source < 0) & known[i], i, source)
+            sources[i] = source
+        self.sweeps = 0
+        for i in range(self.d):
+            if i == 0:
+                prior = np.full((n, A), self.v_max)
+            else:
+                prior = self.Q[i - 1][self.cell_maps[i - 1]] + self.beta[i]
+            rows = sources[i] >= 0
+            Q = np.where(rows, self.Q[i], prior)
+            if rows.any():
+                ci, ai = np.nonzero(rows)
+                P_rows = P_all[sources[i][rows], ci, ai]
+                expected_r = np.einsum("mc,mc->m", P_rows, self.reward[ci, ai])
+                for _ in range(self.max_iter):
+                    V = Q.max(axis=1) * alive
+                    new = expected_r + self.gamma * (P_rows @ V)
+                    delta = np.max(np.abs(new - Q[ci, ai]))
+                    Q[ci, ai] = new
+                    self.sweeps += 1
+                    if delta <= self.tol:
+                        break
+            self.Q[i] = Q
+        return self.Q
+
+    def values(self, level: int) -> NDArray[np.float64]:
+        """``V_level(c)`` for every cell, shape ``(n_cells,)`` (zero at terminal cells)."""
+        return self.Q[level].max(axis=1) * (~self.terminal)
