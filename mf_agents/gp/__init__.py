@@ -4,22 +4,10 @@
 inside the hyperparameter-fitting functions.
 """
 
+from mf_agents.gp.ar1 import AR1GP
 from mf_agents.gp.cholesky import CholeskyError
 from mf_agents.gp.exact import ExactGP
 from mf_agents.gp.kernel import SEKernel
+from mf_agents.gp.sparse import SparseGP
 
 __all__ = ["AR1GP", "CholeskyError", "ExactGP", "SEKernel", "SparseGP"]
-
-
-def __getattr__(name: str) -> object:
-    # SparseGP and AR1GP are imported lazily only to keep this module importable while they
-    # are being written; both are plain numpy/scipy.
-    if name == "SparseGP":
-        from mf_agents.gp.sparse import SparseGP
-
-        return SparseGP
-    if name == "AR1GP":
-        from mf_agents.gp.ar1 import AR1GP
-
-        return AR1GP
-    raise AttributeError(name)

@@ -91,3 +91,96 @@ def fit_se_kernel(
         outputscale=float(model.covar_module.outputscale.detach()),
         noise=float(likelihood.noise.detach().reshape(-1)[0]),
     )
+
+
+def fit_ar1(
+    X: FloatArray,
+    Y: FloatArray,
+    kernels: list[SEKernel],
+    rho: FloatArray,
+    max_iter: int = 200,
+    min_noise: float = 1e-6,
+) -> tuple[list[SEKernel], FloatArray]:
+    """Fit an AR1 cross-fidelity GP by maximising its exact joint marginal likelihood.
+
+    The joint covariance of :class:`~mf_agents.gp.ar1.AR1Covariance` is written in torch
+    (float64); log length scales, log output scales, log noises (one per level) and ``ρ`` are
+    optimised with scipy's L-BFGS-B on torch autograd gradients. For ``p > 1`` outputs the
+    objective is the sum of their log-likelihoods.
+
+    Args:
+        X: inputs with the level as last column, shape ``(N, d + 1)``.
+        Y: targets with the prior mean removed, shape ``(N, p)``.
+        kernels: starting per-level kernels.
+        rho: starting ``ρ``, shape ``(L - 1,)``.
+        max_iter: L-BFGS-B iterations.
+        min_noise: noise floor added to the fitted noise variances.
+
+    Returns:
+        ``(kernels, rho)``.
+    """
+    import scipy.optimize
+    import torch
+
+    L = len(kernels)
+    d = X.shape[1] - 1
+    tx = torch.as_tensor(X[:, :-1], dtype=torch.float64)
+    lev = torch.as_tensor(X[:, -1].astype(np.int64))
+    ty = torch.as_tensor(Y, dtype=torch.float64)
+    N, p = ty.shape
+    x0 = np.concatenate(
+        [
+            np.log(np.concatenate([k.lengthscales(d) for k in kernels])),
+            np.log([k.outputscale for k in kernels]),
+            np.log([max(k.noise, 2 * min_noise) - min_noise for k in kernels]),
+            np.asarray(rho, dtype=np.float64),
+        ]
+    )
+
+    def unpack(t: Any) -> tuple[Any, Any, Any, Any]:
+        ls = t[: L * d].reshape(L, d).exp()
+        os_ = t[L * d : L * d + L].exp()
+        nz = t[L * d + L : L * d + 2 * L].exp() + min_noise
+        r = t[L * d + 2 * L :]
+        return ls, os_, nz, r
+
+    def nll(t: Any) -> Any:
+        ls, os_, nz, r = unpack(t)
+        rows = []
+        for i in range(L):
+            row = [torch.ones((), dtype=torch.float64)]
+            for l_ in range(i - 1, -1, -1):
+                row.insert(0, row[0] * r[l_])
+            rows.append(torch.stack(row + [torch.zeros((), dtype=torch.float64)] * (L - i - 1)))
+        C = torch.stack(rows)  # (L, L)
+        K = torch.zeros((N, N), dtype=torch.float64)
+        for l_ in range(L):
+            z = tx / ls[l_]
+            sq = torch.cdist(z, z).pow(2)
+            c = C[lev, l_]
+            K = K + torch.outer(c, c) * os_[l_] * torch.exp(-0.5 * sq)
+        K = K + torch.diag(nz[lev])
+        Lc = torch.linalg.cholesky(K)
+        a = torch.cholesky_solve(ty, Lc)
+        return 0.5 * (ty * a).sum() + p * torch.log(torch.diagonal(Lc)).sum()
+
+    def fun(x: FloatArray) -> tuple[float, FloatArray]:
+        t = torch.as_tensor(x, dtype=torch.float64).requires_grad_(True)
+        try:
+            v = nll(t)
+        except RuntimeError:  # not positive definite: steer the optimiser away
+            return 1e25, np.zeros_like(x)
+        v.backward()
+        assert t.grad is not None
+        return float(v.detach()), t.grad.numpy().copy()
+
+    bounds = [(-7.0, 7.0)] * (L * d + 2 * L) + [(-10.0, 10.0)] * (L - 1)
+    res = scipy.optimize.minimize(
+        fun, x0, jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": max_iter}
+    )
+    ls, os_, nz, r = (v.numpy() for v in unpack(torch.as_tensor(res.x)))
+    fitted = [
+        SEKernel(lengthscale=ls[i].copy(), outputscale=float(os_[i]), noise=float(nz[i]))
+        for i in range(L)
+    ]
+    return fitted, np.asarray(r, dtype=np.float64).copy()
