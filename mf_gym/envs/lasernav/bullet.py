@@ -167,7 +167,7 @@ class LaserNavBullet(LaserNavBase):
     def __del__(self) -> None:
         try:
             self.close()
-        except Exception:
+        except Exception:  # at interpreter shutdown pybullet may be torn down already
             pass
 
     # ------------------------------------------------------------------ simulator hooks
