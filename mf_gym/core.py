@@ -177,6 +177,10 @@ class MultiFidelityEnv(gym.Env):
         self.grid = grid
 
         self.render_mode = base.render_mode
+        self.metadata = {
+            "render_modes": list(base.metadata.get("render_modes", ["rgb_array"])),
+            "render_fps": base.metadata.get("render_fps", 30),
+        }
         self.action_space = self._make_action_space()
         self.observation_space = self._make_observation_space()
         self.samples_per_fidelity = np.zeros(d, dtype=np.int64)

@@ -300,7 +300,9 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         self._ep_len += 1
         target = None
         if not self.top_only:
-            target = rule.after_action(level, self._uncertainty(obs, action, level))
+            # The window sums the std of each executed pair as it was when chosen: a learner
+            # still trying unknown pairs is still exploring this level.
+            target = rule.after_action(level, std_here)
         self._obs = next_obs
         cb.update_locals(locals())
         keep_going = cb.on_step()

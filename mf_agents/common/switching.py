@@ -6,8 +6,9 @@ At level ``i``, for the chosen action ``a_t``:
 * if ``i > 0``, ``model_changed`` and ``std_{i-1}(ρ_i(s_t), a_t) >= sigma_th``: go **down** to
   ``i - 1`` without acting (the cheaper level does not know this pair yet);
 * after acting: if more than ``window`` steps were taken at this level since arriving, ``i`` is not
-  the top, and the sum of ``std_i`` over the last ``window`` executed pairs is at most
-  ``sigma_sum_th``: go **up** to ``i + 1``.
+  the top, and the sum of ``std_i`` over the last ``window`` executed pairs (each as it was when
+  the pair was chosen, before its sample was absorbed) is at most ``sigma_sum_th``: go **up** to
+  ``i + 1``.
 
 Arriving at a level clears ``model_changed`` and the window. σ is the posterior **standard
 deviation** throughout. Tabular learners use the same rule with ``std = 0`` for a known pair and

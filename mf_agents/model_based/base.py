@@ -33,7 +33,8 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         env: The chain (see :class:`~mf_agents.common.base.MultiFidelityAlgorithm`).
         beta: β_i, the optimism bonus added to ``Q_{i-1}`` for pairs unknown at level ``i``:
             a float for every level, or one entry per level (``beta[0]`` unused).
-        v_max: Value of a pair no level knows (default ``max R / (1 - γ)``).
+        v_max: Value of a pair no level knows (default: the largest return possible, ``R_max /
+            (1 - γ)`` over non-terminal transitions or the largest terminal reward).
         reward_fn: ``reward_fn(s, a, s_next)``; default the chain's.
         terminal_fn: ``terminal_fn(s)``; default the chain's.
         grid: The planner's :class:`~mf_gym.Grid`; default the chain's.
@@ -126,7 +127,11 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         self._terminal = np.array([bool(self.terminal_fn(c)) for c in centers])  # type: ignore[misc]
         v_max = self.v_max_arg
         if v_max is None:
-            v_max = float(self._reward_table.max()) / (1.0 - self.gamma)
+            # RMax's bound R_max / (1 - γ), but a reward paid only on entering a terminal cell is
+            # paid once: the bound is the larger of the two.
+            r_terminal = float(self._reward_table[:, :, self._terminal].max(initial=-np.inf))
+            r_going_on = float(self._reward_table[:, :, ~self._terminal].max(initial=-np.inf))
+            v_max = max(r_terminal, r_going_on / (1.0 - self.gamma), 0.0)
         self.v_max = float(v_max)
         beta = self.beta[self.levels]
         self.planner = MultiFidelityValueIteration(
@@ -138,15 +143,21 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         self._replan()
 
     def _tabulate_reward(self, centers: NDArray[np.float64], n_actions: int) -> NDArray[np.float64]:
-        n = len(centers)
-        table = np.empty((n, n_actions, n))
-        fn = self.reward_fn
+        """``R(c, a, c')`` on cell centres: one batched call when ``reward_fn`` takes arrays
+        (states ``(N, d)``, actions ``(N,)``), else one call per entry."""
+        n, fn = len(centers), self.reward_fn
         assert fn is not None
-        for c in range(n):
-            for a in range(n_actions):
-                for c2 in range(n):
-                    table[c, a, c2] = fn(centers[c], a, centers[c2])
-        return table
+        S = np.repeat(centers, n_actions * n, axis=0)
+        A = np.tile(np.repeat(np.arange(n_actions), n), n)
+        S2 = np.tile(centers, (n * n_actions, 1))
+        try:
+            batch = np.asarray(fn(S, A, S2), dtype=np.float64)
+        except (TypeError, ValueError, IndexError):
+            batch = np.empty(0)
+        if batch.shape == (len(S),):
+            return batch.reshape(n, n_actions, n)
+        flat = np.fromiter((fn(s, a, s2) for s, a, s2 in zip(S, A, S2, strict=True)), float)
+        return flat.reshape(n, n_actions, n)
 
     def _replan(self) -> None:
         P = [self.models[k].probabilities() for k in self.levels]

@@ -35,7 +35,9 @@ class GPVIMFRL(ModelBasedAlgorithm):
         kernel: Kernel of the transition GPs in cell units (default length scale 0.7, output
             scale 1, noise 1e-2).
         convergence_tol: Stop when the mean top-level value changes by less than this fraction
-            between checks (paper: 10%); ``None`` runs the whole budget.
+            between checks (the paper uses 10%). Default ``None``, the whole budget: while
+            unknown pairs keep their optimistic value the mean can stall long before the policy
+            is good, so the experiments judge convergence from the learning curves instead.
         **kwargs: See :class:`~mf_agents.model_based.base.ModelBasedAlgorithm`.
 
     Example:
@@ -55,7 +57,7 @@ class GPVIMFRL(ModelBasedAlgorithm):
         beta: float | Sequence[float] = 0.0,
         gamma: float = 0.95,
         kernel: SEKernel | None = None,
-        convergence_tol: float | None = 0.1,
+        convergence_tol: float | None = None,
         **kwargs: Any,
     ) -> None:
         self.kernel = kernel

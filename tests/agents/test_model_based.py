@@ -44,16 +44,20 @@ def test_reaches_the_optimal_policy_within_300_samples(cls: type) -> None:
     assert model.value(np.array([3.0])) == pytest.approx(20 * 0.95**2, rel=0.05)
 
 
-def test_gpvi_mfrl_needs_no_more_top_samples_than_rmax_mfrl() -> None:
-    gp, rmax = [], []
+@pytest.mark.parametrize(("multi", "single"), [(GPVIMFRL, GPVI), (RMaxMFRL, RMax)])
+def test_multi_fidelity_needs_fewer_top_samples_than_single_level(
+    multi: type, single: type
+) -> None:
+    """The paper's direction of effect: learning below first saves real samples."""
+    counts: dict[type, list[int]] = {multi: [], single: []}
     for seed in range(4):
-        for cls, out in ((GPVIMFRL, gp), (RMaxMFRL, rmax)):
+        for cls in (multi, single):
             cb = LearningCurveCallback(probe_obs_set=PROBE)
-            cls(chainwalk(), seed=seed, convergence_tol=None).learn(300, callback=cb)
+            cls(chainwalk(), seed=seed).learn(300, callback=cb)
             n = top_samples_to_optimal(cb.records)
             assert n is not None
-            out.append(n)
-    assert np.mean(gp) <= np.mean(rmax)
+            counts[cls].append(n)
+    assert np.mean(counts[multi]) < np.mean(counts[single])
 
 
 def test_multi_fidelity_learner_explores_the_cheap_level_first() -> None:

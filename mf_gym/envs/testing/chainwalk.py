@@ -18,7 +18,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from mf_gym.spaces import Grid
 
@@ -129,23 +129,25 @@ class ChainWalkLevel(gym.Env):
         return img
 
 
-def chainwalk_reward(
-    s: NDArray[np.float64], a: Any, s_next: NDArray[np.float64], n: int = 10
-) -> float:
-    """Reward of a ChainWalk transition from the states alone: ends pay, staying put is a bump."""
-    pos_next = float(np.asarray(s_next).reshape(-1)[0])
-    if round(pos_next) >= n - 1:
-        return GOAL_REWARD
-    if round(pos_next) <= 0:
-        return SMALL_GOAL_REWARD
-    if round(pos_next) == round(float(np.asarray(s).reshape(-1)[0])):
-        return BUMP_REWARD
-    return 0.0
+def chainwalk_reward(s: ArrayLike, a: Any, s_next: ArrayLike, n: int = 10) -> Any:
+    """Reward of a ChainWalk transition from the states alone: ends pay, staying put is a bump.
+
+    Takes one transition (states of shape ``(1,)``) and returns a float, or a batch (states
+    ``(N, 1)``, actions ``(N,)``) and returns shape ``(N,)``.
+    """
+    pos = np.rint(np.asarray(s, dtype=np.float64)[..., 0])
+    pos_next = np.rint(np.asarray(s_next, dtype=np.float64)[..., 0])
+    reward = np.where(
+        pos_next >= n - 1,
+        GOAL_REWARD,
+        np.where(pos_next <= 0, SMALL_GOAL_REWARD, np.where(pos_next == pos, BUMP_REWARD, 0.0)),
+    )
+    return float(reward) if reward.ndim == 0 else reward
 
 
-def chainwalk_terminal(s: NDArray[np.float64], n: int = 10) -> bool:
+def chainwalk_terminal(s: ArrayLike, n: int = 10) -> bool:
     """Both ends of the chain end the episode."""
-    pos = round(float(np.asarray(s).reshape(-1)[0]))
+    pos = round(float(np.asarray(s, dtype=np.float64).reshape(-1)[0]))
     return bool(pos <= 0 or pos >= n - 1)
 
 
