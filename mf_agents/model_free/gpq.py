@@ -1,0 +1,394 @@
+"""GPQ-MFRL (Algorithm 2 of Suryan, Gondhalekar & Tokekar, arXiv 1712.06489) and GPQ."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, TypeVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from stable_baselines3.common.type_aliases import MaybeCallback
+
+from mf_agents.common.base import MultiFidelityAlgorithm
+from mf_agents.gp import SEKernel
+from mf_agents.model_free.qmodel import QFunctionGP
+
+__all__ = ["GPQ", "GPQMFRL", "LASERNAV_KERNEL", "default_kernel"]
+
+SelfGPQ = TypeVar("SelfGPQ", bound="GPQMFRL")
+
+#: The paper's kernel for the 7-beam laser chain: length scales of the 7 beams and the action,
+#: σ = 102.74 read as the signal **standard deviation** (outputscale σ² ≈ 10555.5), noise
+#: variance ω² = 20.
+LASERNAV_KERNEL = SEKernel(
+    lengthscale=[2.1, 5.1, 14.0, 6.2, 15.0, 2.0, 2.0, 1.0], outputscale=102.74**2, noise=20.0
+)
+
+
+def default_kernel(observation_space: spaces.Space[Any], n_actions: int) -> SEKernel:
+    """The kernel GPQ-MFRL uses when none is given.
+
+    For 7-dimensional observations with 19 actions (the paper's laser chain) the paper's kernel
+    :data:`LASERNAV_KERNEL`. Otherwise the same σ and ω² with observation length scales
+    ``0.25 · (high - low) · sqrt(d)`` (so the kernel's reach does not shrink as beams are added)
+    and action length scale 1 (actions one step apart correlate at ``exp(-1/2)``).
+
+    Args:
+        observation_space: A flat ``Box``.
+        n_actions: Number of discrete actions.
+    """
+    assert isinstance(observation_space, spaces.Box)
+    d = int(np.prod(observation_space.shape))
+    if d == 7 and n_actions == 19:
+        return SEKernel(
+            np.array(LASERNAV_KERNEL._ls), LASERNAV_KERNEL.outputscale, LASERNAV_KERNEL.noise
+        )
+    low = np.asarray(observation_space.low, dtype=np.float64).reshape(-1)
+    high = np.asarray(observation_space.high, dtype=np.float64).reshape(-1)
+    width = np.where(np.isfinite(high - low), high - low, 1.0)
+    ls = np.maximum(0.25 * width * np.sqrt(d), 1e-3)
+    return SEKernel(np.append(ls, 1.0), 102.74**2, 20.0)
+
+
+class GPQMFRL(MultiFidelityAlgorithm):
+    """Model-free multi-fidelity RL with one GP Q function per level (GPQ-MFRL).
+
+    Each level ``i`` keeps its transitions ``D_i`` and a GP ``Q̂_i`` over (observation, action)
+    (:class:`~mf_agents.model_free.qmodel.QFunctionGP`). ``chooseAction`` at level ``i`` values
+    every action with ``Q̂_k(s, a)`` of the highest level ``k >= i`` that knows the pair (posterior
+    std ≤ ``sigma_th``); failing that, with the level below, ``Q̂_{i-1}(s, a) + β_i``, recursively
+    down to ``Q̂_0`` whose constant prior mean ``q_init`` is optimistic. It acts greedily on those
+    values (ties broken at random), with optional ε-greedy exploration. After each step the level
+    retrains all its targets ``y_j = r_j + γ max_a Q̂_i(s'_j, a)`` (``y = r`` at a terminal) and
+    refits the posterior mean without refactorising. The switching rules (down when a pair is
+    unknown below, up when the last ``window`` pairs are known in sum) are the base class's;
+    σ is the posterior standard deviation throughout.
+
+    Defaults are the paper's laser-chain values: σ_th = 15, σ_th^sum = 60, L = 5 and the kernel
+    of :func:`default_kernel`.
+
+    Args:
+        env: The chain, e.g. ``gym.make("mf_gym/LaserNav-v0")``.
+        sigma_th: σ_th (std of ``Q̂``).
+        sigma_sum_th: σ_th^sum.
+        window: L.
+        beta: β_i, one float or one per level (``beta[0]`` unused).
+        gamma: Discount γ.
+        kernel: SE kernel over ``(observation, action · action_scale)``; default
+            :func:`default_kernel`.
+        q_init: Constant prior mean of every ``Q̂_i`` (optimism for unvisited pairs).
+        action_scale: Scale of the action input.
+        epsilon: Final ε of ε-greedy exploration (0: greedy).
+        exploration_fraction: Fraction of ``total_timesteps`` over which ε falls linearly from
+            ``exploration_initial_eps`` to ``epsilon`` (0: ε is ``epsilon`` throughout).
+        exploration_initial_eps: Starting ε of that schedule.
+        inducing_fraction: ``None`` for exact GPs; e.g. 0.05, 0.15, 0.25 for sparse GPs keeping
+            that fraction of a level's data as inducing points.
+        refresh_every: Sparse GPs: samples at a level between refreshes of inducing points and
+            hyperparameters (paper: 10).
+        hyperparameters: ``"fixed"`` (the kernel as given), ``"batch"`` (fitted once, before
+            learning, on ``fit_samples`` random-policy transitions at level ``fit_fidelity``,
+            with Monte Carlo returns as targets; these samples are not counted in
+            ``num_timesteps``) or ``"online"`` (refitted on a level's data every ``fit_every``
+            samples there).
+        fit_samples: Size of the batch for ``"batch"`` (paper: 2000).
+        fit_fidelity: Level the batch is collected at (default 0, the cheapest).
+        fit_every: Samples between online refits.
+        **kwargs: SB3 options of :class:`~mf_agents.common.base.MultiFidelityAlgorithm`
+            (``top_only``, ``seed``, ``verbose``, ``tensorboard_log``, ...).
+
+    Raises:
+        ValueError: On a non-Box observation space, a bad ``beta``, ε or option.
+
+    Example:
+        >>> import gymnasium as gym, mf_gym
+        >>> from mf_agents.model_free import GPQMFRL
+        >>> model = GPQMFRL(gym.make("mf_gym/ChainWalk-v0"), seed=0).learn(100)
+        >>> int(model.samples_per_fidelity.sum())
+        100
+    """
+
+    def __init__(
+        self,
+        env: gym.Env | str | None,
+        sigma_th: float = 15.0,
+        sigma_sum_th: float = 60.0,
+        window: int = 5,
+        beta: float | Sequence[float] = 0.0,
+        gamma: float = 0.9,
+        kernel: SEKernel | None = None,
+        q_init: float = 200.0,
+        action_scale: float = 1.0,
+        epsilon: float = 0.0,
+        exploration_fraction: float = 0.0,
+        exploration_initial_eps: float = 1.0,
+        inducing_fraction: float | None = None,
+        refresh_every: int = 10,
+        hyperparameters: str = "fixed",
+        fit_samples: int = 2000,
+        fit_fidelity: int = 0,
+        fit_every: int | None = None,
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        self.beta_arg = beta
+        self.kernel = kernel
+        self.q_init = float(q_init)
+        self.action_scale = float(action_scale)
+        eps_args = (("epsilon", epsilon), ("exploration_initial_eps", exploration_initial_eps))
+        for name, eps in eps_args:
+            if not 0.0 <= eps <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {eps}")
+        if not 0.0 <= exploration_fraction <= 1.0:
+            raise ValueError(f"exploration_fraction must be in [0, 1], got {exploration_fraction}")
+        self.epsilon = float(epsilon)
+        self.exploration_fraction = float(exploration_fraction)
+        self.exploration_initial_eps = float(exploration_initial_eps)
+        if inducing_fraction is not None and not 0.0 < inducing_fraction <= 1.0:
+            raise ValueError(f"inducing_fraction must be in (0, 1], got {inducing_fraction}")
+        self.inducing_fraction = inducing_fraction
+        self.refresh_every = int(refresh_every)
+        if hyperparameters not in ("fixed", "batch", "online"):
+            raise ValueError(
+                f"hyperparameters must be 'fixed', 'batch' or 'online', got {hyperparameters!r}"
+            )
+        if hyperparameters == "online" and not fit_every:
+            fit_every = 100
+        self.hyperparameters = hyperparameters
+        self.fit_samples = int(fit_samples)
+        self.fit_fidelity = int(fit_fidelity)
+        self.fit_every = fit_every if hyperparameters == "online" else None
+        self._batch_fitted = hyperparameters != "batch"
+        kwargs.setdefault("gamma", gamma)
+        super().__init__(
+            env,
+            sigma_th=sigma_th,
+            sigma_sum_th=sigma_sum_th,
+            window=window,
+            _init_setup_model=False,
+            **kwargs,
+        )
+        if self.env is not None:
+            if not isinstance(self.observation_space, spaces.Box):
+                raise ValueError(f"GPQ-MFRL needs Box observations, got {self.observation_space}")
+            self.beta = self._beta_array(beta)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _beta_array(self, beta: float | Sequence[float]) -> NDArray[np.float64]:
+        d = self.n_fidelities
+        arr = np.atleast_1d(np.asarray(beta, dtype=np.float64))
+        if arr.size == 1 and np.ndim(beta) == 0:
+            arr = np.full(d, float(arr[0]))
+        if arr.shape != (d,):
+            raise ValueError(f"beta needs one entry per level ({d}), got {len(arr)}")
+        if np.any(arr < 0) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"beta must be finite and >= 0, got {arr.tolist()}")
+        return arr
+
+    # ------------------------------------------------------------------ models
+    @property
+    def levels(self) -> list[int]:
+        """Levels holding a Q function (only the top for GPQ)."""
+        return [self.top] if self.top_only else list(range(self.n_fidelities))
+
+    @property
+    def n_actions(self) -> int:
+        """Number of discrete actions."""
+        assert isinstance(self.action_space, spaces.Discrete)
+        return int(self.action_space.n)
+
+    def _live(self) -> list[str]:
+        return ["models", "_cache"]
+
+    def _build_models(self) -> None:
+        assert self.observation_space is not None
+        if self.kernel is None:
+            self.kernel = default_kernel(self.observation_space, self.n_actions)
+        obs_dim = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
+        self.models: dict[int, QFunctionGP] = {
+            k: QFunctionGP(
+                obs_dim,
+                self.n_actions,
+                SEKernel(np.array(self.kernel._ls), self.kernel.outputscale, self.kernel.noise),
+                q_init=self.q_init,
+                gamma=self.gamma,
+                action_scale=self.action_scale,
+                inducing_fraction=self.inducing_fraction,
+                refresh_every=self.refresh_every,
+                fit_every=self.fit_every,
+            )
+            for k in self.levels
+        }
+        self._cache: dict[int, tuple[bytes, int, NDArray[np.float64], NDArray[np.float64]]] = {}
+
+    def model_for(self, level: int) -> QFunctionGP:
+        """The Q function used at ``level`` (GPQ has one, used wherever it acts)."""
+        return self.models[self.top] if self.top_only else self.models[level]
+
+    def _predict(self, obs: Any, level: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``Q̂_level(s, ·)`` and its std, cached until that level absorbs a sample."""
+        key = np.asarray(obs, dtype=np.float64).tobytes()
+        model = self.model_for(level)
+        hit = self._cache.get(level)
+        if hit is not None and hit[0] == key and hit[1] == model.n:
+            return hit[2], hit[3]
+        mean, std = model.predict_all(obs)
+        self._cache[level] = (key, model.n, mean, std)
+        return mean, std
+
+    # ------------------------------------------------------------------ chooseAction
+    def q_estimate(self, obs: Any, level: int) -> NDArray[np.float64]:
+        """``chooseAction``'s values of every action at ``level``, shape ``(A,)``.
+
+        The highest level ``k >= level`` that knows ``(s, a)`` gives ``Q̂_k(s, a)``; otherwise the
+        highest known level ``j < level`` gives ``Q̂_j(s, a) + β_{j+1} + … + β_level``; pairs no
+        level knows take ``Q̂_0(s, a)`` (its optimistic prior) plus all those bonuses.
+        """
+        if self.top_only:
+            return self._predict(obs, level)[0].copy()
+        A = self.n_actions
+        q = np.empty(A)
+        done = np.zeros(A, dtype=bool)
+        for k in range(self.top, level - 1, -1):
+            mean, std = self._predict(obs, k)
+            known = (std <= self.sigma_th) & ~done
+            q[known] = mean[known]
+            done |= known
+        bonus = 0.0
+        for j in range(level - 1, -1, -1):
+            bonus += float(self.beta[j + 1])
+            mean, std = self._predict(obs, j)
+            known = (std <= self.sigma_th) & ~done
+            q[known] = mean[known] + bonus
+            done |= known
+        q[~done] = self._predict(obs, 0)[0][~done] + float(self.beta[1 : level + 1].sum())
+        return q
+
+    def _argmax(self, q: NDArray[np.float64], deterministic: bool) -> int:
+        best = np.flatnonzero(q >= q.max() - 1e-9)
+        if deterministic or len(best) == 1:
+            return int(best[0])
+        return int(self._rng.choice(best))
+
+    @property
+    def exploration_rate(self) -> float:
+        """The current ε."""
+        if self.exploration_fraction <= 0.0:
+            return self.epsilon
+        progress = self.num_timesteps / max(self._total_timesteps, 1)
+        frac = min(progress / self.exploration_fraction, 1.0)
+        return self.exploration_initial_eps + frac * (self.epsilon - self.exploration_initial_eps)
+
+    def _select_action(self, obs: Any, level: int) -> int:
+        eps = self.exploration_rate
+        if eps > 0.0 and self._rng.random() < eps:
+            return int(self._rng.integers(self.n_actions))
+        return self._argmax(self.q_estimate(obs, level), deterministic=False)
+
+    def _uncertainty(self, obs: Any, action: int, level: int) -> float:
+        return float(self._predict(obs, level)[1][int(action)])
+
+    def _absorb(
+        self, level: int, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool
+    ) -> None:
+        self.model_for(level).add(obs, action, reward, next_obs, terminated)
+
+    def _greedy_action(self, obs: Any, deterministic: bool = True) -> int:
+        return self._argmax(self.q_estimate(obs, self.top), deterministic=deterministic)
+
+    def q_values(self, obs: Any, level: int | None = None) -> NDArray[np.float64]:
+        """``Q̂_level(s, ·)``, the posterior mean of one level's GP (default the top)."""
+        return self._predict(obs, self.top if level is None else level)[0].copy()
+
+    def value(self, obs: Any, level: int | None = None) -> float:
+        """``max_a`` of :meth:`q_estimate` at a level (default the top), e.g. ``V(s0)``."""
+        return float(self.q_estimate(obs, self.top if level is None else level).max())
+
+    # ------------------------------------------------------------------ hyperparameters
+    def learn(
+        self: SelfGPQ,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "run",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfGPQ:
+        """Learn for ``total_timesteps`` samples over all levels (see the base class).
+
+        With ``hyperparameters="batch"`` the first call fits the kernel first (see the class).
+        """
+        if not self._batch_fitted:
+            self.fit_batch()
+        return super().learn(
+            total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar
+        )
+
+    def fit_batch(self) -> SEKernel:
+        """Fit the kernel on ``fit_samples`` random-policy transitions (paper: 2000).
+
+        The targets are the discounted Monte Carlo returns of the random policy (a Q function
+        of the same smoothness); every level then uses the fitted kernel.
+
+        Returns:
+            The fitted kernel.
+        """
+        from mf_agents.gp import ExactGP
+
+        env, chain = self.gym_env, self.chain
+        level = self.top if self.top_only else self.fit_fidelity
+        obs, _ = env.reset(seed=self.seed, options={"fidelity": level})
+        X, rewards, ends = [], [], []
+        model = self.model_for(level)
+        for _ in range(self.fit_samples):
+            a = int(self._rng.integers(self.n_actions))
+            next_obs, r, terminated, truncated, _ = env.step(a)
+            X.append(model.inputs(obs)[a])
+            rewards.append(float(r))
+            ends.append(bool(terminated or truncated))
+            obs = next_obs
+            if terminated or truncated:
+                obs, _ = env.reset(options={"fidelity": chain.fidelity})
+        y = np.zeros(len(rewards))
+        acc = 0.0
+        for j in range(len(rewards) - 1, -1, -1):
+            acc = rewards[j] + (0.0 if ends[j] else self.gamma * acc)
+            y[j] = acc
+        assert self.kernel is not None
+        gp = ExactGP(model.input_dim, 1, kernel=self.kernel, mean=float(y.mean()))
+        kernel = gp.fit_hyperparameters(np.asarray(X), y[:, None])
+        self.kernel = kernel
+        for m in self.models.values():
+            m.set_kernel(SEKernel(np.array(kernel._ls), kernel.outputscale, kernel.noise))
+        self._cache.clear()
+        self._batch_fitted = True
+        self._obs = None
+        return kernel
+
+    # ------------------------------------------------------------------ save / load
+    def _learned_state(self) -> dict[str, Any]:
+        return {
+            "models": {k: m.state_dict() for k, m in self.models.items()},
+            "batch_fitted": self._batch_fitted,
+        }
+
+    def _restore_learned(self, state: dict[str, Any]) -> None:
+        for k, s in state["models"].items():
+            self.models[int(k)].load_state_dict(s)
+        self._batch_fitted = bool(state["batch_fitted"])
+        self._cache.clear()
+
+
+class GPQ(GPQMFRL):
+    """GPQ: GPQ-MFRL's Q learner at the top level only (the paper's single-fidelity baseline).
+
+    Inside :class:`~mf_agents.baselines.Frozen` / :class:`~mf_agents.baselines.Transferred` it
+    learns wherever the pinned chain lets it act, with one GP.
+    """
+
+    def __init__(self, env: gym.Env | str | None, **kwargs: Any) -> None:
+        kwargs.setdefault("top_only", True)
+        super().__init__(env, **kwargs)

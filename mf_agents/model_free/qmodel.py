@@ -1,0 +1,165 @@
+"""One level's Q function as a GP over (state, action), with batch retraining.
+
+GPQ-MFRL (Algorithm 2 of Suryan, Gondhalekar & Tokekar, arXiv 1712.06489) learns
+``Q̂_i(s, a)`` at every level ``i`` with a GP whose inputs are the observation followed by the
+action. A discrete action is one scalar input, ``a · action_scale``, with its own length scale in
+the kernel (the paper's last length scale). After every sample, *all* targets of the level are
+recomputed, ``y_j = r_j + γ max_a Q̂_i(s'_j, a)`` (``y_j = r_j`` when ``s'_j`` is terminal), and
+the posterior mean is refitted through the engine's ``set_targets``. The points ``(s'_j, a)`` for
+every sample ``j`` and action ``a`` form one registered query set that grows by ``n_actions``
+points per sample, so the maximum above is read from the engine's cache instead of being solved
+for afresh.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mf_agents.gp import ExactGP, SEKernel
+
+__all__ = ["QFunctionGP"]
+
+FloatArray = NDArray[np.float64]
+
+
+class QFunctionGP:
+    """``Q̂(s, a)`` of one level: a GP over ``(s, a)`` and the level's transitions.
+
+    Args:
+        obs_dim: Length ``d`` of a (flat) observation.
+        n_actions: Number of discrete actions ``A``.
+        kernel: SE kernel over the ``d + 1`` inputs (observation, then action).
+        q_init: Constant prior mean of ``Q̂`` (optimistic: unvisited pairs look good).
+        gamma: Discount γ of the targets.
+        action_scale: The action input is ``a · action_scale``.
+        inducing_fraction: ``None`` for an exact GP; else a :class:`~mf_agents.gp.SparseGP`
+            keeping this fraction of the data as inducing points.
+        refresh_every: Sparse GP only: samples between two refreshes of the inducing points
+            (and of the hyperparameters when ``fit_every`` is set).
+        fit_every: Refit the hyperparameters on the current data every so many samples
+            (``None``: keep them fixed).
+
+    Example:
+        >>> q = QFunctionGP(1, 2, SEKernel([1.0, 0.5], 100.0, 1.0), q_init=0.0, gamma=0.9)
+        >>> q.add(np.array([0.0]), 1, 1.0, np.array([1.0]), terminated=True)
+        >>> mean, std = q.predict_all(np.array([0.0]))
+        >>> mean.shape, bool(mean[1] > mean[0])
+        ((2,), True)
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        n_actions: int,
+        kernel: SEKernel,
+        q_init: float,
+        gamma: float,
+        action_scale: float = 1.0,
+        inducing_fraction: float | None = None,
+        refresh_every: int = 10,
+        fit_every: int | None = None,
+    ) -> None:
+        self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
+        self.q_init, self.gamma = float(q_init), float(gamma)
+        self.action_scale = float(action_scale)
+        self.inducing_fraction = inducing_fraction
+        self.refresh_every = int(refresh_every)
+        self.fit_every = fit_every
+        self.gp: Any = self._make_gp(kernel)
+        self._qid = self.gp.register_queries(np.zeros((0, self.input_dim)))
+        self._rewards: list[float] = []
+        self._terminal: list[bool] = []
+        self._next_obs: list[FloatArray] = []
+
+    @property
+    def input_dim(self) -> int:
+        """``d + 1``: the observation and the action."""
+        return self.obs_dim + 1
+
+    @property
+    def n(self) -> int:
+        """Transitions absorbed."""
+        return len(self._rewards)
+
+    @property
+    def kernel(self) -> SEKernel:
+        """The GP's current kernel."""
+        kernel: SEKernel = self.gp.kernel
+        return kernel
+
+    def _make_gp(self, kernel: SEKernel) -> Any:
+        if self.inducing_fraction is None:
+            return ExactGP(self.input_dim, 1, kernel=kernel, mean=self.q_init, fit_every=None)
+        from mf_agents.gp import SparseGP
+
+        return SparseGP(  # type: ignore[operator]
+            self.input_dim,
+            1,
+            kernel=kernel,
+            mean=self.q_init,
+            inducing_fraction=self.inducing_fraction,
+            refresh_every=self.refresh_every,
+        )
+
+    def inputs(self, obs: Any) -> FloatArray:
+        """The ``A`` GP inputs ``(s, a)`` for every action at one observation, ``(A, d + 1)``."""
+        s = np.asarray(obs, dtype=np.float64).reshape(-1)
+        acts = np.arange(self.n_actions, dtype=np.float64) * self.action_scale
+        return np.column_stack([np.repeat(s[None], self.n_actions, axis=0), acts])
+
+    def predict_all(self, obs: Any) -> tuple[FloatArray, FloatArray]:
+        """Posterior mean ``Q̂(s, ·)`` and std of every action at ``obs``, each ``(A,)``."""
+        mean, std = self.gp.predict(self.inputs(obs))
+        return np.asarray(mean)[:, 0], np.asarray(std)
+
+    def add(self, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool) -> None:
+        """Absorb one transition and retrain every target of the level (batch retraining)."""
+        x = self.inputs(obs)[int(action)]
+        self.gp.add(x, float(reward))
+        self._rewards.append(float(reward))
+        self._terminal.append(bool(terminated))
+        s_next = np.asarray(next_obs, dtype=np.float64).reshape(-1)
+        self._next_obs.append(s_next)
+        self.gp.extend_queries(self._qid, self.inputs(s_next))
+        if self.fit_every is not None and self.n % self.fit_every == 0:
+            self.gp.fit_hyperparameters()
+        self.retarget()
+
+    def targets(self) -> FloatArray:
+        """``y_j = r_j + γ max_a Q̂(s'_j, a)`` (``r_j`` at terminals) from the current posterior."""
+        mean, _ = self.gp.predict_registered(self._qid)
+        best = np.asarray(mean)[:, 0].reshape(self.n, self.n_actions).max(axis=1)
+        r = np.asarray(self._rewards)
+        return r + self.gamma * best * ~np.asarray(self._terminal, dtype=bool)
+
+    def retarget(self) -> None:
+        """One sweep of batch retraining: recompute all targets and refit the posterior mean."""
+        if self.n:
+            self.gp.set_targets(self.targets())
+
+    def set_kernel(self, kernel: SEKernel) -> None:
+        """Use new hyperparameters (refactorises once)."""
+        self.gp.set_kernel(kernel)
+        self.retarget()
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict[str, Any]:
+        """The GP (data, kernel, query set) and the transitions, as plain values."""
+        return {
+            "gp": self.gp.state_dict(),
+            "rewards": np.asarray(self._rewards, dtype=np.float64),
+            "terminal": np.asarray(self._terminal, dtype=bool),
+            "next_obs": np.asarray(self._next_obs, dtype=np.float64).reshape(-1, self.obs_dim),
+            "qid": self._qid,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Rebuild from :meth:`state_dict` (factor and caches recomputed)."""
+        self.gp = type(self.gp).from_state_dict(state["gp"])
+        self._qid = int(state["qid"])
+        self._rewards = [float(r) for r in state["rewards"]]
+        self._terminal = [bool(t) for t in state["terminal"]]
+        self._next_obs = [np.array(s) for s in state["next_obs"]]
