@@ -95,7 +95,7 @@ class QFunctionGP:
             return ExactGP(self.input_dim, 1, kernel=kernel, mean=self.q_init, fit_every=None)
         from mf_agents.gp import SparseGP
 
-        return SparseGP(  # type: ignore[operator]
+        return SparseGP(
             self.input_dim,
             1,
             kernel=kernel,

@@ -1,0 +1,89 @@
+"""A single-level view of a chain: what a single-fidelity learner acts in."""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from mf_gym import MultiFidelityEnv
+
+__all__ = ["PinnedFidelity", "chain_of"]
+
+
+def chain_of(env: gym.Env) -> MultiFidelityEnv:
+    """The :class:`~mf_gym.MultiFidelityEnv` under ``env``'s wrappers.
+
+    Raises:
+        TypeError: When ``env`` is not a chain.
+    """
+    chain = env.unwrapped
+    if not isinstance(chain, MultiFidelityEnv):
+        raise TypeError(f"{type(chain).__name__} is not a MultiFidelityEnv (a chain)")
+    return chain
+
+
+class PinnedFidelity(gym.Wrapper[Any, Any, Any, Any]):
+    """Pins a chain to one level: every reset starts there and nothing switches.
+
+    The baselines of the paper (Direct, Frozen, Transferred) hand their learner this view, so
+    that any single-fidelity learner — an SB3 algorithm or :class:`~mf_agents.model_free.GPQ` —
+    acts in one simulator of the chain. :meth:`pin` moves the view to another level from the
+    next reset on (Frozen and Transferred move from the simulator to the top this way).
+
+    Args:
+        env: The chain in ``switching="algorithm"`` mode, possibly wrapped (as
+            ``gymnasium.make`` returns it).
+        level: The level to act in.
+
+    Attributes:
+        samples_per_fidelity: Samples taken through this view, per level.
+
+    Raises:
+        TypeError: When ``env`` is not a chain.
+        ValueError: When the chain is in agent-switching mode or ``level`` is out of range.
+    """
+
+    def __init__(self, env: gym.Env, level: int) -> None:
+        super().__init__(env)
+        chain = chain_of(env)
+        if chain.switching != "algorithm":
+            raise ValueError("PinnedFidelity needs a chain with switching='algorithm'")
+        self.n_fidelities = chain.n_fidelities
+        self.samples_per_fidelity: NDArray[np.int64] = np.zeros(self.n_fidelities, np.int64)
+        self.level = self._checked(level)
+
+    def _checked(self, level: int) -> int:
+        if not 0 <= level < self.n_fidelities:
+            raise ValueError(f"level must be in [0, {self.n_fidelities - 1}], got {level}")
+        return int(level)
+
+    def pin(self, level: int) -> None:
+        """Act at ``level`` from the next :meth:`reset` on."""
+        self.level = self._checked(level)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the chain into the pinned level (any ``fidelity`` option is overridden)."""
+        opts = dict(options or {})
+        opts["fidelity"] = self.level
+        return self.env.reset(seed=seed, options=opts)
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the pinned level.
+
+        Raises:
+            RuntimeError: When the chain was moved to another level behind the view's back.
+        """
+        chain = chain_of(self.env)
+        if chain.fidelity != self.level:
+            raise RuntimeError(
+                f"the chain is at level {chain.fidelity} but this view is pinned to "
+                f"{self.level}: reset() after pin(), and do not call set_fidelity"
+            )
+        out = self.env.step(action)
+        self.samples_per_fidelity[self.level] += 1
+        return out

@@ -1,0 +1,373 @@
+"""Direct, Frozen and Transferred: single-fidelity learners on a chain (the paper's baselines).
+
+From Suryan, Gondhalekar & Tokekar (arXiv 1712.06489, §5.2), after Cutler, Walsh & How
+(T-RO 2015): **Direct** learns in the real world (the top level) only; **Frozen** learns
+``sim_samples`` samples in a simulator, then acts at the top with that policy, never updating;
+**Transferred** learns ``sim_samples`` in the simulator, then keeps learning at the top. The
+learner is any single-fidelity algorithm: an SB3 one (DQN, PPO, SAC, A2C, ...) or
+:class:`~mf_agents.model_free.GPQ`. It acts in a :class:`~mf_agents.baselines.PinnedFidelity`
+view of the chain, and ``learn(n)`` counts **top-level** samples (the simulator phase runs first,
+on the first call, and is not counted).
+"""
+
+from __future__ import annotations
+
+import importlib
+import io
+import json
+import zipfile
+from pathlib import Path
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.type_aliases import MaybeCallback
+from stable_baselines3.common.utils import safe_mean
+
+from mf_agents.baselines.pinned import PinnedFidelity, chain_of
+from mf_agents.common.base import MultiFidelityAlgorithm
+
+__all__ = ["Direct", "Frozen", "SingleFidelityBaseline", "Transferred"]
+
+SelfBaseline = TypeVar("SelfBaseline", bound="SingleFidelityBaseline")
+
+
+def _class_path(cls: type[Any]) -> str:
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def _import_class(path: str) -> type[Any]:
+    module, _, name = path.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in name.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+class _LevelBudget(BaseCallback):
+    """Stops learning once ``budget`` samples were taken at the view's pinned level.
+
+    SB3 rolls out in chunks (``train_freq``, ``n_steps``) and would overshoot a budget.
+    """
+
+    def __init__(self, view: PinnedFidelity, budget: int) -> None:
+        super().__init__()
+        self.view, self.level = view, view.level
+        self.stop_at = int(view.samples_per_fidelity[view.level]) + int(budget)
+
+    def _on_step(self) -> bool:
+        return bool(self.view.samples_per_fidelity[self.level] < self.stop_at)
+
+
+def _with_budget(view: PinnedFidelity, budget: int, callback: MaybeCallback) -> CallbackList:
+    cbs: list[BaseCallback] = [_LevelBudget(view, budget)]
+    if isinstance(callback, BaseCallback):
+        cbs.append(callback)
+    elif callback is not None:
+        cbs.append(CallbackList(list(callback)))  # type: ignore[arg-type]
+    return CallbackList(cbs)
+
+
+class SingleFidelityBaseline:
+    """A single-fidelity learner on a chain: a simulator phase, then the top level.
+
+    Subclasses fix the two choices: whether there is a simulator phase and whether the learner
+    keeps learning at the top.
+
+    Args:
+        learner_class: An SB3 algorithm class (``DQN``, ``PPO``, ...) or a
+            :class:`~mf_agents.common.base.MultiFidelityAlgorithm` subclass such as ``GPQ``.
+        env: The chain (``switching="algorithm"``) or its registered id.
+        sim_samples: Samples learned in the simulator before the top (0: none).
+        sim_fidelity: Level of the simulator phase.
+        policy: The SB3 policy (ignored for multi-fidelity learners, which have their own).
+        **learner_kwargs: Passed to ``learner_class`` (``seed``, ``verbose``, ...).
+
+    Raises:
+        ValueError: On a negative ``sim_samples`` or a simulator level that is the top.
+    """
+
+    learns_at_top: ClassVar[bool] = True
+
+    def __init__(
+        self,
+        learner_class: type[BaseAlgorithm],
+        env: gym.Env | str,
+        sim_samples: int = 0,
+        sim_fidelity: int = 0,
+        policy: Any = "MlpPolicy",
+        **learner_kwargs: Any,
+    ) -> None:
+        gym_env = gym.make(env) if isinstance(env, str) else env
+        top = chain_of(gym_env).n_fidelities - 1
+        if sim_samples < 0:
+            raise ValueError(f"sim_samples must be >= 0, got {sim_samples}")
+        if sim_samples and not 0 <= sim_fidelity < top:
+            raise ValueError(f"sim_fidelity must be a level below the top ({top}): {sim_fidelity}")
+        self.learner_class = learner_class
+        self.sim_samples = int(sim_samples)
+        self.sim_fidelity = int(sim_fidelity)
+        self.top = top
+        self.sim_done = self.sim_samples == 0
+        self.view = PinnedFidelity(gym_env, top if self.sim_done else self.sim_fidelity)
+        if issubclass(learner_class, MultiFidelityAlgorithm):
+            learner_kwargs.setdefault("top_only", True)
+            self.model: BaseAlgorithm = learner_class(self.view, **learner_kwargs)
+        else:
+            self.model = learner_class(policy, self.view, **learner_kwargs)
+        self.num_timesteps = 0
+
+    # ------------------------------------------------------------------ SB3-like surface
+    @property
+    def samples_per_fidelity(self) -> NDArray[np.int64]:
+        """Samples taken per level, simulator phase included."""
+        return self.view.samples_per_fidelity.copy()
+
+    @property
+    def policy(self) -> Any:
+        """The inner learner's policy."""
+        return self.model.policy
+
+    @property
+    def logger(self) -> Logger:
+        """The inner learner's SB3 logger."""
+        return self.model.logger
+
+    def get_env(self) -> Any:
+        """The inner learner's (vectorised) environment."""
+        return self.model.get_env()
+
+    def predict(
+        self,
+        observation: Any,
+        state: tuple[NDArray[Any], ...] | None = None,
+        episode_start: NDArray[Any] | None = None,
+        deterministic: bool = False,
+    ) -> tuple[NDArray[Any], tuple[NDArray[Any], ...] | None]:
+        """The inner learner's action(s), SB3's signature."""
+        return self.model.predict(observation, state, episode_start, deterministic)
+
+    def learn(
+        self: SelfBaseline,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "run",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfBaseline:
+        """Run the simulator phase (first call only), then ``total_timesteps`` top-level samples.
+
+        Args:
+            total_timesteps: Top-level samples to take.
+            callback: SB3 callback(s) for the top-level phase; one returning ``False`` stops it.
+            log_interval: Passed to the inner learner (episodes between log dumps).
+            tb_log_name: Tensorboard run name (the simulator phase logs as ``<name>_sim``).
+            reset_num_timesteps: Reset the inner learner's step counter (Direct only; after a
+                simulator phase the count always goes on).
+            progress_bar: SB3's progress bar.
+
+        Returns:
+            The baseline itself.
+        """
+        continuing = not reset_num_timesteps
+        if not self.sim_done:
+            self.model.learn(
+                self.sim_samples,
+                callback=_with_budget(self.view, self.sim_samples, None),
+                log_interval=log_interval,
+                tb_log_name=f"{tb_log_name}_sim",
+                progress_bar=progress_bar,
+            )
+            self.sim_done = True
+            self.view.pin(self.top)
+            env = self.model.get_env()
+            assert env is not None
+            self.model.set_env(env, force_reset=True)
+            continuing = True
+        before = int(self.view.samples_per_fidelity[self.top])
+        if self.learns_at_top:
+            self.model.learn(
+                total_timesteps,
+                callback=_with_budget(self.view, total_timesteps, callback),
+                log_interval=log_interval,
+                tb_log_name=tb_log_name,
+                reset_num_timesteps=not continuing,
+                progress_bar=progress_bar,
+            )
+        else:
+            self._act_frozen(total_timesteps, callback, log_interval, tb_log_name, progress_bar)
+        self.num_timesteps += int(self.view.samples_per_fidelity[self.top]) - before
+        return self
+
+    def _act_frozen(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback,
+        log_interval: int,
+        tb_log_name: str,
+        progress_bar: bool,
+    ) -> None:
+        """Act greedily at the top for ``total_timesteps`` samples without any update."""
+        model = self.model
+        total, cb = model._setup_learn(total_timesteps, callback, False, tb_log_name, progress_bar)
+        cb.on_training_start(locals(), globals())
+        env = model.get_env()
+        assert env is not None
+        obs: Any = model._last_obs
+        episodes = 0
+        while model.num_timesteps < total:
+            actions, _ = model.predict(obs, deterministic=True)
+            obs, rewards, dones, infos = env.step(actions)
+            model.num_timesteps += env.num_envs
+            model._update_info_buffer(infos, dones)
+            cb.update_locals(locals())
+            if not cb.on_step():
+                break
+            episodes += int(np.sum(dones))
+            if log_interval and np.any(dones) and episodes % log_interval == 0:
+                self._dump_frozen_logs()
+        model._last_obs = obs
+        cb.on_training_end()
+
+    def _dump_frozen_logs(self) -> None:
+        buf = self.model.ep_info_buffer
+        if buf:
+            self.logger.record("rollout/ep_rew_mean", safe_mean([e["r"] for e in buf]))
+            self.logger.record("rollout/ep_len_mean", safe_mean([e["l"] for e in buf]))
+        self.logger.record("time/total_timesteps", self.model.num_timesteps, exclude="tensorboard")
+        for k in range(self.top + 1):
+            self.logger.record(f"fidelity/samples_{k}", int(self.view.samples_per_fidelity[k]))
+        self.logger.dump(step=self.model.num_timesteps)
+
+    # ------------------------------------------------------------------ save / load
+    def _settings(self) -> dict[str, Any]:
+        return {
+            "baseline": _class_path(type(self)),
+            "learner_class": _class_path(self.learner_class),
+            "sim_samples": self.sim_samples,
+            "sim_fidelity": self.sim_fidelity,
+            "sim_done": self.sim_done,
+            "level": self.view.level,
+            "top": self.top,
+            "samples_per_fidelity": self.view.samples_per_fidelity.tolist(),
+            "num_timesteps": self.num_timesteps,
+        }
+
+    def save(self, path: str | Path | io.BufferedIOBase) -> None:
+        """Save the inner learner (SB3's zip) and the view's settings in one zip archive."""
+        inner = io.BytesIO()
+        self.model.save(inner)
+        with zipfile.ZipFile(path, "w") as archive:
+            archive.writestr("learner.zip", inner.getvalue())
+            archive.writestr("baseline.json", json.dumps(self._settings()))
+
+    @classmethod
+    def load(
+        cls: type[SelfBaseline],
+        path: str | Path | io.BufferedIOBase,
+        env: gym.Env | str | None = None,
+        **kwargs: Any,
+    ) -> SelfBaseline:
+        """Load a baseline saved by :meth:`save`.
+
+        Args:
+            path: The archive.
+            env: The chain to act in (needed to keep learning; ``predict`` works without).
+            **kwargs: Passed to the inner learner's ``load`` (e.g. ``device``).
+
+        Raises:
+            TypeError: When the archive holds another kind of baseline.
+        """
+        with zipfile.ZipFile(path) as archive:
+            settings = json.loads(archive.read("baseline.json"))
+            inner = archive.read("learner.zip")
+        kind = _import_class(settings["baseline"])
+        if not issubclass(kind, cls):
+            raise TypeError(f"the archive holds a {kind.__name__}, not a {cls.__name__}")
+        self = kind.__new__(kind)
+        self.learner_class = _import_class(settings["learner_class"])
+        self.sim_samples = int(settings["sim_samples"])
+        self.sim_fidelity = int(settings["sim_fidelity"])
+        self.sim_done = bool(settings["sim_done"])
+        self.top = int(settings["top"])
+        self.num_timesteps = int(settings["num_timesteps"])
+        view: Any = None
+        if env is not None:
+            view = PinnedFidelity(gym.make(env) if isinstance(env, str) else env, settings["level"])
+            view.samples_per_fidelity[:] = settings["samples_per_fidelity"]
+        self.view = view
+        self.model = self.learner_class.load(io.BytesIO(inner), env=view, **kwargs)
+        return self
+
+
+class Direct(SingleFidelityBaseline):
+    """Direct: the learner learns in the top level only; no simulator is ever used.
+
+    Example:
+        >>> import gymnasium as gym, mf_gym
+        >>> from stable_baselines3 import DQN
+        >>> from mf_agents.baselines import Direct
+        >>> model = Direct(DQN, gym.make("mf_gym/ChainWalk-v0"), learning_starts=10).learn(50)
+        >>> model.samples_per_fidelity.tolist()
+        [0, 50]
+    """
+
+    def __init__(
+        self,
+        learner_class: type[BaseAlgorithm],
+        env: gym.Env | str,
+        policy: Any = "MlpPolicy",
+        **learner_kwargs: Any,
+    ) -> None:
+        super().__init__(learner_class, env, sim_samples=0, policy=policy, **learner_kwargs)
+
+
+class Frozen(SingleFidelityBaseline):
+    """Frozen: learn ``sim_samples`` in the simulator, then act at the top without learning.
+
+    ``learn(n)`` at the top runs the frozen greedy policy for ``n`` samples (episode rewards go
+    to ``ep_info_buffer`` and the logger, callbacks are called) and changes no parameter.
+    """
+
+    learns_at_top = False
+
+    def __init__(
+        self,
+        learner_class: type[BaseAlgorithm],
+        env: gym.Env | str,
+        sim_samples: int = 100,
+        sim_fidelity: int = 0,
+        policy: Any = "MlpPolicy",
+        **learner_kwargs: Any,
+    ) -> None:
+        super().__init__(learner_class, env, sim_samples, sim_fidelity, policy, **learner_kwargs)
+
+
+class Transferred(SingleFidelityBaseline):
+    """Transferred: learn ``sim_samples`` in the simulator, then keep learning at the top.
+
+    Example:
+        >>> import gymnasium as gym, mf_gym
+        >>> from stable_baselines3 import DQN
+        >>> from mf_agents.baselines import Transferred
+        >>> env = gym.make("mf_gym/ChainWalk-v0")
+        >>> model = Transferred(DQN, env, sim_samples=30, learning_starts=10).learn(20)
+        >>> model.samples_per_fidelity.tolist()
+        [30, 20]
+    """
+
+    def __init__(
+        self,
+        learner_class: type[BaseAlgorithm],
+        env: gym.Env | str,
+        sim_samples: int = 100,
+        sim_fidelity: int = 0,
+        policy: Any = "MlpPolicy",
+        **learner_kwargs: Any,
+    ) -> None:
+        super().__init__(learner_class, env, sim_samples, sim_fidelity, policy, **learner_kwargs)
