@@ -17,7 +17,7 @@ Part 2 trains GPQ-MFRL itself on the chain with exact and sparse Q functions
 
 Run::
 
-    python examples/sparse_lasernav180.py --samples 1500 --steps 300
+    python examples/sparse_lasernav180.py --samples 1000 --steps 300
     python examples/sparse_lasernav180.py --smoke     # seconds
 """
 
@@ -82,7 +82,9 @@ def online_fit(gp: ExactGP | SparseGP, X: NDArray[np.float64], y: NDArray[np.flo
     return time.perf_counter() - start
 
 
-def compare_regression(n_train: int, n_test: int, seed: int = 0) -> dict[str, tuple[float, float]]:
+def compare_regression(
+    n_train: int, n_test: int, refresh_every: int = 10, seed: int = 0
+) -> dict[str, tuple[float, float]]:
     """Part 1: exact vs sparse GPs on the same transitions.
 
     Returns:
@@ -97,7 +99,7 @@ def compare_regression(n_train: int, n_test: int, seed: int = 0) -> dict[str, tu
     models: dict[str, ExactGP | SparseGP] = {"exact": ExactGP(d, 1, kernel, mean="constant")}
     for f in FRACTIONS:
         models[f"sparse {f:.0%}"] = SparseGP(
-            d, 1, kernel, inducing_fraction=f, refresh_every=10, mean="constant"
+            d, 1, kernel, inducing_fraction=f, refresh_every=refresh_every, mean="constant"
         )
     results = {}
     print(f"Part 1: {n_train} samples added one by one, {n_test} held out, inputs of dim {d}")
@@ -137,7 +139,10 @@ def compare_learners(steps: int, seed: int = 0) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> None:
     """Parse the command line and run both parts."""
     parser = argparse.ArgumentParser(description="Sparse vs exact GPs on LaserNav180.")
-    parser.add_argument("--samples", type=int, default=1500, help="training transitions")
+    parser.add_argument("--samples", type=int, default=1000, help="training transitions")
+    parser.add_argument(
+        "--refresh-every", type=int, default=10, help="samples between inducing-point refreshes"
+    )
     parser.add_argument("--test", type=int, default=300, help="held-out transitions")
     parser.add_argument("--steps", type=int, default=300, help="GPQ-MFRL samples in part 2")
     parser.add_argument("--seed", type=int, default=0)
@@ -145,7 +150,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.smoke:
         args.samples, args.test, args.steps = 120, 40, 20
-    compare_regression(args.samples, args.test, seed=args.seed)
+    compare_regression(args.samples, args.test, args.refresh_every, seed=args.seed)
     compare_learners(args.steps, seed=args.seed)
 
 

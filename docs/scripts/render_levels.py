@@ -23,6 +23,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 
 import mf_gym
 
@@ -50,7 +51,7 @@ def render_chain(name: str, out: Path, width_in: float = 3.0) -> list[Path]:
         level.reset(seed=0)
         if name == "Highway":  # let the traffic appear on screen
             level.step(1)
-        frame = level.render()
+        frame = np.asarray(level.render())
         h, w = frame.shape[:2]
         fig, ax = plt.subplots(figsize=(width_in, width_in * h / w + 0.3), dpi=80)
         ax.imshow(frame)
