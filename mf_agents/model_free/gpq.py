@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any, TypeVar
 
@@ -358,8 +359,16 @@ class GPQMFRL(MultiFidelityAlgorithm):
             acc = rewards[j] + (0.0 if ends[j] else self.gamma * acc)
             y[j] = acc
         assert self.kernel is not None
-        gp = ExactGP(model.input_dim, 1, kernel=self.kernel, mean=float(y.mean()))
-        kernel = gp.fit_hyperparameters(np.asarray(X), y[:, None])
+        # repeated inputs (a discrete chain) make the likelihood singular: fit on their means
+        Xu, inverse = np.unique(np.asarray(X), axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        yu = np.bincount(inverse, weights=y) / np.bincount(inverse)
+        gp = ExactGP(model.input_dim, 1, kernel=self.kernel, mean=float(yu.mean()))
+        try:
+            kernel = gp.fit_hyperparameters(Xu, yu[:, None])
+        except Exception as exc:  # botorch's ModelFittingError, a Cholesky failure
+            warnings.warn(f"GPQ-MFRL: fitting the kernel failed ({exc}); kept it", stacklevel=2)
+            kernel = self.kernel
         self.kernel = kernel
         for m in self.models.values():
             m.set_kernel(SEKernel(np.array(kernel._ls), kernel.outputscale, kernel.noise))

@@ -13,6 +13,7 @@ for afresh.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -39,8 +40,9 @@ class QFunctionGP:
             keeping this fraction of the data as inducing points.
         refresh_every: Sparse GP only: samples between two refreshes of the inducing points
             (and of the hyperparameters when ``fit_every`` is set).
-        fit_every: Refit the hyperparameters on the current data every so many samples
-            (``None``: keep them fixed).
+        fit_every: Exact GP: refit the hyperparameters on the current data every so many
+            samples; sparse GP: refit them at every refresh of the inducing points. ``None``
+            keeps them fixed.
 
     Example:
         >>> q = QFunctionGP(1, 2, SEKernel([1.0, 0.5], 100.0, 1.0), q_init=0.0, gamma=0.9)
@@ -102,6 +104,7 @@ class QFunctionGP:
             mean=self.q_init,
             inducing_fraction=self.inducing_fraction,
             refresh_every=self.refresh_every,
+            refit_on_refresh=self.fit_every is not None,
         )
 
     def inputs(self, obs: Any) -> FloatArray:
@@ -124,8 +127,12 @@ class QFunctionGP:
         s_next = np.asarray(next_obs, dtype=np.float64).reshape(-1)
         self._next_obs.append(s_next)
         self.gp.extend_queries(self._qid, self.inputs(s_next))
-        if self.fit_every is not None and self.n % self.fit_every == 0:
-            self.gp.fit_hyperparameters()
+        exact = self.inducing_fraction is None
+        if exact and self.fit_every is not None and self.n % self.fit_every == 0:
+            try:
+                self.gp.fit_hyperparameters()
+            except Exception as exc:  # botorch's ModelFittingError, a Cholesky failure
+                warnings.warn(f"refitting the Q kernel failed ({exc}); kept it", stacklevel=2)
         self.retarget()
 
     def targets(self) -> FloatArray:

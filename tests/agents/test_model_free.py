@@ -1,0 +1,219 @@
+"""GPQ-MFRL and GPQ: the paper's behaviour on LaserNav, the SB3 contract on every chain."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.callbacks import BaseCallback
+from threadpoolctl import threadpool_limits
+
+from mf_agents.common.callbacks import LearningCurveCallback
+from mf_agents.gp import SEKernel
+from mf_agents.model_free import GPQ, GPQMFRL, LASERNAV_KERNEL, QFunctionGP, default_kernel
+
+CHAINS = ["mf_gym/ChainWalk-v0", "mf_gym/ChainWalk3-v0", "mf_gym/LaserNav-v0"]
+LEARNERS = [GPQMFRL, GPQ]
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread() -> Iterator[None]:
+    # Small triangular solves are ~100x slower with OpenBLAS threads on a busy 2-core machine.
+    with threadpool_limits(1):
+        yield
+
+
+def _make(chain: str) -> gym.Env:
+    try:
+        return gym.make(chain)
+    except Exception as exc:  # a simulator not installed or a chain not yet built
+        pytest.skip(f"{chain} is not available: {exc}")
+
+
+def _kwargs(chain: str) -> dict[str, Any]:
+    return {"q_init": 100.0} if "ChainWalk" in chain else {}
+
+
+def _probe(env: gym.Env, n: int = 8) -> np.ndarray:
+    space = env.observation_space
+    space.seed(0)
+    return np.stack([space.sample() for _ in range(n)])
+
+
+def _top_reward(policy: Any, steps: int, seed: int) -> float:
+    env = gym.make("mf_gym/LaserNav-v0")
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed, options={"fidelity": 2})
+    rewards = []
+    for _ in range(steps):
+        obs, r, terminated, truncated, _ = env.step(policy(obs, rng))
+        rewards.append(float(r))
+        if terminated or truncated:
+            obs, _ = env.reset(options={"fidelity": 2})
+    return float(np.mean(rewards))
+
+
+# ---------------------------------------------------------------------- the paper's behaviour
+def test_gpq_mfrl_on_lasernav_beats_random_and_starts_cheap() -> None:
+    env = _make("mf_gym/LaserNav-v0")
+    curve = LearningCurveCallback(every=1)
+    model = GPQMFRL(env, seed=0).learn(300, callback=curve)
+    early = [r["level"] for r in curve.records[:100]]
+    assert early.count(0) > len(early) / 2
+    assert model.samples_per_fidelity[0] > model.samples_per_fidelity[2]
+    learned = _top_reward(lambda o, _: int(model.predict(o)[0]), 200, seed=1)
+    random = _top_reward(lambda _, rng: int(rng.integers(19)), 200, seed=1)
+    assert learned > random + 3.0
+
+
+def test_choose_action_uses_highest_knowing_level_else_below_plus_beta() -> None:
+    model = GPQMFRL(gym.make("mf_gym/ChainWalk3-v0"), beta=[0.0, 5.0, 7.0], q_init=50.0, seed=0)
+    obs = np.array([3.0], dtype=np.float32)
+    np.testing.assert_allclose(model.q_estimate(obs, 2), 50.0 + 12.0)
+    np.testing.assert_allclose(model.q_estimate(obs, 0), 50.0)
+    for _ in range(3):  # level 0 learns action 1 at obs well
+        model.models[0].add(obs, 1, 1.0, np.array([9.0]), terminated=True)
+    model._cache.clear()
+    _, std0 = model.models[0].predict_all(obs)
+    assert std0[1] <= model.sigma_th < std0[0]
+    q2 = model.q_estimate(obs, 2)
+    mean0, _ = model.models[0].predict_all(obs)
+    assert q2[1] == pytest.approx(mean0[1] + 12.0)
+    for _ in range(3):  # now the top knows it: its own estimate wins
+        model.models[2].add(obs, 1, -5.0, np.array([9.0]), terminated=True)
+    model._cache.clear()
+    mean2, _ = model.models[2].predict_all(obs)
+    assert model.q_estimate(obs, 2)[1] == pytest.approx(mean2[1])
+    assert model.q_estimate(obs, 1)[1] == pytest.approx(mean2[1])
+
+
+def test_batch_retraining_targets_use_max_over_next_actions() -> None:
+    q = QFunctionGP(1, 2, SEKernel([1.0, 0.3], 100.0**2, 1e-2), q_init=0.0, gamma=0.5)
+    q.add(np.array([1.0]), 0, 10.0, np.array([2.0]), terminated=True)
+    q.add(np.array([0.0]), 1, 0.0, np.array([1.0]), terminated=False)
+    y = q.targets()
+    best = q.predict_all(np.array([1.0]))[0].max()
+    np.testing.assert_allclose(y, [10.0, 0.5 * best])
+    np.testing.assert_allclose(q.gp.Y[:, 0], y)
+
+
+def test_default_kernel_is_the_papers_on_lasernav() -> None:
+    env = _make("mf_gym/LaserNav-v0")
+    k = default_kernel(env.observation_space, 19)
+    np.testing.assert_allclose(k.lengthscales(8), [2.1, 5.1, 14, 6.2, 15, 2, 2, 1])
+    assert k.outputscale == pytest.approx(102.74**2) == LASERNAV_KERNEL.outputscale
+    assert k.noise == 20.0
+
+
+def test_gpq_learns_at_the_top_only() -> None:
+    model = GPQ(gym.make("mf_gym/ChainWalk-v0"), q_init=100.0, seed=0).learn(80)
+    assert model.samples_per_fidelity.tolist() == [0, 80]
+    assert list(model.models) == [1]
+
+
+def test_epsilon_schedule() -> None:
+    model = GPQMFRL(
+        gym.make("mf_gym/ChainWalk-v0"),
+        epsilon=0.1,
+        exploration_fraction=0.5,
+        exploration_initial_eps=1.0,
+        q_init=100.0,
+        seed=0,
+    )
+    model.learn(40)
+    assert model.exploration_rate == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="epsilon"):
+        GPQMFRL(gym.make("mf_gym/ChainWalk-v0"), epsilon=1.5)
+
+
+def test_hyperparameters_batch_and_online() -> None:
+    env = gym.make("mf_gym/ChainWalk-v0")
+    model = GPQMFRL(env, hyperparameters="batch", fit_samples=60, q_init=100.0, seed=0)
+    start = model.kernel
+    model.learn(20)
+    assert model.kernel is not start
+    assert all(m.kernel.noise == model.kernel.noise for m in model.models.values())
+    laser = _make("mf_gym/LaserNav-v0")  # continuous inputs: no repeated points
+    online = GPQMFRL(laser, hyperparameters="online", fit_every=15, seed=0)
+    online.learn(40)
+    fitted = [m.kernel for m in online.models.values() if m.n >= 15]
+    assert fitted and all(k.outputscale != 102.74**2 for k in fitted)
+
+
+def test_bad_options() -> None:
+    env = gym.make("mf_gym/ChainWalk-v0")
+    with pytest.raises(ValueError, match="hyperparameters"):
+        GPQMFRL(env, hyperparameters="sometimes")
+    with pytest.raises(ValueError, match="beta"):
+        GPQMFRL(env, beta=[1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="inducing_fraction"):
+        GPQMFRL(env, inducing_fraction=0.0)
+
+
+# ---------------------------------------------------------------------- sparse
+def test_sparse_on_lasernav180_keeps_the_inducing_set_bounded() -> None:
+    env = _make("mf_gym/LaserNav180-v0")
+    pytest.importorskip("mf_agents.gp.sparse")
+    model = GPQMFRL(env, inducing_fraction=0.05, refresh_every=10, seed=0).learn(200)
+    assert int(model.samples_per_fidelity.sum()) == 200
+    for q in model.models.values():
+        if q.n:
+            # the per-step cost is O(u² + u·m) with u inducing points, not O(n²)
+            assert q.gp.num_inducing <= max(q.gp.min_inducing, int(np.ceil(0.05 * q.n))) + 1
+            assert q.gp.num_inducing < q.n
+    assert model.predict(env.observation_space.sample())[0] in range(19)
+
+
+# ---------------------------------------------------------------------- the SB3 contract
+@pytest.mark.parametrize("chain", CHAINS)
+@pytest.mark.parametrize("learner", LEARNERS, ids=lambda c: c.__name__)
+def test_learn_predict_save_load(tmp_path: Any, learner: type[GPQMFRL], chain: str) -> None:
+    env = _make(chain)
+    model = learner(env, seed=0, **_kwargs(chain)).learn(200)
+    assert int(model.samples_per_fidelity.sum()) == 200 == model.num_timesteps
+    obs = _probe(env)
+    actions, _ = model.predict(obs, deterministic=True)
+    assert actions.shape == (len(obs),)
+    model.save(tmp_path / "model.zip")
+    loaded = learner.load(tmp_path / "model.zip", env=_make(chain))
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], actions)
+    for k, m in model.models.items():
+        np.testing.assert_allclose(loaded.models[k].targets(), m.targets(), atol=1e-6)
+    loaded.learn(20, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 220
+
+
+@pytest.mark.parametrize("chain", CHAINS)
+@pytest.mark.parametrize("learner", LEARNERS, ids=lambda c: c.__name__)
+def test_seeded_determinism(learner: type[GPQMFRL], chain: str) -> None:
+    runs = []
+    for _ in range(2):
+        env = _make(chain)
+        model = learner(env, seed=3, epsilon=0.1, **_kwargs(chain)).learn(150)
+        runs.append(
+            (
+                model.samples_per_fidelity.tolist(),
+                model.predict(_probe(env), deterministic=True)[0].tolist(),
+                [m.targets().tolist() for m in model.models.values()],
+            )
+        )
+    assert runs[0] == runs[1]
+
+
+class _StopAt(BaseCallback):
+    def __init__(self, at: int) -> None:
+        super().__init__()
+        self.at = at
+
+    def _on_step(self) -> bool:
+        return self.num_timesteps < self.at
+
+
+@pytest.mark.parametrize("chain", CHAINS[:2])
+@pytest.mark.parametrize("learner", LEARNERS, ids=lambda c: c.__name__)
+def test_callback_returning_false_stops(learner: type[GPQMFRL], chain: str) -> None:
+    model = learner(_make(chain), seed=0, **_kwargs(chain)).learn(500, callback=_StopAt(37))
+    assert model.num_timesteps == 37
