@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from mf_gym.envs.gridnav.layout import ARENA_SIZE, GridNavLayout, render_arena
+from mf_gym.envs.gridnav.layout import ARENA_SIZE, HIT_REWARD, GridNavLayout, render_arena
 
 __all__ = ["GridNavLevel"]
 
@@ -100,7 +100,7 @@ class GridNavLevel(gym.Env):
         info = self._move(self.layout.directions[a])
         s_next = self.get_state()
         reward = self.layout.reward(s, a, s_next)
-        info["hit"] = self.layout.is_hit(s, a, s_next)
+        info["hit"] = reward == HIT_REWARD
         return self._observation(), reward, self.layout.terminal(s_next), False, info
 
     def render(self) -> NDArray[np.uint8] | None:

@@ -77,12 +77,12 @@ class GridNavGrid(GridNavLevel):
         self._cell = cell
 
     def _path_clear(self, target: NDArray[np.int64]) -> bool:
+        if np.abs(target - self._cell).max() <= 1 and 0 in (target - self._cell):
+            return not self.layout.cell_blocked(target)  # a compass move to a neighbour
         start, end = self.get_state(), target.astype(np.float64) + 0.5
         n = max(2, int(np.ceil(np.linalg.norm(end - start) / 0.1)) + 1)
-        for t in np.linspace(0.0, 1.0, n)[1:]:
-            if self.layout.cell_blocked(np.floor(start + t * (end - start))):
-                return False
-        return True
+        points = start + np.linspace(0.0, 1.0, n)[1:, None] * (end - start)
+        return not any(self.layout.cell_blocked(c) for c in np.unique(np.floor(points), axis=0))
 
     def _move(self, displacement: NDArray[np.float64]) -> dict[str, Any]:
         step = displacement

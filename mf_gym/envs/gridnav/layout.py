@@ -133,17 +133,25 @@ class GridNavLayout:
                 raise ValueError(f"GridNav {name} cell {cell} is outside the {N_CELLS}² grid")
             if self.cell_blocked(cell):
                 raise ValueError(f"GridNav {name} cell {cell} is inside a wall")
+        # Built once: reward() runs at every step and on every planner backup.
+        grid = Grid(low=[0.0, 0.0], high=[ARENA_SIZE, ARENA_SIZE], shape=(N_CELLS, N_CELLS))
+        directions = np.array(_COMPASS + (_DIAGONALS if self.diagonals else ()), dtype=np.float64)
+        directions.setflags(write=False)
+        object.__setattr__(self, "_grid", grid)
+        object.__setattr__(self, "_directions", directions)
 
     # ------------------------------------------------------------------ geometry
     @property
     def grid(self) -> Grid:
         """The planner's 21 × 21 grid over the arena."""
-        return Grid(low=[0.0, 0.0], high=[ARENA_SIZE, ARENA_SIZE], shape=(N_CELLS, N_CELLS))
+        grid: Grid = self._grid  # type: ignore[attr-defined]
+        return grid
 
     @property
     def directions(self) -> NDArray[np.float64]:
-        """Commanded displacement of each action in metres, shape ``(n_actions, 2)``."""
-        return np.array(_COMPASS + (_DIAGONALS if self.diagonals else ()), dtype=np.float64)
+        """Commanded displacement of each action in metres, shape ``(n_actions, 2)`` (read-only)."""
+        directions: NDArray[np.float64] = self._directions  # type: ignore[attr-defined]
+        return directions
 
     @property
     def n_actions(self) -> int:
@@ -168,21 +176,20 @@ class GridNavLayout:
         Negative inside a wall or outside the arena.
 
         Args:
-            position: Shape ``(2,)``.
+            position: Shape ``(2,)``, or ``(N, 2)`` for a batch.
 
         Returns:
-            Shape ``(4 + len(walls),)``.
+            Shape ``(4 + len(walls),)``, or ``(N, 4 + len(walls))``.
         """
-        x, y = (float(v) for v in np.asarray(position, dtype=np.float64).reshape(2))
+        p = np.asarray(position, dtype=np.float64)
+        x, y = p[..., 0], p[..., 1]
         out = [y, ARENA_SIZE - x, ARENA_SIZE - y, x]
         for x0, y0, x1, y1 in self.walls:
-            dx = max(x0 - x, 0.0, x - x1)
-            dy = max(y0 - y, 0.0, y - y1)
-            if dx == 0.0 and dy == 0.0:
-                out.append(-min(x - x0, x1 - x, y - y0, y1 - y))
-            else:
-                out.append(float(np.hypot(dx, dy)))
-        return np.asarray(out)
+            dx = np.maximum(np.maximum(x0 - x, 0.0), x - x1)
+            dy = np.maximum(np.maximum(y0 - y, 0.0), y - y1)
+            inside = -np.minimum(np.minimum(x - x0, x1 - x), np.minimum(y - y0, y1 - y))
+            out.append(np.where((dx == 0.0) & (dy == 0.0), inside, np.hypot(dx, dy)))
+        return np.stack(out, axis=-1)
 
     def clearance(self, position: ArrayLike) -> float:
         """Distance from a point to the nearest wall or border; negative inside a wall or outside.
@@ -226,34 +233,45 @@ class GridNavLayout:
         return centers[int(np.argmin(np.linalg.norm(centers - p, axis=1)))].copy()
 
     # ------------------------------------------------------------------ task
-    def at_goal(self, state: ArrayLike) -> bool:
-        """Whether a state lies in the goal cell."""
-        return int(self.grid.cell_of(state)) == self.goal[0] * N_CELLS + self.goal[1]
+    def at_goal(self, state: ArrayLike) -> Any:
+        """Whether a state (``(2,)``, or a batch ``(N, 2)``) lies in the goal cell."""
+        cell = np.clip(np.floor(np.asarray(state, dtype=np.float64)), 0, N_CELLS - 1)
+        at = (cell[..., 0] == self.goal[0]) & (cell[..., 1] == self.goal[1])
+        return bool(at) if np.ndim(at) == 0 else at
 
-    def is_hit(self, s: ArrayLike, a: Any, s_next: ArrayLike) -> bool:
-        """Whether the transition hit a wall or the border (see the module docstring)."""
-        u = self.directions[int(a)]
-        step = np.asarray(s_next, dtype=np.float64).reshape(2) - np.asarray(s).reshape(2)
-        if float(step @ u) / float(u @ u) < 0.5:
-            return True
-        before, after = self.distances(s), self.distances(s_next)
-        return bool(np.any((after < CONTACT_CLEARANCE) & (after < before - _APPROACH)))
+    def is_hit(self, s: ArrayLike, a: Any, s_next: ArrayLike) -> Any:
+        """Whether the transition hit a wall or the border (see the module docstring).
 
-    def reward(self, s: ArrayLike, a: Any, s_next: ArrayLike) -> float:
+        Takes one transition (states ``(2,)``) or a batch (states ``(N, 2)``, actions ``(N,)``).
+        """
+        u = self.directions[np.asarray(a, dtype=np.int64)]
+        s0 = np.asarray(s, dtype=np.float64)
+        step = np.asarray(s_next, dtype=np.float64) - s0
+        short = np.sum(step * u, axis=-1) / np.sum(u * u, axis=-1) < 0.5
+        before, after = self.distances(s0), self.distances(s_next)
+        contact = np.any((after < CONTACT_CLEARANCE) & (after < before - _APPROACH), axis=-1)
+        hit = short | contact
+        return bool(hit) if np.ndim(hit) == 0 else hit
+
+    def reward(self, s: ArrayLike, a: Any, s_next: ArrayLike) -> Any:
         """``+100`` for reaching the goal, ``-50`` for a hit, else ``0`` (the chain's reward_fn).
 
         Args:
-            s: State before the move, shape ``(2,)``.
-            a: The action (an index into :attr:`directions`).
-            s_next: State after the move, shape ``(2,)``.
-        """
-        if self.at_goal(s_next):
-            return GOAL_REWARD
-        if self.is_hit(s, a, s_next):
-            return HIT_REWARD
-        return STEP_REWARD
+            s: State before the move, shape ``(2,)`` (or ``(N, 2)`` for a batch).
+            a: The action (an index into :attr:`directions`), or shape ``(N,)``.
+            s_next: State after the move, shape ``(2,)`` (or ``(N, 2)``).
 
-    def terminal(self, s: ArrayLike) -> bool:
+        Returns:
+            A float, or shape ``(N,)`` for a batch.
+        """
+        r = np.where(
+            self.at_goal(s_next),
+            GOAL_REWARD,
+            np.where(self.is_hit(s, a, s_next), HIT_REWARD, STEP_REWARD),
+        )
+        return float(r) if r.ndim == 0 else r
+
+    def terminal(self, s: ArrayLike) -> Any:
         """The goal cell ends the episode (the chain's terminal_fn)."""
         return self.at_goal(s)
 
