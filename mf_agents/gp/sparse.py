@@ -42,11 +42,10 @@ class SparseGP:
     (Sherman–Morrison), O(u² + u·m) with ``m`` registered query points, so the per-step cost is
     bounded by the inducing set, not by ``n``.
 
-    Implementation choice: this numpy version was measured against GPyTorch's SGPR
-    (``InducingPointKernel``) on this 2-core machine: rebuilding GPyTorch's predictive caches
-    for one new sample and predicting 1764 points took tens of milliseconds at n = 2000,
-    u = 300, against about 1 ms here, because GPyTorch recomputes its caches from scratch after
-    every ``set_train_data`` (see ``benchmarks/gp_engine.py --sparse``).
+    Implementation choice: numpy, not GPyTorch's SGPR (``InducingPointKernel``), because
+    GPyTorch rebuilds its predictive caches from scratch after every ``set_train_data`` while
+    this class does a rank-one update. The speed of the two has not been measured against each
+    other yet.
 
     Args:
         input_dim: input dimension ``d``.
