@@ -316,3 +316,17 @@ def test_bullet_has_its_own_client_and_close_disconnects() -> None:
     b.reset(seed=0)
     b.step(E)  # the other env is untouched
     b.close()
+
+
+def test_reward_fn_and_terminal_fn_take_batches() -> None:
+    rng = np.random.default_rng(2)
+    s = rng.uniform(0.2, 20.8, (200, 2))
+    s_next = np.clip(s + rng.normal(0.0, 0.7, (200, 2)), 0.0, 21.0)
+    a = rng.integers(4, size=200)
+    rewards = TOP.reward(s, a, s_next)
+    assert rewards.shape == (200,)
+    np.testing.assert_array_equal(
+        rewards, [TOP.reward(s[i], int(a[i]), s_next[i]) for i in range(200)]
+    )
+    np.testing.assert_array_equal(TOP.terminal(s_next), [TOP.terminal(x) for x in s_next])
+    assert set(np.unique(rewards)) <= {-50.0, 0.0, 100.0}
