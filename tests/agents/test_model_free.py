@@ -134,7 +134,7 @@ def test_hyperparameters_batch_and_online() -> None:
     model = GPQMFRL(env, hyperparameters="batch", fit_samples=60, q_init=100.0, seed=0)
     start = model.kernel
     model.learn(20)
-    assert model.kernel is not start
+    assert model.kernel is not None and model.kernel is not start
     assert all(m.kernel.noise == model.kernel.noise for m in model.models.values())
     laser = _make("mf_gym/LaserNav-v0")  # continuous inputs: no repeated points
     online = GPQMFRL(laser, hyperparameters="online", fit_every=15, seed=0)
