@@ -135,6 +135,28 @@ class QFunctionGP:
                 warnings.warn(f"refitting the Q kernel failed ({exc}); kept it", stacklevel=2)
         self.retarget()
 
+    def add_batch(
+        self,
+        obs: Any,
+        actions: Any,
+        rewards: Any,
+        next_obs: Any,
+        terminated: Any,
+    ) -> None:
+        """Absorb ``k`` transitions at once (shapes ``(k, d)``, ``(k,)``, ``(k,)``, ``(k, d)``,
+        ``(k,)``), then retrain once: one block update instead of ``k``."""
+        S = np.asarray(obs, dtype=np.float64).reshape(-1, self.obs_dim)
+        acts = np.asarray(actions, dtype=np.int64).reshape(-1)
+        S2 = np.asarray(next_obs, dtype=np.float64).reshape(-1, self.obs_dim)
+        r = np.asarray(rewards, dtype=np.float64).reshape(-1)
+        X = np.column_stack([S, acts * self.action_scale])
+        self.gp.add(X, r)
+        self._rewards.extend(r.tolist())
+        self._terminal.extend(bool(t) for t in np.asarray(terminated).reshape(-1))
+        self._next_obs.extend(np.array(s) for s in S2)
+        self.gp.extend_queries(self._qid, np.concatenate([self.inputs(s) for s in S2]))
+        self.retarget()
+
     def targets(self) -> FloatArray:
         """``y_j = r_j + γ max_a Q̂(s'_j, a)`` (``r_j`` at terminals) from the current posterior."""
         mean, _ = self.gp.predict_registered(self._qid)
