@@ -109,7 +109,8 @@ def _gpq_mfrl(env: TopRewards, top: int, sim: int, seed: int) -> None:
         def _on_step(self) -> bool:
             return len(env.rewards) < top
 
-    GPQMFRL(env, seed=seed).learn(top + 4 * sim, callback=Enough())
+    # counts all levels: allow many cheap samples per real one
+    GPQMFRL(env, seed=seed).learn(top + 10 * sim, callback=Enough())
 
 
 def _baseline(kind: str, learner: str) -> Callable[[TopRewards, int, int, int], None]:
@@ -163,10 +164,12 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         for r in rows:
             if r["method"] == name:
                 by_seed.setdefault(r["seed"], []).append(r["cumulative_reward"])
-        length = min(len(v) for v in by_seed.values())
-        curves = np.array([v[:length] for v in by_seed.values()])
+        length = max(len(v) for v in by_seed.values())
+        curves = np.full((len(by_seed), length), np.nan)
+        for i, v in enumerate(by_seed.values()):
+            curves[i, : len(v)] = v  # a run that reached fewer real samples stops early
         x = np.arange(1, length + 1)
-        mean, std = curves.mean(axis=0), curves.std(axis=0)
+        mean, std = np.nanmean(curves, axis=0), np.nanstd(curves, axis=0)
         ax.plot(x, mean, label=name)
         ax.fill_between(x, mean - std, mean + std, alpha=0.15)
     ax.set_xlabel("real (top-level) samples")
