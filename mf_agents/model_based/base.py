@@ -159,10 +159,14 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         flat = np.fromiter((fn(s, a, s2) for s, a, s2 in zip(S, A, S2, strict=True)), float)
         return flat.reshape(n, n_actions, n)
 
-    def _replan(self) -> None:
+    def _replan(self, changed: int | None = None, action: int | None = None) -> None:
+        """Plan again after the model of level ``changed`` moved for ``action`` (``None``: all)."""
         P = [self.models[k].probabilities() for k in self.levels]
         known = [self.models[k].std() <= self.sigma_th for k in self.levels]
-        self.planner.plan(P, known)
+        todo = None
+        if changed is not None:
+            todo = {self._plan_index(changed): None if action is None else [int(action)]}
+        self.planner.plan(P, known, todo)
 
     def _plan_index(self, level: int) -> int:
         return self.levels.index(level)
@@ -191,7 +195,7 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         self.models[level].add(
             np.asarray(obs, dtype=np.float64), int(action), np.asarray(next_obs, dtype=np.float64)
         )
-        self._replan()
+        self._replan(changed=level, action=action)
         if level == self.top and self.convergence_tol is not None:
             self._top_since_check += 1
             if self._top_since_check >= self.check_every:

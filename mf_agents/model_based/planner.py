@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import sparse
 from scipy.special import ndtr
 
 from mf_gym import Grid
@@ -56,6 +57,10 @@ def gaussian_cell_probabilities(
 class MultiFidelityValueIteration:
     """Value iteration across the levels of a chain, warm-started between calls.
 
+    Each level's model is kept as a sparse matrix (probabilities below ``sparsity`` dropped, rows
+    renormalised) with its expected immediate reward, rebuilt only for the levels whose model
+    changed; a sweep is then one sparse product per level that knows something.
+
     Args:
         grid: The discretisation shared by every level.
         n_actions: Number of discrete actions.
@@ -67,6 +72,7 @@ class MultiFidelityValueIteration:
         cell_maps: ``cell_maps[i-1][c]`` is the level-``i-1`` cell of level-``i`` cell ``c``.
         tol: Stop iterating when no value moves by more than this.
         max_iter: At most this many sweeps per level per call.
+        sparsity: Transition probabilities below this are dropped.
     """
 
     def __init__(
@@ -81,6 +87,7 @@ class MultiFidelityValueIteration:
         cell_maps: list[NDArray[np.int64]] | None = None,
         tol: float = 1e-3,
         max_iter: int = 1000,
+        sparsity: float = 1e-6,
     ) -> None:
         n = grid.n_cells
         if reward.shape != (n, n_actions, n):
@@ -91,52 +98,73 @@ class MultiFidelityValueIteration:
         self.d = len(self.beta)
         ident = np.arange(n)
         self.cell_maps = cell_maps if cell_maps is not None else [ident] * (self.d - 1)
-        self.tol, self.max_iter = tol, max_iter
+        self.tol, self.max_iter, self.sparsity = tol, max_iter, sparsity
         self.Q = [np.full((n, n_actions), v_max, dtype=np.float64) for _ in range(self.d)]
+        # Per level and action: the sparse next-cell matrix (n, n) and the expected reward (n,).
+        self._T: list[list[sparse.csr_matrix]] = [
+            [sparse.csr_matrix((n, n)) for _ in range(n_actions)] for _ in range(self.d)
+        ]
+        self._R = np.zeros((self.d, n, n_actions))
         self.sweeps = 0
 
+    def _compile(self, k: int, a: int, P: NDArray[np.float64]) -> None:
+        rows = P[:, a, :]
+        kept = np.where(rows >= self.sparsity, rows, 0.0)
+        total = kept.sum(axis=1, keepdims=True)
+        kept = np.divide(kept, total, out=np.zeros_like(kept), where=total > 0)
+        self._T[k][a] = sparse.csr_matrix(kept)
+        self._R[k, :, a] = np.einsum("mc,mc->m", kept, self.reward[:, a, :])
+
     def plan(
-        self, P: list[NDArray[np.float64]], known: list[NDArray[np.bool_]]
+        self,
+        P: list[NDArray[np.float64]],
+        known: list[NDArray[np.bool_]],
+        changed: dict[int, list[int] | None] | None = None,
     ) -> list[NDArray[np.float64]]:
         """Recompute ``Q_i`` for every level from the levels' models.
 
         Args:
             P: Per level, shape ``(n_cells, n_actions, n_cells)``.
             known: Per level, shape ``(n_cells, n_actions)``.
+            changed: The levels whose ``P`` changed since the last call, each with the actions
+                whose rows changed (``None``: all actions); default every level.
 
         Returns:
             ``Q_i`` per level, shape ``(n_cells, n_actions)``.
         """
         n, A = self.grid.n_cells, self.n_actions
+        todo = {k: None for k in range(self.d)} if changed is None else changed
+        for k, actions in todo.items():
+            for a in range(A) if actions is None else actions:
+                self._compile(k, a, P[k])
         alive = (~self.terminal).astype(np.float64)
-        P_all = np.stack(P)
         # sources[i][c, a]: the highest level >= i that knows (c, a); -1 where none does.
         sources: list[NDArray[np.int64]] = [np.empty(0, dtype=np.int64)] * self.d
-        source = np.full((n, A), -1, dtype=np.int64)
+        source = np.full(n * A, -1, dtype=np.int64)
         for i in range(self.d - 1, -1, -1):
-            source = np.where((source < 0) & known[i], i, source)
+            source = np.where((source < 0) & known[i].reshape(-1), i, source)
             sources[i] = source
         self.sweeps = 0
         for i in range(self.d):
             if i == 0:
-                prior = np.full((n, A), self.v_max)
+                prior = np.full(n * A, self.v_max)
             else:
-                prior = self.Q[i - 1][self.cell_maps[i - 1]] + self.beta[i]
-            rows = sources[i] >= 0
-            Q = np.where(rows, self.Q[i], prior)
-            if rows.any():
-                ci, ai = np.nonzero(rows)
-                P_rows = P_all[sources[i][rows], ci, ai]
-                expected_r = np.einsum("mc,mc->m", P_rows, self.reward[ci, ai])
-                for _ in range(self.max_iter):
-                    V = Q.max(axis=1) * alive
-                    new = expected_r + self.gamma * (P_rows @ V)
-                    delta = np.max(np.abs(new - Q[ci, ai]))
-                    Q[ci, ai] = new
-                    self.sweeps += 1
-                    if delta <= self.tol:
-                        break
-            self.Q[i] = Q
+                prior = (self.Q[i - 1][self.cell_maps[i - 1]] + self.beta[i]).reshape(-1)
+            src = sources[i]
+            q = np.where(src >= 0, self.Q[i].reshape(-1), prior)
+            used = [(k, src == k) for k in range(i, self.d) if np.any(src == k)]
+            for _ in range(self.max_iter if used else 0):
+                V = q.reshape(n, A).max(axis=1) * alive
+                delta = 0.0
+                for k, rows in used:
+                    backup = np.stack([T @ V for T in self._T[k]], axis=1)
+                    new = (self._R[k] + self.gamma * backup).reshape(-1)[rows]
+                    delta = max(delta, float(np.max(np.abs(new - q[rows]))))
+                    q[rows] = new
+                self.sweeps += 1
+                if delta <= self.tol:
+                    break
+            self.Q[i] = q.reshape(n, A)
         return self.Q
 
     def values(self, level: int) -> NDArray[np.float64]:
