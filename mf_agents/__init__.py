@@ -16,6 +16,12 @@ _LAZY = {
     "GPVI": "mf_agents.model_based",
     "RMax": "mf_agents.model_based",
     "RMaxMFRL": "mf_agents.model_based",
+    "GPQMFRL": "mf_agents.model_free",
+    "GPQ": "mf_agents.model_free",
+    "Direct": "mf_agents.baselines",
+    "Frozen": "mf_agents.baselines",
+    "Transferred": "mf_agents.baselines",
+    "AgentSwitching": "mf_agents.baselines",
     "MultiFidelityAlgorithm": "mf_agents.common",
     "LearningCurveCallback": "mf_agents.common.callbacks",
 }
