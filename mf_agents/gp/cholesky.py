@@ -137,6 +137,31 @@ class BlockCholesky:
             )
         return X
 
+    def solve_transpose(self, B: FloatArray, n: int | None = None) -> FloatArray:
+        """Back substitution ``L[:n, :n]⁻ᵀ B``.
+
+        Args:
+            B: right-hand side, shape ``(n,)`` or ``(n, k)``.
+            n: number of leading rows to use (default: all).
+
+        Returns:
+            Solution with the shape of ``B`` (a new array).
+        """
+        n = self.n if n is None else n
+        X = np.array(B, dtype=np.float64, copy=True)
+        bs = self.block_size
+        n_blocks = (n + bs - 1) // bs
+        for b in range(n_blocks - 1, -1, -1):
+            s, e = b * bs, min((b + 1) * bs, n)
+            r = X[s:e]
+            for b2 in range(b + 1, n_blocks):
+                s2, e2 = b2 * bs, min((b2 + 1) * bs, n)
+                r -= self._panels[b2][: e2 - s2, s:e].T @ X[s2:e2]
+            X[s:e] = scipy.linalg.solve_triangular(
+                self._panels[b][: e - s, s:e], r, lower=True, trans="T", check_finite=False
+            )
+        return X
+
     def rows(self, start: int, stop: int) -> FloatArray:
         """Dense copy of rows ``[start, stop)``, columns ``[0, stop)``."""
         out = np.zeros((stop - start, stop))

@@ -139,6 +139,15 @@ class ExactGP:
         """
         self._post.set_targets(as_targets(Y, self.n, self.output_dim, "Y"))
 
+    def weights(self) -> FloatArray:
+        """Representer weights ``w = (K + ω² I)⁻¹ (Y - c)``, shape ``(n, p)``.
+
+        The posterior mean anywhere is ``c + K(x, X) w``; callers that can form ``K(x, X)``
+        cheaply (say, from a product structure of the kernel) get means without O(n²) work per
+        point. O(n²·p), from the cached factor.
+        """
+        return self._post.weights()
+
     def set_kernel(self, kernel: SEKernel) -> None:
         """Use new hyperparameters: refactorise once and rebuild the query caches.
 

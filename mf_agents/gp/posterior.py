@@ -239,6 +239,12 @@ class IncrementalPosterior:
         for qs in self._queries.values():
             qs.Vt_alpha[: qs.m] = qs.V[:n, : qs.m].T @ self._alpha[:n]
 
+    def weights(self) -> FloatArray:
+        """``w = (K + noise)⁻¹ (Y - c)``, shape ``(n, p)``: ``mean(x) = c + K(x, X) w``. O(n²·p)."""
+        n = self.n
+        rhs = self._alpha[:n] - np.outer(self._beta[:n], self.prior_mean())
+        return self.factor.solve_transpose(rhs, n)
+
     # ---------------------------------------------------------- prediction
     def predict(self, Xs: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Posterior ``(mean (m, p), std (m,))`` of the latent function at ``Xs (m, D)``."""

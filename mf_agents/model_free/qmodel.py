@@ -5,10 +5,15 @@ GPQ-MFRL (Algorithm 2 of Suryan, Gondhalekar & Tokekar, arXiv 1712.06489) learns
 action. A discrete action is one scalar input, ``a · action_scale``, with its own length scale in
 the kernel (the paper's last length scale). After every sample, *all* targets of the level are
 recomputed, ``y_j = r_j + γ max_a Q̂_i(s'_j, a)`` (``y_j = r_j`` when ``s'_j`` is terminal), and
-the posterior mean is refitted through the engine's ``set_targets``. The points ``(s'_j, a)`` for
-every sample ``j`` and action ``a`` form one registered query set that grows by ``n_actions``
-points per sample, so the maximum above is read from the engine's cache instead of being solved
-for afresh.
+the posterior mean is refitted through the engine's ``set_targets``.
+
+Reading ``Q̂(s'_j, a)`` for every sample ``j`` and action ``a`` is the expensive part. With the
+exact GP it uses the product structure of the SE kernel: ``k((s, a), (s_i, a_i)) =
+k_s(s, s_i) · k_a(a, a_i)``, so with the representer weights ``w`` of the engine
+(``mean = c + K w``) all ``n × A`` values are ``c + M (w ⊙ K_a)`` where ``M = K_s(S', S)`` is an
+``n × n`` matrix grown by one row and one column per sample: O(n²·A) per step and O(n²) memory.
+(A registered query set over the ``n·A`` points would need O(n²·A) memory.) The sparse GP keeps
+the ``(s'_j, a)`` points as a registered query set of the engine instead.
 """
 
 from __future__ import annotations
@@ -71,10 +76,18 @@ class QFunctionGP:
         self.refresh_every = int(refresh_every)
         self.fit_every = fit_every
         self.gp: Any = self._make_gp(kernel)
-        self._qid = self.gp.register_queries(np.zeros((0, self.input_dim)))
+        self._qid = -1
+        if not self.exact:
+            self._qid = self.gp.register_queries(np.zeros((0, self.input_dim)))
         self._rewards: list[float] = []
         self._terminal: list[bool] = []
         self._next_obs: list[FloatArray] = []
+        self._M = np.zeros((0, 0))  # exact GP: k_s(s'_j, s_i), grown geometrically
+
+    @property
+    def exact(self) -> bool:
+        """Whether the GP is exact (not sparse)."""
+        return self.inducing_fraction is None
 
     @property
     def input_dim(self) -> int:
@@ -126,13 +139,14 @@ class QFunctionGP:
         self._terminal.append(bool(terminated))
         s_next = np.asarray(next_obs, dtype=np.float64).reshape(-1)
         self._next_obs.append(s_next)
-        self.gp.extend_queries(self._qid, self.inputs(s_next))
-        exact = self.inducing_fraction is None
+        self._extend_next_states(1)
+        exact = self.exact
         if exact and self.fit_every is not None and self.n % self.fit_every == 0:
             try:
                 self.gp.fit_hyperparameters()
             except Exception as exc:  # botorch's ModelFittingError, a Cholesky failure
                 warnings.warn(f"refitting the Q kernel failed ({exc}); kept it", stacklevel=2)
+            self._rebuild_next_states()
         self.retarget()
 
     def add_batch(
@@ -154,13 +168,59 @@ class QFunctionGP:
         self._rewards.extend(r.tolist())
         self._terminal.extend(bool(t) for t in np.asarray(terminated).reshape(-1))
         self._next_obs.extend(np.array(s) for s in S2)
-        self.gp.extend_queries(self._qid, np.concatenate([self.inputs(s) for s in S2]))
+        self._extend_next_states(len(S2))
         self.retarget()
+
+    # ------------------------------------------------------------------ next-state values
+    def _split_kernel(self) -> tuple[SEKernel, float]:
+        """The observation part of the kernel (with the output scale) and the action length."""
+        ls = self.kernel.lengthscales(self.input_dim)
+        return SEKernel(ls[: self.obs_dim], self.kernel.outputscale, self.kernel.noise), ls[-1]
+
+    def _extend_next_states(self, k: int) -> None:
+        """Grow ``M = k_s(S', S)`` by the last ``k`` samples (exact GP) or the query set."""
+        n = self.n
+        S2_new = np.asarray(self._next_obs[n - k :], dtype=np.float64).reshape(k, self.obs_dim)
+        if not self.exact:
+            self.gp.extend_queries(self._qid, np.concatenate([self.inputs(s) for s in S2_new]))
+            return
+        if self._M.shape[0] < n:
+            cap = max(n, int(self._M.shape[0] * 1.5) + 64)
+            grown = np.zeros((cap, cap))
+            grown[: n - k, : n - k] = self._M[: n - k, : n - k]
+            self._M = grown
+        k_s, _ = self._split_kernel()
+        S = self.gp.X[:n, : self.obs_dim]
+        S2 = np.asarray(self._next_obs, dtype=np.float64).reshape(n, self.obs_dim)
+        self._M[n - k : n, :n] = k_s(S2_new, S)
+        self._M[: n - k, n - k : n] = k_s(S2[: n - k], S[n - k :])
+
+    def _rebuild_next_states(self) -> None:
+        """Recompute ``M`` from scratch (after new hyperparameters or a load)."""
+        n = self.n
+        self._M = np.zeros((n, n))
+        if n and self.exact:
+            k_s, _ = self._split_kernel()
+            S = self.gp.X[:n, : self.obs_dim]
+            S2 = np.asarray(self._next_obs, dtype=np.float64).reshape(n, self.obs_dim)
+            self._M[:, :] = k_s(S2, S)
+
+    def next_values(self) -> FloatArray:
+        """``Q̂(s'_j, a)`` for every sample ``j`` and action ``a``, shape ``(n, A)``."""
+        n = self.n
+        if not self.exact:
+            mean, _ = self.gp.predict_registered(self._qid)
+            return np.asarray(mean)[:, 0].reshape(n, self.n_actions)
+        _, l_a = self._split_kernel()
+        acts = np.arange(self.n_actions, dtype=np.float64) * self.action_scale
+        data_acts = self.gp.X[:n, self.obs_dim]
+        K_a = np.exp(-0.5 * ((acts[:, None] - data_acts[None, :]) / l_a) ** 2)  # (A, n)
+        w = self.gp.weights()[:, 0]
+        return self.q_init + self._M[:n, :n] @ (w[:, None] * K_a.T)
 
     def targets(self) -> FloatArray:
         """``y_j = r_j + γ max_a Q̂(s'_j, a)`` (``r_j`` at terminals) from the current posterior."""
-        mean, _ = self.gp.predict_registered(self._qid)
-        best = np.asarray(mean)[:, 0].reshape(self.n, self.n_actions).max(axis=1)
+        best = self.next_values().max(axis=1)
         r = np.asarray(self._rewards)
         return r + self.gamma * best * ~np.asarray(self._terminal, dtype=bool)
 
@@ -172,6 +232,7 @@ class QFunctionGP:
     def set_kernel(self, kernel: SEKernel) -> None:
         """Use new hyperparameters (refactorises once)."""
         self.gp.set_kernel(kernel)
+        self._rebuild_next_states()
         self.retarget()
 
     # ------------------------------------------------------------------ persistence
@@ -192,3 +253,4 @@ class QFunctionGP:
         self._rewards = [float(r) for r in state["rewards"]]
         self._terminal = [bool(t) for t in state["terminal"]]
         self._next_obs = [np.array(s) for s in state["next_obs"]]
+        self._rebuild_next_states()

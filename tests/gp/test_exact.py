@@ -220,3 +220,16 @@ def test_memory_is_panelled() -> None:
     gp = ExactGP(3, 1, KERNEL)
     gp.add(X, Y)
     assert gp._post.factor.nbytes < 0.7 * 1000**2 * 8
+
+
+@pytest.mark.parametrize("mean", ["zero", "constant", 2.5])
+def test_weights_are_the_dense_representer_weights(mean: str | float) -> None:
+    rng = np.random.default_rng(4)
+    kernel = SEKernel([0.6, 1.3], 1.7, 0.05)
+    X, Y = rng.normal(size=(600, 2)), rng.normal(size=(600, 2))  # > two factor panels
+    gp = ExactGP(2, 2, kernel=kernel, mean=mean)
+    for i in range(0, 600, 25):
+        gp.add(X[i : i + 25], Y[i : i + 25])
+    c = Y.mean(axis=0) if mean == "constant" else np.zeros(2) if mean == "zero" else mean
+    K = kernel(X, X) + kernel.noise * np.eye(600)
+    np.testing.assert_allclose(gp.weights(), np.linalg.solve(K, Y - c), rtol=1e-7, atol=1e-9)
