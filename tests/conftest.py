@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")  # "dummy" renders black frames
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import mf_gym  # noqa: F401  (registers the environments)

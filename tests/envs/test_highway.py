@@ -75,6 +75,7 @@ def test_render_rgb_array_headless() -> None:
     env.reset(seed=0)
     img = env.render()
     assert img is not None and img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
+    assert img.std() > 10, "the frame shows the road, not a blank screen"
     clone = pickle.loads(pickle.dumps(env))  # the pygame viewer is dropped, not pickled
     assert clone.viewer is None
     env.close()

@@ -5,7 +5,7 @@ the ``DiscreteMetaAction`` actions, and differ in simulation frequency, traffic 
 checking. They cannot be placed, so a switch resets the target level (the chain warns once).
 
 Importing this module imports highway-env (which registers its own environments) and sets
-``SDL_VIDEODRIVER=dummy`` unless already set, for headless rendering.
+``SDL_VIDEODRIVER=offscreen`` unless already set, for headless rendering.
 """
 
 from __future__ import annotations

@@ -20,7 +20,9 @@ from __future__ import annotations
 import os
 from typing import Any
 
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # headless rgb_array rendering via pygame
+# Headless rgb_array rendering via pygame: with pygame-ce 2.5 the "dummy" driver draws black
+# frames, "offscreen" draws the scene.
+os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 import numpy as np
