@@ -147,6 +147,57 @@ def gpq_targets(n: int, n_actions: int, repeats: int) -> tuple[float, float]:
     return t_ext / repeats * 1e3, t_tgt / repeats * 1e3
 
 
+def time_sparse(n: int, fraction: float, repeats: int, Xq: np.ndarray) -> tuple[float, float]:
+    """Per step at ``n`` samples: ours (SparseGP, inducing points refreshed every 10 samples)
+    against GPyTorch's SGPR (``InducingPointKernel``) rebuilt with ``set_train_data``; both
+    predict mean and variance at ``Xq``. Returns milliseconds (ours, GPyTorch)."""
+    import gpytorch
+    import torch
+
+    from mf_agents.gp import SparseGP
+
+    X, Y = _data(n + repeats)
+    gp = SparseGP(3, 1, KERNEL, inducing_fraction=fraction, refresh_every=10)
+    gp.add(X[:n], Y[:n])
+    qid = gp.register_queries(Xq)
+    gp.predict_registered(qid)
+    t = time.perf_counter()
+    for i in range(n, n + repeats):
+        gp.add(X[i], Y[i])
+        gp.predict_registered(qid)
+    ours = (time.perf_counter() - t) / repeats * 1e3
+
+    class SGPR(gpytorch.models.ExactGP):
+        def __init__(self, x, y, lik, z):  # type: ignore[no-untyped-def]
+            super().__init__(x, y, lik)
+            self.mean_module = gpytorch.means.ZeroMean()
+            base = gpytorch.kernels.ScaleKernel(gpytorch.kernels.RBFKernel(ard_num_dims=3))
+            base.base_kernel.lengthscale = torch.as_tensor(KERNEL.lengthscales(3))
+            base.outputscale = KERNEL.outputscale
+            self.covar_module = gpytorch.kernels.InducingPointKernel(base, z, likelihood=lik)
+
+        def forward(self, x):  # type: ignore[no-untyped-def]
+            return gpytorch.distributions.MultivariateNormal(
+                self.mean_module(x), self.covar_module(x)
+            )
+
+    lik = gpytorch.likelihoods.GaussianLikelihood().double()
+    lik.noise = KERNEL.noise
+    z = torch.as_tensor(gp.Z).clone()
+    m = SGPR(torch.as_tensor(X[:n]), torch.as_tensor(Y[:n]), lik, z).double().eval()
+    lik.eval()
+    tq = torch.as_tensor(Xq)
+    with torch.no_grad(), gpytorch.settings.fast_pred_var(False):
+        m(tq).variance  # noqa: B018
+        t = time.perf_counter()
+        for i in range(n, n + repeats):
+            m.set_train_data(torch.as_tensor(X[: i + 1]), torch.as_tensor(Y[: i + 1]), False)
+            post = m(tq)
+            post.mean, post.variance  # noqa: B018
+    theirs = (time.perf_counter() - t) / repeats * 1e3
+    return ours, theirs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--sizes", type=int, nargs="+", default=[500, 1000, 2000, 5000])
@@ -168,6 +219,12 @@ def main() -> None:
             f"{n:>6} {ours:>8.2f} {t_set:>15.1f} {t_fant:>10.1f} "
             f"{t_set / ours:>8.0f} {t_fant / ours:>8.0f}"
         )
+    print("sparse, per-step add + predict at the same queries (ms)")
+    print(f"{'n':>6} {'inducing':>9} {'ours':>8} {'GPyTorch SGPR':>14} {'ratio':>7}")
+    for n in [500, 1000] if args.quick else [1000, 2000]:
+        for frac in (0.05, 0.15, 0.25):
+            ours_s, theirs_s = time_sparse(n, frac, max(args.repeats, 10), Xq)
+            print(f"{n:>6} {frac:>9.0%} {ours_s:>8.2f} {theirs_s:>14.1f} {theirs_s / ours_s:>7.0f}")
     if not args.quick:
         t_ext, t_tgt = gpq_targets(2000, 19, 3)
         print(

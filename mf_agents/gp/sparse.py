@@ -44,8 +44,10 @@ class SparseGP:
 
     Implementation choice: numpy, not GPyTorch's SGPR (``InducingPointKernel``), because
     GPyTorch rebuilds its predictive caches from scratch after every ``set_train_data`` while
-    this class does a rank-one update. The speed of the two has not been measured against each
-    other yet.
+    this class does a rank-one update. Measured per step (add one sample, then mean and variance
+    at 1764 registered points; ``benchmarks/gp_engine.py``, 2-core machine), with the same
+    inducing points: n = 1000 at 5/15/25 %: 3.6/9.6/18 ms here against 87/96/150 ms for
+    GPyTorch's SGPR; n = 2000: 12/66/82 ms against 47/247/521 ms.
 
     Args:
         input_dim: input dimension ``d``.
