@@ -70,6 +70,10 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         window: L of the switching rules.
         gamma: Discount γ.
         top_only: Learn in the top level only (the single-fidelity baselines).
+        cost_aware: Make the up rule weigh the chain's costs per sample (``env.unwrapped.costs``):
+            going up from ``i`` needs the window's std sum at most ``sigma_sum_th · (c_i /
+            c_{i+1})^cost_exponent`` (see :class:`~mf_agents.common.SwitchingRule`).
+        cost_exponent: κ of the cost-aware rule (0: the paper's rule).
         stats_window_size: Episodes averaged in ``rollout/ep_rew_mean``.
         tensorboard_log: Folder for tensorboard logs (SB3's).
         verbose: 0 silent, 1 info.
@@ -89,6 +93,8 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         window: int,
         gamma: float = 0.95,
         top_only: bool = False,
+        cost_aware: bool = False,
+        cost_exponent: float = 0.5,
         policy: str | type[Any] = "GreedyPolicy",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -120,7 +126,12 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         self.window = int(window)
         self.top_only = bool(top_only)
         self.n_fidelities = self.chain.n_fidelities if self.env is not None else 0
-        SwitchingRule(max(self.n_fidelities, 1), sigma_th, sigma_sum_th, window)  # validates
+        self.cost_aware = bool(cost_aware)
+        self.cost_exponent = float(cost_exponent)
+        self.level_costs = (
+            np.asarray(self.chain.costs, dtype=np.float64).copy() if self.env is not None else None
+        )
+        self._make_switching()  # validates
         self.switch_history: list[SwitchEvent] = []
         self.samples_per_fidelity = np.zeros(self.n_fidelities, dtype=np.int64)
         self._obs: Any = None
@@ -200,14 +211,23 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         self._rng = np.random.default_rng(self.seed)
         self.set_random_seed(self.seed)
         self.policy = GreedyPolicy(self)  # type: ignore[assignment]
-        self._switching = SwitchingRule(
-            max(self.n_fidelities, 1), self.sigma_th, self.sigma_sum_th, self.window
-        )
+        self._switching = self._make_switching()
         self._build_models()
         if self._learned is not None:
             self._restore_learned(self._learned)
             self._switching.history = list(self.switch_history)
             self._learned = None
+
+    def _make_switching(self) -> SwitchingRule:
+        costs = self.level_costs if self.cost_aware and self.n_fidelities else None
+        return SwitchingRule(
+            max(self.n_fidelities, 1),
+            self.sigma_th,
+            self.sigma_sum_th,
+            self.window,
+            costs=costs,
+            cost_exponent=self.cost_exponent,
+        )
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_rng", "_switching", "_obs", *self._live()]

@@ -159,13 +159,18 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         flat = np.fromiter((fn(s, a, s2) for s, a, s2 in zip(S, A, S2, strict=True)), float)
         return flat.reshape(n, n_actions, n)
 
-    def _replan(self, changed: int | None = None, action: int | None = None) -> None:
-        """Plan again after the model of level ``changed`` moved for ``action`` (``None``: all)."""
+    def _replan(
+        self, changed: int | Sequence[int] | None = None, action: int | None = None
+    ) -> None:
+        """Plan again after the model of level(s) ``changed`` moved for ``action`` (``None``:
+        all levels, all actions)."""
         P = [self.models[k].probabilities() for k in self.levels]
         known = [self.models[k].std() <= self.sigma_th for k in self.levels]
         todo = None
         if changed is not None:
-            todo = {self._plan_index(changed): None if action is None else [int(action)]}
+            rows = None if action is None else [int(action)]
+            levels = [changed] if isinstance(changed, int) else list(changed)
+            todo = {self._plan_index(k): rows for k in levels if k in self.models}
         self.planner.plan(P, known, todo)
 
     def _plan_index(self, level: int) -> int:
@@ -192,10 +197,12 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
     def _absorb(
         self, level: int, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool
     ) -> None:
-        self.models[level].add(
+        model = self.models[level]
+        model.add(
             np.asarray(obs, dtype=np.float64), int(action), np.asarray(next_obs, dtype=np.float64)
         )
-        self._replan(changed=level, action=action)
+        # a model that shares data across levels says which levels the sample moved
+        self._replan(changed=getattr(model, "changed_levels", level), action=action)
         if level == self.top and self.convergence_tol is not None:
             self._top_since_check += 1
             if self._top_since_check >= self.check_every:

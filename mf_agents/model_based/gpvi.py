@@ -6,9 +6,15 @@ from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from mf_agents.gp import SEKernel
 from mf_agents.model_based.base import ModelBasedAlgorithm
+from mf_agents.model_based.cross_fidelity import (
+    CrossFidelityTransitionModel,
+    CrossFidelityTransitionModels,
+    check_cross_fidelity_options,
+)
 from mf_agents.model_based.models import GPTransitionModel
 
 __all__ = ["GPVI", "GPVIMFRL"]
@@ -25,6 +31,12 @@ class GPVIMFRL(ModelBasedAlgorithm):
     below does not know, and up when the last ``window`` pairs it tried are known in sum
     (DESIGN.md §3). σ is the posterior standard deviation, in cells.
 
+    With ``cross_fidelity=True`` (beyond the paper) level ``k``'s model is instead the
+    autoregressive GP ``f_k = ρ_k f_{k-1} + δ_k`` over the samples of levels ``0 … k``
+    (:class:`~mf_agents.model_based.cross_fidelity.CrossFidelityTransitionModels`): the top level
+    borrows every cheaper sample, and a sample at level ``j`` replans levels ``j`` and above. The
+    switching rules are unchanged (one level at a time).
+
     Args:
         env: The chain, e.g. ``gym.make("mf_gym/GridNav-v0")``.
         sigma_th: σ_th, in cells.
@@ -38,7 +50,19 @@ class GPVIMFRL(ModelBasedAlgorithm):
             between checks (the paper uses 10%). Default ``None``, the whole budget: while
             unknown pairs keep their optimistic value the mean can stall long before the policy
             is good, so the experiments judge convergence from the learning curves instead.
-        **kwargs: See :class:`~mf_agents.model_based.base.ModelBasedAlgorithm`.
+        cross_fidelity: Model each level with the AR1 GP over its own and all lower levels'
+            samples.
+        delta_kernel: Cross-fidelity: kernel of each discrepancy ``δ_k`` in cell units (default
+            ``kernel``'s length scales and noise with a tenth of its output scale).
+        rho: Cross-fidelity: ``ρ_k``, one float or one per level above the lowest (default 1).
+        fit_every: Cross-fidelity: refit ``ρ`` and the kernels of an action's GPs by marginal
+            likelihood every so many samples of that action (``None``: fixed).
+        **kwargs: See :class:`~mf_agents.model_based.base.ModelBasedAlgorithm` (e.g.
+            ``cost_aware``, ``cost_exponent``).
+
+    Raises:
+        ValueError: On bad options, e.g. cross-fidelity options without ``cross_fidelity``,
+            ``cross_fidelity`` with ``top_only`` or a one-level chain, a bad ``rho``.
 
     Example:
         >>> import gymnasium as gym, mf_gym
@@ -58,9 +82,22 @@ class GPVIMFRL(ModelBasedAlgorithm):
         gamma: float = 0.95,
         kernel: SEKernel | None = None,
         convergence_tol: float | None = None,
+        cross_fidelity: bool = False,
+        delta_kernel: SEKernel | None = None,
+        rho: float | Sequence[float] = 1.0,
+        fit_every: int | None = None,
         **kwargs: Any,
     ) -> None:
         self.kernel = kernel
+        self.cross_fidelity = bool(cross_fidelity)
+        if not self.cross_fidelity and (
+            delta_kernel is not None or fit_every is not None or np.any(np.asarray(rho) != 1.0)
+        ):
+            raise ValueError("delta_kernel, rho and fit_every need cross_fidelity=True")
+        self.delta_kernel = delta_kernel
+        self.rho = rho
+        self.fit_every = fit_every
+        self._joint: CrossFidelityTransitionModels | None = None
         super().__init__(
             env,
             sigma_th=sigma_th,
@@ -72,9 +109,32 @@ class GPVIMFRL(ModelBasedAlgorithm):
             **kwargs,
         )
 
-    def _make_model(self, level: int) -> GPTransitionModel:
+    def _setup_model(self) -> None:
+        if self.cross_fidelity and self.env is not None:
+            n = 1 if self.top_only else self.n_fidelities
+            check_cross_fidelity_options(n, self.rho, self.fit_every)
+        super()._setup_model()
+
+    def _live(self) -> list[str]:
+        return [*super()._live(), "_joint"]
+
+    def _make_model(self, level: int) -> GPTransitionModel | CrossFidelityTransitionModel:
         assert self.grid is not None
-        return GPTransitionModel(self.grid, int(self.action_space.n), kernel=self.kernel)  # type: ignore[attr-defined]
+        n_actions = int(self.action_space.n)  # type: ignore[attr-defined]
+        if not self.cross_fidelity:
+            return GPTransitionModel(self.grid, n_actions, kernel=self.kernel)
+        if level == 0:
+            self._joint = CrossFidelityTransitionModels(
+                self.grid,
+                n_actions,
+                self.n_fidelities,
+                kernel=self.kernel,
+                delta_kernel=self.delta_kernel,
+                rho=self.rho,
+                fit_every=self.fit_every,
+            )
+        assert self._joint is not None
+        return self._joint.view(level)
 
 
 class GPVI(GPVIMFRL):
