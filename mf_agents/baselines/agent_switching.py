@@ -9,10 +9,6 @@ that the agent learns that high levels are dear. Unlike the GP learners of Surya
 
 from __future__ import annotations
 
-import io
-import json
-import zipfile
-from pathlib import Path
 from typing import Any, TypeVar
 
 import gymnasium as gym
@@ -21,11 +17,10 @@ from gymnasium.wrappers import TimeLimit
 from numpy.typing import NDArray
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from mf_agents.baselines.pinned import chain_of
-from mf_agents.baselines.transfer import _class_path, _import_class
+from mf_agents.baselines.wrapped import WrappedLearner
 from mf_gym import MultiFidelityEnv
 
 __all__ = ["AgentSwitching", "agent_switching_env"]
@@ -85,7 +80,7 @@ class _SampleBudget(BaseCallback):
         return not self.reached
 
 
-class AgentSwitching:
+class AgentSwitching(WrappedLearner):
     """An SB3 agent that chooses the level itself, compared by samples like the others.
 
     Args:
@@ -127,30 +122,6 @@ class AgentSwitching:
     def samples_per_fidelity(self) -> NDArray[np.int64]:
         """Samples taken per level since construction."""
         return self.chain.samples_per_fidelity - self._start
-
-    @property
-    def policy(self) -> Any:
-        """The inner learner's policy."""
-        return self.model.policy
-
-    @property
-    def logger(self) -> Logger:
-        """The inner learner's SB3 logger."""
-        return self.model.logger
-
-    def get_env(self) -> Any:
-        """The inner learner's (vectorised) environment."""
-        return self.model.get_env()
-
-    def predict(
-        self,
-        observation: Any,
-        state: tuple[NDArray[Any], ...] | None = None,
-        episode_start: NDArray[Any] | None = None,
-        deterministic: bool = False,
-    ) -> tuple[NDArray[Any], tuple[NDArray[Any], ...] | None]:
-        """The agent's action(s) for agent-mode observations (the level appended)."""
-        return self.model.predict(observation, state, episode_start, deterministic)
 
     def learn(
         self: SelfAS,
@@ -194,41 +165,19 @@ class AgentSwitching:
         self.num_timesteps += self.chain.total_samples - budget.start
         return self
 
-    def save(self, path: str | Path | io.BufferedIOBase) -> None:
-        """Save the inner learner and the switching settings in one zip archive."""
-        inner = io.BytesIO()
-        self.model.save(inner)
-        settings = {
-            "learner_class": _class_path(self.learner_class),
+    def _settings(self) -> dict[str, Any]:
+        return {
+            **super()._settings(),
             "cost_penalty": self.cost_penalty,
             "switch_penalty": self.switch_penalty,
-            "num_timesteps": self.num_timesteps,
         }
-        with zipfile.ZipFile(path, "w") as archive:
-            archive.writestr("learner.zip", inner.getvalue())
-            archive.writestr("baseline.json", json.dumps(settings))
 
-    @classmethod
-    def load(
-        cls: type[SelfAS],
-        path: str | Path | io.BufferedIOBase,
-        env: gym.Env | str | None = None,
-        **kwargs: Any,
-    ) -> SelfAS:
-        """Load an agent saved by :meth:`save`; ``env`` is needed only to keep learning."""
-        with zipfile.ZipFile(path) as archive:
-            settings = json.loads(archive.read("baseline.json"))
-            inner = archive.read("learner.zip")
-        self = cls.__new__(cls)
-        self.learner_class = _import_class(settings["learner_class"])
+    def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
         self.cost_penalty = float(settings["cost_penalty"])
         self.switch_penalty = float(settings["switch_penalty"])
-        self.num_timesteps = int(settings["num_timesteps"])
-        agent_env: Any = None
-        if env is not None:
-            agent_env = agent_switching_env(env, self.cost_penalty, self.switch_penalty)
-            self.env = agent_env
-            self.chain = chain_of(agent_env)
-            self._start = self.chain.samples_per_fidelity.copy()
-        self.model = self.learner_class.load(io.BytesIO(inner), env=agent_env, **kwargs)
-        return self
+        if env is None:
+            return None
+        self.env = agent_switching_env(env, self.cost_penalty, self.switch_penalty)
+        self.chain = chain_of(self.env)
+        self._start = self.chain.samples_per_fidelity.copy()
+        return self.env

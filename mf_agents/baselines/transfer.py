@@ -12,11 +12,6 @@ on the first call, and is not counted).
 
 from __future__ import annotations
 
-import importlib
-import io
-import json
-import zipfile
-from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -24,28 +19,16 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.utils import safe_mean
 
 from mf_agents.baselines.pinned import PinnedFidelity, chain_of
+from mf_agents.baselines.wrapped import WrappedLearner
 from mf_agents.common.base import MultiFidelityAlgorithm
 
 __all__ = ["Direct", "Frozen", "SingleFidelityBaseline", "Transferred"]
 
 SelfBaseline = TypeVar("SelfBaseline", bound="SingleFidelityBaseline")
-
-
-def _class_path(cls: type[Any]) -> str:
-    return f"{cls.__module__}:{cls.__qualname__}"
-
-
-def _import_class(path: str) -> type[Any]:
-    module, _, name = path.partition(":")
-    obj: Any = importlib.import_module(module)
-    for part in name.split("."):
-        obj = getattr(obj, part)
-    return obj
 
 
 class _LevelBudget(BaseCallback):
@@ -72,7 +55,7 @@ def _with_budget(view: PinnedFidelity, budget: int, callback: MaybeCallback) -> 
     return CallbackList(cbs)
 
 
-class SingleFidelityBaseline:
+class SingleFidelityBaseline(WrappedLearner):
     """A single-fidelity learner on a chain: a simulator phase, then the top level.
 
     Subclasses fix the two choices: whether there is a simulator phase and whether the learner
@@ -126,30 +109,6 @@ class SingleFidelityBaseline:
     def samples_per_fidelity(self) -> NDArray[np.int64]:
         """Samples taken per level, simulator phase included."""
         return self.view.samples_per_fidelity.copy()
-
-    @property
-    def policy(self) -> Any:
-        """The inner learner's policy."""
-        return self.model.policy
-
-    @property
-    def logger(self) -> Logger:
-        """The inner learner's SB3 logger."""
-        return self.model.logger
-
-    def get_env(self) -> Any:
-        """The inner learner's (vectorised) environment."""
-        return self.model.get_env()
-
-    def predict(
-        self,
-        observation: Any,
-        state: tuple[NDArray[Any], ...] | None = None,
-        episode_start: NDArray[Any] | None = None,
-        deterministic: bool = False,
-    ) -> tuple[NDArray[Any], tuple[NDArray[Any], ...] | None]:
-        """The inner learner's action(s), SB3's signature."""
-        return self.model.predict(observation, state, episode_start, deterministic)
 
     def learn(
         self: SelfBaseline,
@@ -247,62 +206,26 @@ class SingleFidelityBaseline:
     # ------------------------------------------------------------------ save / load
     def _settings(self) -> dict[str, Any]:
         return {
-            "baseline": _class_path(type(self)),
-            "learner_class": _class_path(self.learner_class),
+            **super()._settings(),
             "sim_samples": self.sim_samples,
             "sim_fidelity": self.sim_fidelity,
             "sim_done": self.sim_done,
             "level": self.view.level,
             "top": self.top,
             "samples_per_fidelity": self.view.samples_per_fidelity.tolist(),
-            "num_timesteps": self.num_timesteps,
         }
 
-    def save(self, path: str | Path | io.BufferedIOBase) -> None:
-        """Save the inner learner (SB3's zip) and the view's settings in one zip archive."""
-        inner = io.BytesIO()
-        self.model.save(inner)
-        with zipfile.ZipFile(path, "w") as archive:
-            archive.writestr("learner.zip", inner.getvalue())
-            archive.writestr("baseline.json", json.dumps(self._settings()))
-
-    @classmethod
-    def load(
-        cls: type[SelfBaseline],
-        path: str | Path | io.BufferedIOBase,
-        env: gym.Env | str | None = None,
-        **kwargs: Any,
-    ) -> SelfBaseline:
-        """Load a baseline saved by :meth:`save`.
-
-        Args:
-            path: The archive.
-            env: The chain to act in (needed to keep learning; ``predict`` works without).
-            **kwargs: Passed to the inner learner's ``load`` (e.g. ``device``).
-
-        Raises:
-            TypeError: When the archive holds another kind of baseline.
-        """
-        with zipfile.ZipFile(path) as archive:
-            settings = json.loads(archive.read("baseline.json"))
-            inner = archive.read("learner.zip")
-        kind = _import_class(settings["baseline"])
-        if not issubclass(kind, cls):
-            raise TypeError(f"the archive holds a {kind.__name__}, not a {cls.__name__}")
-        self = kind.__new__(kind)
-        self.learner_class = _import_class(settings["learner_class"])
+    def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
         self.sim_samples = int(settings["sim_samples"])
         self.sim_fidelity = int(settings["sim_fidelity"])
         self.sim_done = bool(settings["sim_done"])
         self.top = int(settings["top"])
-        self.num_timesteps = int(settings["num_timesteps"])
         view: Any = None
         if env is not None:
             view = PinnedFidelity(gym.make(env) if isinstance(env, str) else env, settings["level"])
             view.samples_per_fidelity[:] = settings["samples_per_fidelity"]
         self.view = view
-        self.model = self.learner_class.load(io.BytesIO(inner), env=view, **kwargs)
-        return self
+        return view
 
 
 class Direct(SingleFidelityBaseline):

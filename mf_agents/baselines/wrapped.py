@@ -1,0 +1,122 @@
+"""What the baselines that wrap an inner learner share: SB3's surface and a two-part save file.
+
+A baseline here holds an inner learner (an SB3 algorithm, or GPQ) acting in a view of the
+chain. ``predict``, ``policy``, ``logger`` and ``get_env`` are the inner learner's; ``save``
+writes one zip holding the inner learner's own SB3 zip and a JSON of the baseline's settings.
+"""
+
+from __future__ import annotations
+
+import importlib
+import io
+import json
+import zipfile
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any, TypeVar
+
+import gymnasium as gym
+from numpy.typing import NDArray
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.logger import Logger
+
+__all__ = ["WrappedLearner"]
+
+SelfWrapped = TypeVar("SelfWrapped", bound="WrappedLearner")
+
+
+def class_path(cls: type[Any]) -> str:
+    """``module:QualName`` of a class, to find it again on load."""
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def import_class(path: str) -> type[Any]:
+    """The class named by :func:`class_path`."""
+    module, _, name = path.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in name.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+class WrappedLearner(ABC):
+    """Base of the baselines around an inner learner (``self.model``)."""
+
+    learner_class: type[BaseAlgorithm]
+    model: BaseAlgorithm
+    num_timesteps: int
+
+    @property
+    def policy(self) -> Any:
+        """The inner learner's policy."""
+        return self.model.policy
+
+    @property
+    def logger(self) -> Logger:
+        """The inner learner's SB3 logger."""
+        return self.model.logger
+
+    def get_env(self) -> Any:
+        """The inner learner's (vectorised) environment."""
+        return self.model.get_env()
+
+    def predict(
+        self,
+        observation: Any,
+        state: tuple[NDArray[Any], ...] | None = None,
+        episode_start: NDArray[Any] | None = None,
+        deterministic: bool = False,
+    ) -> tuple[NDArray[Any], tuple[NDArray[Any], ...] | None]:
+        """The inner learner's action(s), SB3's signature."""
+        return self.model.predict(observation, state, episode_start, deterministic)
+
+    # ------------------------------------------------------------------ save / load
+    def _settings(self) -> dict[str, Any]:
+        """The baseline's own settings, as JSON values (subclasses add theirs)."""
+        return {
+            "baseline": class_path(type(self)),
+            "learner_class": class_path(self.learner_class),
+            "num_timesteps": self.num_timesteps,
+        }
+
+    @abstractmethod
+    def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
+        """Set the attributes :meth:`_settings` saved; return the inner learner's env (or None)."""
+
+    def save(self, path: str | Path | io.BufferedIOBase) -> None:
+        """Save the inner learner (SB3's zip) and the baseline's settings in one zip archive."""
+        inner = io.BytesIO()
+        self.model.save(inner)
+        with zipfile.ZipFile(path, "w") as archive:
+            archive.writestr("learner.zip", inner.getvalue())
+            archive.writestr("baseline.json", json.dumps(self._settings()))
+
+    @classmethod
+    def load(
+        cls: type[SelfWrapped],
+        path: str | Path | io.BufferedIOBase,
+        env: gym.Env | str | None = None,
+        **kwargs: Any,
+    ) -> SelfWrapped:
+        """Load a baseline saved by :meth:`save`.
+
+        Args:
+            path: The archive.
+            env: The chain to act in (needed to keep learning; ``predict`` works without).
+            **kwargs: Passed to the inner learner's ``load`` (e.g. ``device``).
+
+        Raises:
+            TypeError: When the archive holds another kind of baseline.
+        """
+        with zipfile.ZipFile(path) as archive:
+            settings = json.loads(archive.read("baseline.json"))
+            inner = archive.read("learner.zip")
+        kind = import_class(settings["baseline"])
+        if not issubclass(kind, cls):
+            raise TypeError(f"the archive holds a {kind.__name__}, not a {cls.__name__}")
+        self = kind.__new__(kind)
+        self.learner_class = import_class(settings["learner_class"])
+        self.num_timesteps = int(settings["num_timesteps"])
+        inner_env = self._restore(settings, env)
+        self.model = self.learner_class.load(io.BytesIO(inner), env=inner_env, **kwargs)
+        return self
