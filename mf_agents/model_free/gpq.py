@@ -14,6 +14,8 @@ from stable_baselines3.common.type_aliases import MaybeCallback
 
 from mf_agents.common.base import MultiFidelityAlgorithm
 from mf_agents.gp import SEKernel
+from mf_agents.model_based.cross_fidelity import check_cross_fidelity_options
+from mf_agents.model_free.cross_fidelity import CrossFidelityQFunction, CrossFidelityQFunctions
 from mf_agents.model_free.qmodel import QFunctionGP
 
 __all__ = ["GPQ", "GPQMFRL", "LASERNAV_KERNEL", "default_kernel"]
@@ -67,6 +69,12 @@ class GPQMFRL(MultiFidelityAlgorithm):
     unknown below, up when the last ``window`` pairs are known in sum) are the base class's;
     σ is the posterior standard deviation throughout.
 
+    With ``cross_fidelity=True`` (beyond the paper) ``Q̂_k`` is instead the autoregressive GP
+    ``Q_k = ρ_k Q_{k-1} + δ_k`` over the transitions of levels ``0 … k``
+    (:class:`~mf_agents.model_free.cross_fidelity.CrossFidelityQFunctions`), each level's
+    targets still computed with its own posterior; a sample at level ``j`` retrains levels ``j``
+    and above. Switching is unchanged (one level at a time).
+
     Defaults are the paper's laser-chain values: σ_th = 15, σ_th^sum = 60, L = 5 and the kernel
     of :func:`default_kernel`.
 
@@ -96,12 +104,20 @@ class GPQMFRL(MultiFidelityAlgorithm):
             samples there).
         fit_samples: Size of the batch for ``"batch"`` (paper: 2000).
         fit_fidelity: Level the batch is collected at (default 0, the cheapest).
-        fit_every: Samples between online refits.
+        fit_every: Samples between online refits (cross-fidelity: samples over all levels between
+            refits of ``ρ`` and every level's kernel by the joint marginal likelihood).
+        cross_fidelity: Learn each level's ``Q̂`` with the AR1 GP over its own and all lower
+            levels' transitions (exact GPs only).
+        delta_kernel: Cross-fidelity: kernel of each discrepancy ``δ_k`` (default ``kernel``'s
+            length scales and noise with a tenth of its output scale).
+        rho: Cross-fidelity: ``ρ_k``, one float or one per level above the lowest (default 1).
         **kwargs: SB3 options of :class:`~mf_agents.common.base.MultiFidelityAlgorithm`
             (``top_only``, ``seed``, ``verbose``, ``tensorboard_log``, ...).
 
     Raises:
-        ValueError: On a non-Box observation space, a bad ``beta``, ε or option.
+        ValueError: On a non-Box observation space, a bad ``beta``, ε or option (e.g.
+            ``cross_fidelity`` with ``top_only``, a one-level chain or ``inducing_fraction``;
+            ``delta_kernel`` or ``rho`` without ``cross_fidelity``).
 
     Example:
         >>> import gymnasium as gym, mf_gym
@@ -131,9 +147,19 @@ class GPQMFRL(MultiFidelityAlgorithm):
         fit_samples: int = 2000,
         fit_fidelity: int = 0,
         fit_every: int | None = None,
+        cross_fidelity: bool = False,
+        delta_kernel: SEKernel | None = None,
+        rho: float | Sequence[float] = 1.0,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
+        self.cross_fidelity = bool(cross_fidelity)
+        if not self.cross_fidelity and (delta_kernel is not None or np.any(np.asarray(rho) != 1)):
+            raise ValueError("delta_kernel and rho need cross_fidelity=True")
+        if self.cross_fidelity and inducing_fraction is not None:
+            raise ValueError("cross_fidelity uses exact GPs: leave inducing_fraction=None")
+        self.delta_kernel = delta_kernel
+        self.rho = rho
         self.beta_arg = beta
         self.kernel = kernel
         self.q_init = float(q_init)
@@ -175,6 +201,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
             if not isinstance(self.observation_space, spaces.Box):
                 raise ValueError(f"GPQ-MFRL needs Box observations, got {self.observation_space}")
             self.beta = self._beta_array(beta)
+            if self.cross_fidelity:
+                n = 1 if self.top_only else self.n_fidelities
+                check_cross_fidelity_options(n, rho, self.fit_every)
         if _init_setup_model:
             self._setup_model()
 
@@ -202,14 +231,32 @@ class GPQMFRL(MultiFidelityAlgorithm):
         return int(self.action_space.n)
 
     def _live(self) -> list[str]:
-        return ["models", "_cache"]
+        return ["models", "_cache", "_joint"]
 
     def _build_models(self) -> None:
         assert self.observation_space is not None
         if self.kernel is None:
             self.kernel = default_kernel(self.observation_space, self.n_actions)
         obs_dim = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
-        self.models: dict[int, QFunctionGP] = {
+        self._cache: dict[int, tuple[bytes, int, NDArray[np.float64], NDArray[np.float64]]] = {}
+        self._joint: CrossFidelityQFunctions | None = None
+        self.models: dict[int, QFunctionGP | CrossFidelityQFunction]
+        if self.cross_fidelity:
+            self._joint = CrossFidelityQFunctions(
+                obs_dim,
+                self.n_actions,
+                self.n_fidelities,
+                SEKernel(np.array(self.kernel._ls), self.kernel.outputscale, self.kernel.noise),
+                q_init=self.q_init,
+                gamma=self.gamma,
+                action_scale=self.action_scale,
+                delta_kernel=self.delta_kernel,
+                rho=self.rho,
+                fit_every=self.fit_every,
+            )
+            self.models = {k: self._joint.view(k) for k in self.levels}
+            return
+        self.models = {
             k: QFunctionGP(
                 obs_dim,
                 self.n_actions,
@@ -223,9 +270,8 @@ class GPQMFRL(MultiFidelityAlgorithm):
             )
             for k in self.levels
         }
-        self._cache: dict[int, tuple[bytes, int, NDArray[np.float64], NDArray[np.float64]]] = {}
 
-    def model_for(self, level: int) -> QFunctionGP:
+    def model_for(self, level: int) -> QFunctionGP | CrossFidelityQFunction:
         """The Q function used at ``level`` (GPQ has one, used wherever it acts)."""
         return self.models[self.top] if self.top_only else self.models[level]
 
