@@ -1,21 +1,43 @@
-"""The ``mfrl`` command."""
+"""The ``mfrl`` command: run learners on chains and reproduce the paper's experiments.
+
+Commands:
+    compare     GP-VI-MFRL, RMax-MFRL, GP-VI and RMax on GridNav; V(s0) figure and table.
+    reproduce   one experiment of DESIGN.md §4 over seeds, in parallel, resumable.
+    run         one learner on one chain; saves the model, SB3 logs and the switch history.
+    list        the chains, learners and experiments.
+    demo        step a chain with random actions and print the accounting.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
-import gymnasium as gym
-import numpy as np
+from mf_agents.experiments.registry import (
+    CHAINS,
+    DEFAULT_CHAIN,
+    EXPERIMENTS,
+    LEARNERS,
+    UnknownNameError,
+)
 
-import mf_gym
+__all__ = ["build_parser", "main"]
 
-__all__ = ["main"]
+_BACKENDS = ("local", "ray")
 
 
 def _demo(args: argparse.Namespace) -> int:
     """Random actions, moving up one level every ``steps / d`` samples; prints the accounting."""
+    import gymnasium as gym
+    import numpy as np
+
+    import mf_gym
+
+    np.set_printoptions(precision=3)
     env = gym.make(args.env)
     chain = env.unwrapped
     if not isinstance(chain, mf_gym.MultiFidelityEnv):
@@ -39,22 +61,179 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _list(args: argparse.Namespace) -> int:
+    print("chains:")
+    for c in CHAINS:
+        print(f"  {c}")
+    print("learners:")
+    for spec in LEARNERS.values():
+        print(f"  {spec.name:<12} {spec.description}")
+    print("experiments:")
+    for name, text in EXPERIMENTS.items():
+        print(f"  {name:<12} {text}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from mf_agents.experiments.registry import check_chain, learner_spec, parse_params
+    from mf_agents.experiments.trials import Trial, run_trial
+
+    spec = learner_spec(args.learner)
+    check_chain(args.env)
+    params = parse_params(args.param, spec)
+    trial = Trial(
+        "run", spec.name, args.env, args.steps, args.seed, params=params, eval_every=args.eval_every
+    )
+    out = Path(args.out)
+    result = run_trial(trial, out_dir=str(out))
+    spf = result["samples_per_fidelity"].tolist()
+    print(
+        f"{spec.name} on {args.env}: samples per level {spf}, "
+        f"{len(result['switches'])} switches, {result['wall_time']:.1f} s"
+    )
+    print(f"wrote {out / 'model.zip'}, {out / 'progress.csv'}, {out / 'switches.csv'}")
+    return 0
+
+
+def reproduce(
+    name: str,
+    out: Path,
+    seeds: int | None = None,
+    jobs: int = 1,
+    smoke: bool = False,
+    backend: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+    on_run: Any = None,
+) -> list[str]:
+    """Run (or resume) an experiment and analyse it; returns the files written under ``out``.
+
+    Args:
+        name: The experiment id.
+        out: Its output folder.
+        seeds: Number of seeds (default the experiment's).
+        jobs: Parallel processes (local backend).
+        smoke: Shrink the experiment to seconds.
+        backend: ``"local"`` or ``"ray"``.
+        address: Ray address.
+        progress: Show the progress bar.
+        on_run: Called with each trial about to run.
+
+    Raises:
+        UnknownNameError: For an unknown experiment.
+    """
+    from mf_agents.experiments.backends import run_trials
+    from mf_agents.experiments.registry import experiment
+
+    exp = experiment(name)
+    n = exp.default_seeds if seeds is None else seeds
+    trials = exp.make_trials(list(range(n)), smoke)
+    out.mkdir(parents=True, exist_ok=True)
+    results = run_trials(
+        trials, out, jobs=jobs, backend=backend, address=address, progress=progress, on_run=on_run
+    )
+    files: list[str] = exp.analyse(results, out)
+    return files
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    out = Path(args.out) / args.experiment if args.out is None or args.nest else Path(args.out)
+    files = reproduce(
+        args.experiment, out, args.seeds, args.jobs, args.smoke, args.backend, args.address
+    )
+    print((out / "summary.md").read_text())
+    print(f"wrote {', '.join(str(out / f) for f in files)}")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from mf_agents.experiments.backends import run_trials
+    from mf_agents.experiments.model_based import value_analyse, value_trials
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    trials = value_trials(
+        list(range(args.seeds)), args.smoke, top=args.top_steps, total=args.steps, name="compare"
+    )
+    results = run_trials(trials, out, jobs=args.jobs, backend=args.backend, address=args.address)
+    files = value_analyse(results, out, name="compare")
+    print((out / "summary.md").read_text())
+    print(f"wrote {', '.join(str(out / f) for f in files)}")
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> Any:
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _add_backend(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=max(1, min(2, os.cpu_count() or 1)),
+        help="parallel processes (local backend)",
+    )
+    p.add_argument("--backend", choices=_BACKENDS, default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
+    p.add_argument("--smoke", action="store_true", help="shrink to seconds (for tests)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="mfrl", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="step a chain with random actions, print the accounting")
-    demo.add_argument("--env", default="mf_gym/ChainWalk-v0", choices=sorted(mf_gym.CHAIN_IDS))
-    demo.add_argument("--steps", type=int, default=200)
-    demo.add_argument("--seed", type=int, default=0)
-    demo.set_defaults(func=_demo)
+    """The argument parser of ``mfrl``."""
+    parser = _Parser(
+        prog="mfrl", description=__doc__, formatter_class=argparse.RawTextHelpFormatter
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("compare", help="the model-based learners on GridNav: figure + table")
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--steps", type=int, default=3000, help="budget of the MFRL learners")
+    p.add_argument("--top-steps", type=int, default=400, help="top-level samples per learner")
+    p.add_argument("--out", default="results/compare")
+    _add_backend(p)
+    p.set_defaults(func=_compare)
+
+    p = sub.add_parser("reproduce", help="one experiment of DESIGN.md §4, over seeds")
+    p.add_argument("experiment", help=f"one of: {', '.join(EXPERIMENTS)}")
+    p.add_argument("--seeds", type=int, default=None, help="number of seeds (default: per exp.)")
+    p.add_argument("--out", default=None, help="output folder (default results/EXPERIMENT)")
+    p.add_argument("--nest", action="store_true", help="write to OUT/EXPERIMENT")
+    _add_backend(p)
+    p.set_defaults(func=_reproduce)
+
+    p = sub.add_parser("run", help="one learner on one chain")
+    p.add_argument("learner", help=f"one of: {', '.join(LEARNERS)}")
+    p.add_argument("--env", default=DEFAULT_CHAIN, help=f"one of: {', '.join(CHAINS)}")
+    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--eval-every", type=int, default=100)
+    p.add_argument("--out", default="results/run")
+    p.set_defaults(func=_run)
+
+    p = sub.add_parser("list", help="chains, learners, experiments")
+    p.set_defaults(func=_list)
+
+    p = sub.add_parser("demo", help="step a chain with random actions, print the accounting")
+    p.add_argument("--env", default="mf_gym/ChainWalk-v0", choices=CHAINS)
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_demo)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mfrl`` console script."""
     args = build_parser().parse_args(argv)
-    np.set_printoptions(precision=3)
-    return int(args.func(args))
+    if args.command == "reproduce" and args.out is None:
+        args.out, args.nest = "results", True
+    try:
+        return int(args.func(args))
+    except UnknownNameError as exc:
+        print(f"mfrl: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

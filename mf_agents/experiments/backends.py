@@ -1,0 +1,149 @@
+"""Where trials run: local processes (the default) or Ray tasks; results cached on disk.
+
+Each finished trial's result is pickled to ``<out>/trials/<trial.key>.pkl``, written to a
+temporary file first and moved into place, so an interrupted ``reproduce`` leaves only whole
+files and a rerun skips the trials that finished.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from mf_agents.experiments.trials import Trial, run_trial
+
+__all__ = ["BACKENDS", "load_result", "result_path", "run_trials"]
+
+BACKENDS = ("local", "ray")
+
+Result = dict[str, Any]
+
+
+def result_path(out_dir: Path, trial: Trial) -> Path:
+    """Where ``trial``'s result lives under ``out_dir``."""
+    return out_dir / "trials" / f"{trial.key}.pkl"
+
+
+def load_result(path: Path) -> Result:
+    """Read a result written by :func:`run_trials`."""
+    with path.open("rb") as f:
+        result: Result = pickle.load(f)
+    return result
+
+
+def _write_atomic(path: Path, result: Result) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("wb") as f:
+        pickle.dump(result, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _init_worker() -> None:
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def run_trials(
+    trials: Sequence[Trial],
+    out_dir: Path,
+    jobs: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+    on_run: Callable[[Trial], None] | None = None,
+) -> list[Result]:
+    """Run every trial not finished yet under ``out_dir``; return all results in order.
+
+    Args:
+        trials: The trials.
+        out_dir: The experiment's folder (results go to ``trials/``).
+        jobs: Parallel processes (local backend; ``1`` runs in this process).
+        backend: ``"local"`` or ``"ray"``.
+        address: Ray cluster address (``None``: start or join a local instance).
+        progress: Show a progress bar across runs (tqdm).
+        on_run: Called with each trial about to run (tests count executions with it).
+
+    Returns:
+        One result per trial, as :func:`~mf_agents.experiments.trials.run_trial` returns it.
+
+    Raises:
+        ValueError: For an unknown backend.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose from: {', '.join(BACKENDS)}")
+    todo = [t for t in trials if not result_path(out_dir, t).exists()]
+    from tqdm.auto import tqdm
+
+    bar = tqdm(
+        total=len(trials),
+        initial=len(trials) - len(todo),
+        disable=not progress,
+        desc=f"{out_dir.name} runs",
+        unit="run",
+    )
+    try:
+        if backend == "ray":
+            _run_ray(todo, out_dir, address, bar, on_run)
+        elif jobs <= 1 or len(todo) <= 1:
+            for t in todo:
+                if on_run is not None:
+                    on_run(t)
+                _write_atomic(result_path(out_dir, t), run_trial(t))
+                bar.update()
+        else:
+            _run_pool(todo, out_dir, jobs, bar, on_run)
+    finally:
+        bar.close()
+    return [load_result(result_path(out_dir, t)) for t in trials]
+
+
+def _run_pool(
+    todo: list[Trial], out_dir: Path, jobs: int, bar: Any, on_run: Callable[[Trial], None] | None
+) -> None:
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker) as pool:
+        futures = {}
+        for t in todo:
+            if on_run is not None:
+                on_run(t)
+            futures[pool.submit(run_trial, t)] = t
+        for fut in as_completed(futures):
+            _write_atomic(result_path(out_dir, futures[fut]), fut.result())
+            bar.update()
+
+
+def _run_ray(
+    todo: list[Trial],
+    out_dir: Path,
+    address: str | None,
+    bar: Any,
+    on_run: Callable[[Trial], None] | None,
+) -> None:
+    try:
+        import ray
+    except ImportError as exc:
+        raise RuntimeError("the ray backend needs ray: pip install 'mfrl[ray]'") from exc
+    if not ray.is_initialized():
+        env_vars = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+        ray.init(address=address, runtime_env={"env_vars": env_vars}, log_to_driver=False)
+    remote = ray.remote(num_cpus=1)(run_trial)
+    pending = {}
+    for t in todo:
+        if on_run is not None:
+            on_run(t)
+        pending[remote.remote(t)] = t
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        for ref in done:
+            _write_atomic(result_path(out_dir, pending.pop(ref)), ray.get(ref))
+            bar.update()

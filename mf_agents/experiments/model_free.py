@@ -1,0 +1,323 @@
+"""The model-free experiments: reward, value-change, sparse (LaserNav) and vi-vs-q.
+
+``reward``, ``value-change`` and ``sparse`` run on the paper's 3-level laser chain
+(``mf_gym/LaserNav-v0``, 7 beams; ``LaserNav180-v0`` for ``sparse``). ``vi-vs-q`` runs on GridNav:
+GP-VI-MFRL plans over a grid of *states* and treats the observation as the state, while
+LaserNav's observation is seven laser readings, not the pose its grid covers, so GP-VI-MFRL
+cannot run there (its constructor refuses the mismatch).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mf_agents.experiments.model_based import by_label, convergence_rows, ratio_rows
+from mf_agents.experiments.plotting import (
+    fmt,
+    on_grid,
+    save,
+    shaded,
+    subplots,
+    write_csv,
+    write_summary,
+)
+from mf_agents.experiments.trials import Experiment, Trial
+
+__all__ = ["EXPERIMENTS"]
+
+LASERNAV = "mf_gym/LaserNav-v0"
+LASERNAV180 = "mf_gym/LaserNav180-v0"
+GRIDNAV = "mf_gym/GridNav-v0"
+Result = dict[str, Any]
+
+#: The paper's headline for the model-free learner (Suryan et al., abstract).
+PAPER_MODEL_FREE = "up to 60% fewer real samples than the baselines"
+
+
+def _ms(values: Sequence[float], digits: int = 1) -> str:
+    v = np.asarray(values, dtype=np.float64)
+    return f"{fmt(float(np.mean(v)), digits)} ± {fmt(float(np.std(v)), digits)}"
+
+
+def _table(rows: list[dict[str, str]]) -> str:
+    if not rows:
+        return ""
+    keys = list(rows[0])
+    head = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    return "\n".join(head + ["| " + " | ".join(r[k] for k in keys) + " |" for r in rows])
+
+
+def _reward_figure(
+    groups: dict[str, list[Result]], out: Path, name: str, title: str
+) -> list[dict[str, Any]]:
+    """Cumulative reward of the real samples and the greedy return, against real samples."""
+    fig, axes = subplots(2, width=4.2)
+    csv_rows: list[dict[str, Any]] = []
+    for label, rs in groups.items():
+        cums = [np.cumsum(r["top_rewards"]) for r in rs]
+        length = max(len(c) for c in cums)
+        runs = np.full((len(rs), length), np.nan)
+        for i, c in enumerate(cums):
+            runs[i, : len(c)] = c
+        shaded(axes[0, 0], np.arange(1, length + 1), runs, label)
+        x, g = on_grid(
+            [np.asarray(r["curve"]["top"]) for r in rs],
+            [np.asarray(r["curve"]["greedy_return"]) for r in rs],
+        )
+        shaded(axes[0, 1], x, g, label)
+        for r, c in zip(rs, cums, strict=True):
+            every = max(1, len(c) // 200)
+            csv_rows += [
+                {
+                    "learner": label,
+                    "seed": r["trial"]["seed"],
+                    "real_samples": i + 1,
+                    "cumulative_reward": float(c[i]),
+                }
+                for i in range(0, len(c), every)
+            ]
+    axes[0, 0].set_ylabel("cumulative reward of the real samples")
+    axes[0, 1].set_ylabel("greedy return at the top")
+    for ax in axes[0]:
+        ax.set_xlabel("real (top-level) samples")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(title)
+    save(fig, out / f"{name}.png")
+    write_csv(out / f"{name}.csv", csv_rows)
+    return csv_rows
+
+
+def _cum_rows(groups: dict[str, list[Result]], at: int) -> list[dict[str, str]]:
+    rows = []
+    for label, rs in groups.items():
+        cum = [float(np.sum(r["top_rewards"][:at])) for r in rs]
+        n = [len(r["top_rewards"]) for r in rs]
+        rows.append(
+            {
+                "learner": label,
+                "real samples": _ms(n, 0),
+                f"cumulative reward, first {at} real samples": _ms(cum, 0),
+                "wall-clock (s)": _ms([r["wall_time"] for r in rs], 1),
+            }
+        )
+    return rows
+
+
+def _conv_doc() -> str:
+    from mf_agents.experiments.convergence import __doc__ as doc
+
+    return "Convergence: " + " ".join((doc or "").split("**Definition.**")[-1].split())
+
+
+# ---------------------------------------------------------------------- reward
+REWARD_LEARNERS = ("gpq-mfrl", "direct", "frozen", "transferred")
+
+
+def _reward_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
+    top, total, sim = (40, 200, 40) if smoke else (300, 2000, 300)
+    every, cap = (20, 30) if smoke else (100, 200)
+    trials = []
+    for learner in REWARD_LEARNERS:
+        for s in seeds:
+            mf = learner == "gpq-mfrl"
+            params = {} if learner in ("gpq-mfrl", "direct") else {"sim_samples": sim}
+            trials.append(
+                Trial(
+                    "reward",
+                    learner,
+                    LASERNAV,
+                    total if mf else top,
+                    s,
+                    params=params,
+                    top_steps=top if mf else None,
+                    eval_every=every,
+                    eval_max_steps=cap,
+                )
+            )
+    return trials
+
+
+def _reward_analyse(results: Sequence[Result], out: Path) -> list[str]:
+    groups = by_label(results)
+    _reward_figure(groups, out, "reward", "LaserNav: GPQ-MFRL against the baselines (GPQ inside)")
+    rows, means = convergence_rows(groups)
+    top = min(len(r["top_rewards"]) for r in results)
+    pairs = [("gpq-mfrl", b) for b in ("direct", "frozen", "transferred")]
+    ratios = ratio_rows(means, pairs, PAPER_MODEL_FREE)
+    write_csv(out / "ratios.csv", ratios)
+    write_csv(out / "cumulative.csv", _cum_rows(groups, top))
+    notes = [
+        "Baselines hold GPQ (one GP Q function); Frozen and Transferred first learn in the "
+        "kinematic level (not counted as real samples).",
+        _table(_cum_rows(groups, top)),
+        _table(ratios),
+        _conv_doc(),
+    ]
+    write_summary(
+        out, "reward: GPQ-MFRL vs Direct, Frozen, Transferred", rows, notes, ["reward.png"]
+    )
+    return ["reward.png", "reward.csv", "ratios.csv", "cumulative.csv", "summary.md"]
+
+
+# ---------------------------------------------------------------------- value-change
+def _value_change_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
+    total, every = (150, 30) if smoke else (2000, 100)
+    return [
+        Trial(
+            "value-change",
+            "gpq-mfrl",
+            LASERNAV,
+            total,
+            s,
+            eval_every=every,
+            eval_max_steps=30 if smoke else 200,
+            extras=("levels",),
+        )
+        for s in seeds
+    ]
+
+
+def _value_change_analyse(results: Sequence[Result], out: Path) -> list[str]:
+    sum_v = [np.asarray(r["curve"]["sum_v"]) for r in results]  # (m, d)
+    std = [np.asarray(r["curve"]["mean_std"]) for r in results]
+    steps = [np.asarray(r["curve"]["step"]) for r in results]
+    d = sum_v[0].shape[1]
+    fig, axes = subplots(2, width=4.2)
+    csv_rows: list[dict[str, Any]] = []
+    rows = []
+    for k in range(d):
+        change = []
+        for v in sum_v:
+            prev = np.abs(v[:-1, k])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                pct = 100.0 * np.abs(np.diff(v[:, k])) / np.where(prev > 0, prev, np.nan)
+            change.append(np.concatenate([[np.nan], pct]))
+        x, runs = on_grid(steps, change)
+        shaded(axes[0, 0], x, runs, f"level {k}")
+        x, runs_std = on_grid(steps, [s[:, k] for s in std])
+        shaded(axes[0, 1], x, runs_std, f"level {k}")
+        for r, c, s in zip(results, change, std, strict=True):
+            for i, t in enumerate(r["curve"]["step"]):
+                csv_rows.append(
+                    {
+                        "level": k,
+                        "seed": r["trial"]["seed"],
+                        "step": int(t),
+                        "pct_change_sum_v": float(c[i]),
+                        "mean_std": float(s[i, k]),
+                    }
+                )
+        last = [float(c[-1]) for c in change]
+        rows.append(
+            {
+                "level": str(k),
+                "seeds": str(len(results)),
+                "last % change of ΣV": _ms(last, 2),
+                "final mean std": _ms([float(s[-1, k]) for s in std], 2),
+                "initial mean std": _ms([float(s[0, k]) for s in std], 2),
+            }
+        )
+    axes[0, 0].set_ylabel("% change of ΣV between evaluations")
+    axes[0, 0].set_yscale("symlog", linthresh=1.0)
+    axes[0, 1].set_ylabel("mean posterior std of Q")
+    for ax in axes[0]:
+        ax.set_xlabel("samples, all levels")
+    axes[0, 0].legend()
+    fig.suptitle("GPQ-MFRL on LaserNav: how each level's Q settles")
+    save(fig, out / "value_change.png")
+    write_csv(out / "value_change.csv", csv_rows)
+    notes = [
+        "ΣV and the mean std are over 32 fixed probe observations (a seeded random walk at the "
+        "lowest level), evaluated for every level's GP at each evaluation."
+    ]
+    write_summary(out, "value-change: GPQ-MFRL per level", rows, notes, ["value_change.png"])
+    return ["value_change.png", "value_change.csv", "summary.md"]
+
+
+# ---------------------------------------------------------------------- sparse
+FRACTIONS = (0.05, 0.15, 0.25, None)
+
+
+def _sparse_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
+    top, total, every = (20, 150, 30) if smoke else (150, 2000, 100)
+    return [
+        Trial(
+            "sparse",
+            "gpq-mfrl",
+            LASERNAV180,
+            total,
+            s,
+            params={"inducing_fraction": f},
+            label="full GP" if f is None else f"sparse {round(100 * f)}%",
+            top_steps=top,
+            eval_every=every,
+            eval_max_steps=30 if smoke else 200,
+        )
+        for f in FRACTIONS
+        for s in seeds
+    ]
+
+
+def _sparse_analyse(results: Sequence[Result], out: Path) -> list[str]:
+    groups = by_label(results)
+    _reward_figure(groups, out, "sparse", "LaserNav180: sparse GPs against the full GP")
+    top = min(len(r["top_rewards"]) for r in results)
+    cum = _cum_rows(groups, top)
+    conv, _ = convergence_rows(groups)
+    write_csv(out / "cumulative.csv", cum)
+    notes = [
+        "GPQ-MFRL with inducing points a fraction of each level's data (refreshed every 10 "
+        "samples) against the exact GP.",
+        _table(conv),
+        _conv_doc(),
+    ]
+    write_summary(out, "sparse: inducing points vs the full GP", cum, notes, ["sparse.png"])
+    return ["sparse.png", "sparse.csv", "cumulative.csv", "summary.md"]
+
+
+# ---------------------------------------------------------------------- vi-vs-q
+def _vi_vs_q_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
+    top, total, every = (30, 150, 30) if smoke else (300, 3000, 50)
+    return [
+        Trial("vi-vs-q", learner, GRIDNAV, total, s, top_steps=top, eval_every=every)
+        for learner in ("gpvi-mfrl", "gpq-mfrl")
+        for s in seeds
+    ]
+
+
+def _vi_vs_q_analyse(results: Sequence[Result], out: Path) -> list[str]:
+    groups = by_label(results)
+    _reward_figure(groups, out, "vi_vs_q", "GridNav: GP-VI-MFRL against GPQ-MFRL")
+    top = min(len(r["top_rewards"]) for r in results)
+    rows = _cum_rows(groups, top)
+    conv, means = convergence_rows(groups)
+    ratios = ratio_rows(means, [("gpvi-mfrl", "gpq-mfrl")], "model-based needs fewer samples")
+    write_csv(out / "convergence.csv", conv)
+    notes = [
+        "Run on GridNav, not on the laser chain: GP-VI-MFRL plans on a grid over the states and "
+        "takes the observation as the state, but LaserNav's observation is seven laser "
+        "readings, not the pose its grid covers, so GP-VI-MFRL cannot run there. GridNav is "
+        "the chain both learners can run.",
+        _table(conv),
+        _table(ratios),
+        _conv_doc(),
+    ]
+    write_summary(out, "vi-vs-q: GP-VI-MFRL vs GPQ-MFRL", rows, notes, ["vi_vs_q.png"])
+    return ["vi_vs_q.png", "vi_vs_q.csv", "convergence.csv", "summary.md"]
+
+
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e
+    for e in (
+        Experiment("reward", "reward vs real samples", _reward_trials, _reward_analyse, 3),
+        Experiment(
+            "value-change", "per-level ΣV and std", _value_change_trials, _value_change_analyse, 3
+        ),
+        Experiment("sparse", "sparse vs full GP", _sparse_trials, _sparse_analyse, 2),
+        Experiment("vi-vs-q", "GP-VI-MFRL vs GPQ-MFRL", _vi_vs_q_trials, _vi_vs_q_analyse, 5),
+    )
+}

@@ -1,0 +1,171 @@
+"""The ``mfrl`` command: every experiment in smoke mode, resuming, bad arguments, run, Ray."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mf_agents.experiments.backends import result_path, run_trials
+from mf_agents.experiments.cli import main, reproduce
+from mf_agents.experiments.convergence import convergence_index, samples_to_convergence
+from mf_agents.experiments.registry import EXPERIMENTS, experiment
+from mf_agents.experiments.trials import Trial, run_trial
+
+
+@pytest.fixture(scope="module")
+def smoke_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, list[str]]]:
+    """Every experiment, once, in smoke mode with one seed."""
+    root = tmp_path_factory.mktemp("smoke")
+    out = {}
+    for name in EXPERIMENTS:
+        folder = root / name
+        out[name] = (folder, reproduce(name, folder, seeds=1, smoke=True, progress=False))
+    return out
+
+
+@pytest.mark.parametrize("name", list(EXPERIMENTS))
+def test_smoke_writes_figures_tables_summary(
+    smoke_runs: dict[str, tuple[Path, list[str]]], name: str
+) -> None:
+    folder, files = smoke_runs[name]
+    kinds = {Path(f).suffix for f in files}
+    assert {".png", ".csv", ".md"} <= kinds
+    for f in files:
+        assert (folder / f).stat().st_size > 0, f
+    assert (folder / "summary.md").read_text().startswith(f"# {name}")
+
+
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in line.strip().strip("|").split("|")]
+
+
+def _md_table(text: str) -> list[dict[str, str]]:
+    """The first markdown table of ``text``, as rows of strings."""
+    lines = text.splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith("|"))
+    block = []
+    for ln in lines[start:]:
+        if not ln.startswith("|"):
+            break
+        block.append(ln)
+    keys = _cells(block[0])
+    return [dict(zip(keys, _cells(ln), strict=True)) for ln in block[2:]]
+
+
+@pytest.mark.parametrize("name", list(EXPERIMENTS))
+def test_summary_numbers_are_the_csv_numbers(
+    smoke_runs: dict[str, tuple[Path, list[str]]], name: str
+) -> None:
+    folder, _ = smoke_runs[name]
+    with (folder / "summary.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    table = _md_table((folder / "summary.md").read_text())
+    assert table == rows
+
+
+def test_resumed_run_skips_finished_trials(tmp_path: Path) -> None:
+    ran: list[Trial] = []
+    reproduce("value-change", tmp_path, seeds=1, smoke=True, progress=False, on_run=ran.append)
+    assert len(ran) == 1
+    path = result_path(tmp_path, ran[0])
+    mtime = path.stat().st_mtime_ns
+    reproduce("value-change", tmp_path, seeds=1, smoke=True, progress=False, on_run=ran.append)
+    assert len(ran) == 1 and path.stat().st_mtime_ns == mtime
+    path.unlink()
+    reproduce("value-change", tmp_path, seeds=1, smoke=True, progress=False, on_run=ran.append)
+    assert len(ran) == 2 and path.exists()
+
+
+def test_parallel_processes_resume(tmp_path: Path) -> None:
+    trials = experiment("vi-vs-q").make_trials([0], True)
+    done = run_trials(trials[:1], tmp_path, jobs=2, progress=False)
+    ran: list[Trial] = []
+    results = run_trials(trials, tmp_path, jobs=2, progress=False, on_run=ran.append)
+    assert ran == trials[1:]
+    _assert_same(done[0], results[0])
+
+
+@pytest.mark.parametrize(
+    ("argv", "valid"),
+    [
+        (["run", "nope"], "gpvi-mfrl"),
+        (["run", "gpvi", "--env", "mf_gym/Nope-v0"], "mf_gym/GridNav-v0"),
+        (["run", "gpvi", "--param", "nope=1"], "sigma_th"),
+        (["reproduce", "nope"], "switching"),
+    ],
+)
+def test_bad_arguments_exit_nonzero_listing_choices(
+    argv: list[str], valid: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    assert main([*argv, "--out", str(tmp_path)]) != 0
+    err = capsys.readouterr().err
+    assert "choose from" in err and valid in err
+
+
+def test_bad_backend_exits_nonzero(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["compare", "--backend", "nope"])
+    assert exc.value.code != 0
+    assert "local" in capsys.readouterr().err
+
+
+def test_run_saves_model_logs_and_switches(tmp_path: Path) -> None:
+    import gymnasium as gym
+
+    from mf_agents.model_based import GPVIMFRL
+
+    argv = ["run", "gpvi-mfrl", "--env", "mf_gym/ChainWalk-v0", "--steps", "200"]
+    assert main([*argv, "--param", "sigma_th=0.3", "--out", str(tmp_path)]) == 0
+    for name in ("model.zip", "progress.csv", "switches.csv"):
+        assert (tmp_path / name).exists(), name
+    with (tmp_path / "switches.csv").open() as f:
+        switches = list(csv.DictReader(f))
+    assert switches and set(switches[0]) == {"step", "from_level", "to_level", "reason"}
+    model = GPVIMFRL.load(tmp_path / "model.zip", env=gym.make("mf_gym/ChainWalk-v0"))
+    assert model.predict(np.array([2.0], dtype=np.float32))[0] in (0, 1)
+
+
+def test_list_and_demo(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "gpq-mfrl" in out and "vi-vs-q" in out and "mf_gym/LaserNav-v0" in out
+    assert main(["demo", "--steps", "20"]) == 0
+
+
+def test_convergence_definition() -> None:
+    assert convergence_index([0.0, 50.0, 100.0, 100.0, 100.0]) == 2
+    assert convergence_index([100.0, 100.0, 100.0]) == 0
+    assert convergence_index([0.0, 100.0, 0.0, 100.0, 0.0]) == 4  # never settles: the budget
+    assert samples_to_convergence([0, 10, 20, 30], [-50.0, 96.0, 100.0, 100.0]) == 10.0
+
+
+def _assert_same(a: dict[str, Any], b: dict[str, Any]) -> None:
+    assert a["trial"] == b["trial"]
+    assert a["switches"] == b["switches"]
+    np.testing.assert_array_equal(a["samples_per_fidelity"], b["samples_per_fidelity"])
+    np.testing.assert_array_equal(a["top_rewards"], b["top_rewards"])
+    for key in a["curve"]:
+        if key != "wall":
+            np.testing.assert_array_equal(a["curve"][key], b["curve"][key], err_msg=key)
+
+
+def test_trials_are_deterministic_per_seed() -> None:
+    trial = Trial("t", "gpq-mfrl", "mf_gym/ChainWalk-v0", 80, 3, eval_every=20)
+    _assert_same(run_trial(trial), run_trial(trial))
+
+
+def test_ray_backend_equals_local(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    trials = [Trial("t", "gpvi-mfrl", "mf_gym/ChainWalk-v0", 80, s, eval_every=20) for s in (0, 1)]
+    local = run_trials(trials, tmp_path / "local", progress=False)
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = run_trials(trials, tmp_path / "ray", backend="ray", progress=False)
+    finally:
+        ray.shutdown()
+    for a, b in zip(local, remote, strict=True):
+        _assert_same(a, b)
