@@ -79,9 +79,9 @@ def ratio_rows(
     """``learner / baseline`` of the mean top-level samples to convergence, with the paper's."""
     rows = []
     for learner, baseline in pairs:
-        if learner not in means or baseline not in means or means[baseline] <= 0:
+        if learner not in means or baseline not in means:
             continue
-        ratio = means[learner] / means[baseline]
+        ratio = means[learner] / means[baseline] if means[baseline] > 0 else float("nan")
         rows.append(
             {
                 "learner": learner,
@@ -454,7 +454,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "switching", "samples per level over time", _switching_trials, _switching_analyse, 1
         ),
         Experiment("heatmap", "top-level posterior std", _heatmap_trials, _heatmap_analyse, 1),
-        Experiment("fidelity", "samples vs noise in Σ1", _fidelity_trials, _fidelity_analyse, 3),
+        Experiment("fidelity", "samples vs noise in Σ1", _fidelity_trials, _fidelity_analyse, 2),
         Experiment(
             "thresholds", "top share vs thresholds", _thresholds_trials, _thresholds_analyse, 3
         ),

@@ -87,7 +87,8 @@ def _reward_figure(
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(title)
     save(fig, out / f"{name}.png")
-    write_csv(out / f"{name}.csv", csv_rows)
+    header = ["learner", "seed", "real_samples", "cumulative_reward"]
+    write_csv(out / f"{name}.csv", csv_rows, header)
     return csv_rows
 
 
