@@ -33,6 +33,7 @@ nav:
       - Agent switching with PPO: tutorials/agent-switching-ppo.md
       - Sparse GPs on LaserNav180: tutorials/sparse-lasernav180.md
   - Results: results.md
+  - Cross-fidelity results: results_cross_fidelity.md
   - API reference:
       - mf_gym: api/mf_gym.md
       - mf_agents.common: api/common.md
