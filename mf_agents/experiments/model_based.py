@@ -456,7 +456,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         Experiment("heatmap", "top-level posterior std", _heatmap_trials, _heatmap_analyse, 1),
         Experiment("fidelity", "samples vs noise in Σ1", _fidelity_trials, _fidelity_analyse, 2),
         Experiment(
-            "thresholds", "top share vs thresholds", _thresholds_trials, _thresholds_analyse, 3
+            "thresholds", "top share vs thresholds", _thresholds_trials, _thresholds_analyse, 1
         ),
         Experiment("value", "V(s0) vs top samples", value_trials, value_analyse, 3),
     )

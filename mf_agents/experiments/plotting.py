@@ -96,8 +96,10 @@ def write_csv(
 
 
 def fmt(value: float, digits: int = 1) -> str:
-    """A number as the tables print it (``"nan"`` for a missing one)."""
-    return "nan" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
+    """A number as the tables print it (``"nan"`` for a missing one, ``1.2e+30`` for a huge one)."""
+    if value is None or not np.isfinite(value):
+        return "nan"
+    return f"{value:.2e}" if abs(value) >= 1e6 else f"{value:.{digits}f}"
 
 
 def write_summary(

@@ -169,3 +169,11 @@ def test_ray_backend_equals_local(tmp_path: Path) -> None:
         ray.shutdown()
     for a, b in zip(local, remote, strict=True):
         _assert_same(a, b)
+
+
+def test_compare_smoke_writes_figure_and_table(tmp_path: Path) -> None:
+    argv = ["compare", "--smoke", "--seeds", "1", "--jobs", "1", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    for name in ("compare.png", "compare.csv", "ratios.csv", "summary.md"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert "gpvi-mfrl" in (tmp_path / "summary.md").read_text()
