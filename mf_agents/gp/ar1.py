@@ -191,6 +191,19 @@ class AR1GP:
         """Posterior at registered query set ``qid``: O(m·p)."""
         return self._post.predict_registered(qid)
 
+    def weights(self) -> FloatArray:
+        """Representer weights ``w = (K + noise)⁻¹ (Y - c)`` over all levels' samples, ``(N, p)``.
+
+        The posterior mean at level ``k`` is ``c + K_k(x, X) w`` (see :attr:`rho_products`).
+        """
+        return self._post.weights()
+
+    @property
+    def rho_products(self) -> FloatArray:
+        """``C[k, l] = ρ_{l+1} ⋯ ρ_k`` (1 on the diagonal, 0 above it): level ``k``'s covariance
+        with a level-``l`` sample is ``Σ_{j ≤ min(k, l)} C[k, j] C[l, j] k_j``, shape ``(L, L)``."""
+        return np.array(self._post.cov.C)  # type: ignore[attr-defined]
+
     def set_targets(self, Y: ArrayLike) -> None:
         """Replace all targets ``(N, p)`` in insertion order (no refactorisation)."""
         self._post.set_targets(as_targets(Y, self.n, self.output_dim, "Y"))

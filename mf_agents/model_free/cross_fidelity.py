@@ -236,8 +236,8 @@ class CrossFidelityQFunctions:
         if not n_k:
             return out
         gp = self.gps[k]
-        w = gp._post.weights()[:, 0]  # mean = q_init + K w (the engine's representer weights)
-        C = gp._post.cov.C  # type: ignore[attr-defined]  # AR1Covariance's ρ products
+        w = gp.weights()[:, 0]  # mean = q_init + K w
+        C = gp.rho_products
         rows = np.asarray(self._row_level[k], dtype=np.int64)
         acts = np.arange(self.n_actions, dtype=np.float64) * self.action_scale
         data_acts = gp.X[:, self.obs_dim]
