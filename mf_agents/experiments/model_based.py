@@ -295,7 +295,7 @@ def _fidelity_analyse(results: Sequence[Result], out: Path) -> list[str]:
         "top-level share (%)",
         axes[0, 1],
     )
-    fig.suptitle("GP-VI-MFRL on GridNav: a worse simulator costs real samples")
+    fig.suptitle("GP-VI-MFRL on GridNav: samples against the noise in Σ1")
     save(fig, out / "fidelity.png")
     write_csv(out / "fidelity.csv", csv_rows)
     notes = [
