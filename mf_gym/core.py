@@ -49,7 +49,7 @@ class MultiFidelityEnv(gym.Env):
     Two ways to choose the level:
 
     * ``switching="algorithm"`` (default): the action space is the levels' own; a learner moves
-      between levels with :meth:`set_fidelity` (reach it through ``env.unwrapped``).
+      between levels with `set_fidelity` (reach it through ``env.unwrapped``).
     * ``switching="agent"``: the action space grows by two *switch* actions, "down" and "up", so
       an ordinary agent (SB3's DQN or PPO) chooses the level itself. A switch moves the level and
       carries the state across **without stepping any simulator**: it costs no sample and pays a
@@ -61,8 +61,8 @@ class MultiFidelityEnv(gym.Env):
       either end of the chain is a no-op.
 
     Every step reports ``info["fidelity"]`` and ``info["cost"]`` and is counted in
-    :attr:`samples_per_fidelity`, :attr:`cost_per_fidelity` and :attr:`total_cost`; these count
-    across episodes until :meth:`reset_accounting`.
+    `samples_per_fidelity`, `cost_per_fidelity` and `total_cost`; these count
+    across episodes until `reset_accounting`.
 
     Args:
         envs: The levels, lowest fidelity first (at least two).
@@ -70,14 +70,14 @@ class MultiFidelityEnv(gym.Env):
             (``StateMap.down`` is the paper's ρ_i). Identity by default.
         costs: Cost of one sample at each level, non-decreasing. Default ``10**k`` at level ``k``.
         switching: ``"algorithm"`` or ``"agent"``.
-        initial_fidelity: Level that :meth:`reset` starts in unless told otherwise.
+        initial_fidelity: Level that `reset` starts in unless told otherwise.
         cost_penalty: Each step's reward is reduced by ``cost_penalty * cost``; with agent
             switching this is how an agent learns that high levels are expensive.
         switch_penalty: Reward of a switch action in agent mode is ``-switch_penalty``.
         reward_fn: ``reward_fn(s, a, s_next)`` on simulator states, for model-based planners.
         terminal_fn: ``terminal_fn(s)`` on simulator states, for model-based planners.
-        grid: A :class:`~mf_gym.spaces.Grid` over the states, for planners.
-        check_observations: Raise :class:`InvalidObservationError` when a level returns a NaN or
+        grid: A [`Grid`][mf_gym.spaces.Grid] over the states, for planners.
+        check_observations: Raise `InvalidObservationError` when a level returns a NaN or
             out-of-space observation.
 
     Raises:

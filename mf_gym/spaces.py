@@ -1,7 +1,7 @@
 """State maps between fidelity levels and the planner's discretisation of the state.
 
 A chain's levels may describe the world at different resolutions (a 21×21 grid below a continuous
-physics simulator). A :class:`StateMap` moves a simulator state between two consecutive levels:
+physics simulator). A `StateMap` moves a simulator state between two consecutive levels:
 ``down`` is the paper's many-to-one ρ_i, ``up`` returns one representative of ρ_i⁻¹.
 """
 

@@ -1,6 +1,6 @@
 """A learned-switching baseline: an ordinary SB3 agent that picks the level itself.
 
-The chain is put in agent-switching mode (:class:`~mf_gym.MultiFidelityEnv` with
+The chain is put in agent-switching mode ([`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] with
 ``switching="agent"``): two extra actions move down or up the chain without taking a sample, the
 observation carries the level, and every sample's reward is reduced by ``cost_penalty · cost`` so
 that the agent learns that high levels are dear. Unlike the GP learners of Suryan et al. (arXiv
@@ -85,7 +85,7 @@ class AgentSwitching(WrappedLearner):
 
     Args:
         learner_class: An SB3 algorithm for discrete or box actions (DQN, PPO, A2C, SAC, ...).
-        env: The chain or its id (see :func:`agent_switching_env`).
+        env: The chain or its id (see `agent_switching_env`).
         cost_penalty: Reward reduction per unit of sample cost (the chain's costs).
         switch_penalty: Reward of a switch action is ``-switch_penalty``.
         policy: The SB3 policy.

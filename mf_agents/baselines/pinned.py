@@ -14,7 +14,7 @@ __all__ = ["PinnedFidelity", "chain_of"]
 
 
 def chain_of(env: gym.Env) -> MultiFidelityEnv:
-    """The :class:`~mf_gym.MultiFidelityEnv` under ``env``'s wrappers.
+    """The [`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] under ``env``'s wrappers.
 
     Raises:
         TypeError: When ``env`` is not a chain.
@@ -29,8 +29,8 @@ class PinnedFidelity(gym.Wrapper[Any, Any, Any, Any]):
     """Pins a chain to one level: every reset starts there and nothing switches.
 
     The baselines of the paper (Direct, Frozen, Transferred) hand their learner this view, so
-    that any single-fidelity learner — an SB3 algorithm or :class:`~mf_agents.model_free.GPQ` —
-    acts in one simulator of the chain. :meth:`pin` moves the view to another level from the
+    that any single-fidelity learner — an SB3 algorithm or [`GPQ`][mf_agents.model_free.GPQ] —
+    acts in one simulator of the chain. `pin` moves the view to another level from the
     next reset on (Frozen and Transferred move from the simulator to the top this way).
 
     Args:
@@ -61,7 +61,7 @@ class PinnedFidelity(gym.Wrapper[Any, Any, Any, Any]):
         return int(level)
 
     def pin(self, level: int) -> None:
-        """Act at ``level`` from the next :meth:`reset` on."""
+        """Act at ``level`` from the next `reset` on."""
         self.level = self._checked(level)
 
     def reset(

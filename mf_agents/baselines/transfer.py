@@ -5,9 +5,9 @@ From Suryan, Gondhalekar & Tokekar (arXiv 1712.06489, §5.2), after Cutler, Wals
 ``sim_samples`` samples in a simulator, then acts at the top with that policy, never updating;
 **Transferred** learns ``sim_samples`` in the simulator, then keeps learning at the top. The
 learner is any single-fidelity algorithm: an SB3 one (DQN, PPO, SAC, A2C, ...) or
-:class:`~mf_agents.model_free.GPQ`. It acts in a :class:`~mf_agents.baselines.PinnedFidelity`
-view of the chain, and ``learn(n)`` counts **top-level** samples (the simulator phase runs first,
-on the first call, and is not counted).
+[`GPQ`][mf_agents.model_free.GPQ]. It acts in a
+[`PinnedFidelity`][mf_agents.baselines.PinnedFidelity] view of the chain, and ``learn(n)`` counts
+**top-level** samples (the simulator phase runs first, on the first call, and is not counted).
 """
 
 from __future__ import annotations
@@ -63,7 +63,8 @@ class SingleFidelityBaseline(WrappedLearner):
 
     Args:
         learner_class: An SB3 algorithm class (``DQN``, ``PPO``, ...) or a
-            :class:`~mf_agents.common.base.MultiFidelityAlgorithm` subclass such as ``GPQ``.
+            [`MultiFidelityAlgorithm`][mf_agents.common.base.MultiFidelityAlgorithm] subclass such
+            as ``GPQ``.
         env: The chain (``switching="algorithm"``) or its registered id.
         sim_samples: Samples learned in the simulator before the top (0: none).
         sim_fidelity: Level of the simulator phase.

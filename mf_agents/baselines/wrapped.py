@@ -31,7 +31,7 @@ def class_path(cls: type[Any]) -> str:
 
 
 def import_class(path: str) -> type[Any]:
-    """The class named by :func:`class_path`."""
+    """The class named by `class_path`."""
     module, _, name = path.partition(":")
     obj: Any = importlib.import_module(module)
     for part in name.split("."):
@@ -81,7 +81,7 @@ class WrappedLearner(ABC):
 
     @abstractmethod
     def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
-        """Set the attributes :meth:`_settings` saved; return the inner learner's env (or None)."""
+        """Set the attributes `_settings` saved; return the inner learner's env (or None)."""
 
     def save(self, path: str | Path | io.BufferedIOBase) -> None:
         """Save the inner learner (SB3's zip) and the baseline's settings in one zip archive."""
@@ -98,7 +98,7 @@ class WrappedLearner(ABC):
         env: gym.Env | str | None = None,
         **kwargs: Any,
     ) -> SelfWrapped:
-        """Load a baseline saved by :meth:`save`.
+        """Load a baseline saved by `save`.
 
         Args:
             path: The archive.

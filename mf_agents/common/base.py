@@ -60,7 +60,8 @@ class GreedyPolicy:
 
 
 class MultiFidelityAlgorithm(BaseAlgorithm):
-    """Base for learners that act in a :class:`~mf_gym.MultiFidelityEnv` and pick the level.
+    """Base for learners that act in a [`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] and pick the
+    level.
 
     Args:
         env: The chain: a ``MultiFidelityEnv``, possibly inside Gymnasium wrappers (as
@@ -72,7 +73,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         top_only: Learn in the top level only (the single-fidelity baselines).
         cost_aware: Make the up rule weigh the chain's costs per sample (``env.unwrapped.costs``):
             going up from ``i`` needs the window's std sum at most ``sigma_sum_th · (c_i /
-            c_{i+1})^cost_exponent`` (see :class:`~mf_agents.common.SwitchingRule`).
+            c_{i+1})^cost_exponent`` (see [`SwitchingRule`][mf_agents.common.SwitchingRule]).
         cost_exponent: κ of the cost-aware rule (0: the paper's rule).
         stats_window_size: Episodes averaged in ``rollout/ep_rew_mean``.
         tensorboard_log: Folder for tensorboard logs (SB3's).
@@ -159,7 +160,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
 
     @property
     def chain(self) -> MultiFidelityEnv:
-        """The :class:`~mf_gym.MultiFidelityEnv` under the wrappers."""
+        """The [`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] under the wrappers."""
         chain = self.gym_env.unwrapped
         self._check_chain(chain)
         assert isinstance(chain, MultiFidelityEnv)
@@ -204,7 +205,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
 
     @abstractmethod
     def _restore_learned(self, state: dict[str, Any]) -> None:
-        """Rebuild the models from :meth:`_learned_state` (caches recomputed)."""
+        """Rebuild the models from `_learned_state` (caches recomputed)."""
 
     # ------------------------------------------------------------------ SB3 plumbing
     def _setup_model(self) -> None:
@@ -233,7 +234,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         return [*super()._excluded_save_params(), "_rng", "_switching", "_obs", *self._live()]
 
     def _live(self) -> list[str]:
-        """Attributes holding live models (caches); saved through :meth:`_learned_state`."""
+        """Attributes holding live models (caches); saved through `_learned_state`."""
         return []
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:

@@ -22,7 +22,7 @@ class AR1Covariance:
     ``c_{i,l} = ρ_{l+1} ⋯ ρ_i`` (``c_{i,i} = 1``).
 
     Args:
-        kernels: one :class:`SEKernel` per level (its ``noise`` is that level's noise).
+        kernels: one `SEKernel` per level (its ``noise`` is that level's noise).
         rho: ``ρ_1 … ρ_{L-1}``, shape ``(L - 1,)``.
     """
 
@@ -70,7 +70,7 @@ class AR1GP:
 
     ``f_k(x) = ρ_k f_{k-1}(x) + δ_k(x)``, ``δ_k ~ GP(0, k_k)``, levels ``0 … L-1`` lowest
     fidelity first (Emukit's convention). All levels' samples share one incrementally extended
-    Cholesky factor of the joint covariance (:class:`AR1Covariance`), so a sample at any level
+    Cholesky factor of the joint covariance (`AR1Covariance`), so a sample at any level
     costs O(N²) with ``N`` the total number of samples; every level borrows every cheaper
     sample. The prior mean is zero (or a float).
 
@@ -78,7 +78,7 @@ class AR1GP:
         n_levels: number of fidelity levels ``L``.
         input_dim: input dimension ``d`` (without the level).
         output_dim: outputs ``p`` sharing the covariance.
-        kernels: one :class:`SEKernel` per level (default ``SEKernel()`` each).
+        kernels: one `SEKernel` per level (default ``SEKernel()`` each).
         rho: ``ρ_1 … ρ_{L-1}``, shape ``(L - 1,)`` (default ones).
         mean: ``"zero"`` or a float.
         jitter: first jitter tried when a factorisation fails.
@@ -166,7 +166,8 @@ class AR1GP:
         return np.hstack([X, np.full((X.shape[0], 1), float(level))])
 
     def add(self, x: ArrayLike, y: ArrayLike, level: int) -> None:
-        """Add samples at ``level``: O(N²) each. Shapes as in :meth:`ExactGP.add`.
+        """Add samples at ``level``: O(N²) each. Shapes as in
+        [`mf_agents.gp.exact.ExactGP.add`][mf_agents.gp.exact.ExactGP.add].
 
         Raises:
             CholeskyError: if the factor cannot be extended; the GP is then unchanged.
@@ -194,7 +195,7 @@ class AR1GP:
     def weights(self) -> FloatArray:
         """Representer weights ``w = (K + noise)⁻¹ (Y - c)`` over all levels' samples, ``(N, p)``.
 
-        The posterior mean at level ``k`` is ``c + K_k(x, X) w`` (see :attr:`rho_products`).
+        The posterior mean at level ``k`` is ``c + K_k(x, X) w`` (see `rho_products`).
         """
         return self._post.weights()
 
@@ -222,8 +223,8 @@ class AR1GP:
     def fit_hyperparameters(self, max_iter: int = 200) -> tuple[list[SEKernel], FloatArray]:
         """Fit ``ρ`` and every level's kernel by maximising the joint marginal likelihood.
 
-        See :func:`mf_agents.gp.fitting.fit_ar1` (torch autograd + scipy L-BFGS-B on the exact
-        joint likelihood; for ``p > 1`` the sum over outputs).
+        See [`mf_agents.gp.fitting.fit_ar1`][mf_agents.gp.fitting.fit_ar1] (torch autograd + scipy
+        L-BFGS-B on the exact joint likelihood; for ``p > 1`` the sum over outputs).
 
         Returns:
             ``(kernels, rho)``, also set on the GP.
@@ -262,7 +263,7 @@ class AR1GP:
 
     @classmethod
     def from_state_dict(cls, d: dict[str, Any]) -> AR1GP:
-        """Rebuild from :meth:`state_dict`."""
+        """Rebuild from `state_dict`."""
         gp = cls(
             d["n_levels"],
             d["input_dim"],

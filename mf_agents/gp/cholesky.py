@@ -54,7 +54,7 @@ def safe_cholesky(
     Args:
         S: symmetric matrix, shape ``(k, k)`` (not modified).
         diag_add: per-row noise (plus earlier jitter) added to the diagonal, shape ``(k,)``.
-        jitters: extra jitters to try, in order (see :func:`jitter_sequence`).
+        jitters: extra jitters to try, in order (see `jitter_sequence`).
         scale: typical prior variance, for the absolute pivot floor.
         what: description of the samples, for the error message.
 
@@ -199,9 +199,9 @@ class BlockCholesky:
         self.n = n + k
 
     def copy_state(self) -> tuple[int]:
-        """Snapshot needed to undo :meth:`append` (rows past ``n`` are ignored)."""
+        """Snapshot needed to undo `append` (rows past ``n`` are ignored)."""
         return (self.n,)
 
     def restore(self, snap: tuple[int]) -> None:
-        """Undo to a snapshot from :meth:`copy_state`."""
+        """Undo to a snapshot from `copy_state`."""
         self.n = snap[0]

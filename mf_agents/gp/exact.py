@@ -15,7 +15,7 @@ FloatArray = NDArray[np.float64]
 
 
 class SECovariance:
-    """Adapter giving :class:`IncrementalPosterior` an :class:`SEKernel`."""
+    """Adapter giving `IncrementalPosterior` an `SEKernel`."""
 
     def __init__(self, kernel: SEKernel) -> None:
         self.kernel = kernel
@@ -40,7 +40,7 @@ class ExactGP:
     All outputs share the inputs and the kernel, so they share one Cholesky factor
     ``L Lᵀ = K + (noise + jitter)·I``. Adding a sample appends a row to ``L`` (no
     refactorisation); each registered query set keeps ``V = L⁻¹ K(X, X*)`` up to date, so
-    :meth:`predict_registered` costs O(m·p).
+    `predict_registered` costs O(m·p).
 
     Args:
         input_dim: input dimension ``d``.
@@ -183,7 +183,7 @@ class ExactGP:
         """Register query points ``Xq (m, d)`` whose posterior is kept up to date.
 
         Returns:
-            An id for :meth:`predict_registered` and :meth:`extend_queries`.
+            An id for `predict_registered` and `extend_queries`.
         """
         return self._post.register_queries(as_inputs(Xq, self.input_dim, "Xq"))
 
@@ -214,9 +214,10 @@ class ExactGP:
         """Maximise the exact marginal likelihood and use the result.
 
         Fits a GPyTorch ExactGP (``ScaleKernel(RBFKernel(ard))``, ``GaussianLikelihood``) with
-        BoTorch's ``fit_gpytorch_mll`` (L-BFGS-B), see :func:`mf_agents.gp.fitting.fit_se_kernel`.
-        With ``p > 1`` outputs the objective is the sum of their log-likelihoods under the one
-        shared kernel (a batched model whose hyperparameters are not batched).
+        BoTorch's ``fit_gpytorch_mll`` (L-BFGS-B), see
+        [`mf_agents.gp.fitting.fit_se_kernel`][mf_agents.gp.fitting.fit_se_kernel]. With ``p > 1``
+        outputs the objective is the sum of their log-likelihoods under the one shared kernel (a
+        batched model whose hyperparameters are not batched).
 
         Args:
             X: inputs ``(k, d)`` to fit on (default: the current data).
@@ -273,7 +274,7 @@ class ExactGP:
 
     @classmethod
     def from_state_dict(cls, d: dict[str, Any]) -> ExactGP:
-        """Rebuild a GP from :meth:`state_dict` (refactorises once; same predictions)."""
+        """Rebuild a GP from `state_dict` (refactorises once; same predictions)."""
         gp = cls(
             d["input_dim"],
             d["output_dim"],

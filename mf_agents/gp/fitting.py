@@ -22,7 +22,7 @@ def fit_se_kernel(
     max_iter: int = 200,
     min_noise: float = 1e-6,
 ) -> SEKernel:
-    """Fit an :class:`SEKernel` by maximising the exact marginal likelihood.
+    """Fit an `SEKernel` by maximising the exact marginal likelihood.
 
     A GPyTorch ``ExactGP`` with ``ScaleKernel(RBFKernel(ard_num_dims=d))``, a zero mean and a
     ``GaussianLikelihood`` is optimised with ``botorch.fit.fit_gpytorch_mll`` (scipy L-BFGS-B),
@@ -103,7 +103,7 @@ def fit_ar1(
 ) -> tuple[list[SEKernel], FloatArray]:
     """Fit an AR1 cross-fidelity GP by maximising its exact joint marginal likelihood.
 
-    The joint covariance of :class:`~mf_agents.gp.ar1.AR1Covariance` is written in torch
+    The joint covariance of [`AR1Covariance`][mf_agents.gp.ar1.AR1Covariance] is written in torch
     (float64); log length scales, log output scales, log noises (one per level) and ``ρ`` are
     optimised with scipy's L-BFGS-B on torch autograd gradients. For ``p > 1`` outputs the
     objective is the sum of their log-likelihoods.

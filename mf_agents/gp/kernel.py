@@ -85,7 +85,7 @@ class SEKernel:
 
     @classmethod
     def from_dict(cls, d: dict[str, object]) -> SEKernel:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of `to_dict`."""
         return cls(
             lengthscale=np.asarray(d["lengthscale"], dtype=np.float64),
             outputscale=float(d["outputscale"]),  # type: ignore[arg-type]

@@ -1,6 +1,6 @@
 """Incremental exact GP posterior over any covariance: the per-step hot path.
 
-Shared by :class:`~mf_agents.gp.ExactGP` and :class:`~mf_agents.gp.AR1GP`. With
+Shared by [`ExactGP`][mf_agents.gp.ExactGP] and [`AR1GP`][mf_agents.gp.AR1GP]. With
 ``L Lᵀ = K + diag(noise + jitter)`` it keeps ``α = L⁻¹ Y`` and ``β = L⁻¹ 1`` and, for each
 registered query set ``X*``, ``V = L⁻¹ K(X, X*)`` with the running sums ``Σ V²``, ``Vᵀα`` and
 ``Vᵀβ``. A new sample appends one row to ``L``, ``α``, ``β`` and every ``V`` (O(n² + n·m)), so
@@ -72,7 +72,7 @@ class IncrementalPosterior:
     Args:
         input_dim: columns of the (augmented) inputs ``D``.
         output_dim: number of outputs ``p`` sharing the covariance.
-        cov: covariance (see :class:`Covariance`).
+        cov: covariance (see `Covariance`).
         mean: ``"zero"``, ``"constant"`` (the per-output empirical mean of the targets, updated
             with the data) or a float.
         jitter: first jitter tried when a factorisation fails (0 disables escalation).

@@ -31,10 +31,11 @@ class SparseGP:
     """Sparse variational GP regression (SGPR / VFE, Titsias 2009), in numpy.
 
     The inducing inputs ``Z`` are ``max(min_inducing, ⌈inducing_fraction·n⌉)`` of the training
-    inputs, chosen by greedy pivoted Cholesky (:func:`~mf_agents.gp.inducing.select_inducing`),
-    and re-chosen every ``refresh_every`` new samples (O(n·u²), ``u = |Z|``); optionally the
-    hyperparameters are refitted then too. With ``Kuu = Lu Luᵀ``, ``A = Lu⁻¹ Kuf / ω`` and
-    ``B = I + A Aᵀ``, the VFE posterior at ``x*`` with ``w = Lu⁻¹ k_u(x*)`` is
+    inputs, chosen by greedy pivoted Cholesky
+    ([`select_inducing`][mf_agents.gp.inducing.select_inducing]), and re-chosen every
+    ``refresh_every`` new samples (O(n·u²), ``u = |Z|``); optionally the hyperparameters are
+    refitted then too. With ``Kuu = Lu Luᵀ``, ``A = Lu⁻¹ Kuf / ω`` and ``B = I + A Aᵀ``, the VFE
+    posterior at ``x*`` with ``w = Lu⁻¹ k_u(x*)`` is
 
     ``mean = c + wᵀ B⁻¹ A (y - c) / ω``, ``var = k** - wᵀw + wᵀ B⁻¹ w``.
 
@@ -368,7 +369,7 @@ class SparseGP:
 
     @classmethod
     def from_state_dict(cls, d: dict[str, Any]) -> SparseGP:
-        """Rebuild from :meth:`state_dict` with the same inducing points (same predictions)."""
+        """Rebuild from `state_dict` with the same inducing points (same predictions)."""
         gp = cls(
             d["input_dim"],
             d["output_dim"],

@@ -30,14 +30,15 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
     """Learns a transition model per level and plans with multi-fidelity value iteration.
 
     Args:
-        env: The chain (see :class:`~mf_agents.common.base.MultiFidelityAlgorithm`).
+        env: The chain (see
+            [`MultiFidelityAlgorithm`][mf_agents.common.base.MultiFidelityAlgorithm]).
         beta: β_i, the optimism bonus added to ``Q_{i-1}`` for pairs unknown at level ``i``:
             a float for every level, or one entry per level (``beta[0]`` unused).
         v_max: Value of a pair no level knows (default: the largest return possible, ``R_max /
             (1 - γ)`` over non-terminal transitions or the largest terminal reward).
         reward_fn: ``reward_fn(s, a, s_next)``; default the chain's.
         terminal_fn: ``terminal_fn(s)``; default the chain's.
-        grid: The planner's :class:`~mf_gym.Grid`; default the chain's.
+        grid: The planner's [`Grid`][mf_gym.Grid]; default the chain's.
         convergence_tol: Stop learning once the mean top-level value changes by less than this
             fraction between two checks (``None``: run the whole budget).
         check_every: Top-level samples between two such checks.

@@ -2,14 +2,14 @@
 
 The paper's GP-VI-MFRL trains each level's GP on that level's samples only. Here level ``k``'s
 model of the displacement ``s' - s`` under action ``a`` is the Kennedy–O'Hagan autoregressive GP
-(:class:`~mf_agents.gp.AR1GP`), ``f_k = ρ_k f_{k-1} + δ_k``, conditioned on the samples of
+([`AR1GP`][mf_agents.gp.AR1GP]), ``f_k = ρ_k f_{k-1} + δ_k``, conditioned on the samples of
 levels ``0 … k``: the top level borrows every cheaper sample, and a level never sees the data of
 a level above it (so the down rule still asks what the cheaper simulator itself has seen).
 
-:class:`CrossFidelityTransitionModels` holds those GPs for every level; its :meth:`view` of one
-level has the interface of :class:`~mf_agents.model_based.models.GPTransitionModel` (``add``,
-``probabilities()``, ``std()``, ``state_dict``), so the planner is unchanged. A sample at level
-``j`` changes the models of every level ``k >= j``; the view says which in ``changed_levels``.
+`CrossFidelityTransitionModels` holds those GPs for every level; its `view` of one
+level has the interface of [`GPTransitionModel`][mf_agents.model_based.models.GPTransitionModel]
+(``add``, ``probabilities()``, ``std()``, ``state_dict``), so the planner is unchanged. A sample at
+level ``j`` changes the models of every level ``k >= j``; the view says which in ``changed_levels``.
 """
 
 from __future__ import annotations
@@ -82,11 +82,12 @@ def check_cross_fidelity_options(
 class CrossFidelityTransitionModels:
     """Per level ``k`` and action ``a``, an AR1 GP over the samples of levels ``0 … k``.
 
-    Inputs and outputs are in cells as in :class:`~mf_agents.model_based.models.GPTransitionModel`
-    (the state divided by the grid's cell width; the output is the displacement). Every level's
-    GP keeps the cell centres registered as a query set of its own level, so absorbing a sample
-    at level ``j`` costs O(N_k²) for each level ``k >= j`` (``N_k``: samples of levels ``≤ k``
-    for that action) and refreshing that level's row of the planner O(N_k·m).
+    Inputs and outputs are in cells as in
+    [`GPTransitionModel`][mf_agents.model_based.models.GPTransitionModel] (the state divided by the
+    grid's cell width; the output is the displacement). Every level's GP keeps the cell centres
+    registered as a query set of its own level, so absorbing a sample at level ``j`` costs O(N_k²)
+    for each level ``k >= j`` (``N_k``: samples of levels ``≤ k`` for that action) and refreshing
+    that level's row of the planner O(N_k·m).
 
     Args:
         grid: The planner's grid.
@@ -95,14 +96,14 @@ class CrossFidelityTransitionModels:
         kernel: Kernel of the lowest level ``f_0``, in cell units (default length scale 0.7,
             output scale 1, noise 1e-2, as GP-VI-MFRL's).
         delta_kernel: Kernel of every discrepancy ``δ_k`` (its noise is level ``k``'s); default
-            :func:`default_delta_kernel` of ``kernel``.
+            `default_delta_kernel` of ``kernel``.
         rho: ``ρ_k``, one float or one per level above the lowest (default 1).
         fit_every: Refit ``ρ`` and the kernels of an action's GPs by maximising the joint
             marginal likelihood of its top-level GP (all its samples) every so many samples of
             that action (``None``: keep them fixed).
 
     Raises:
-        ValueError: On bad options (see :func:`check_cross_fidelity_options`).
+        ValueError: On bad options (see `check_cross_fidelity_options`).
 
     Example:
         >>> from mf_gym.envs.testing import chainwalk_grid
@@ -153,7 +154,7 @@ class CrossFidelityTransitionModels:
         return AR1GP(level + 1, d, d, kernels=kernels, rho=self._rhos[action][:level])
 
     def view(self, level: int) -> CrossFidelityTransitionModel:
-        """The model of one level, with :class:`GPTransitionModel`'s interface."""
+        """The model of one level, with `GPTransitionModel`'s interface."""
         if not 0 <= level < self.n_levels:
             raise ValueError(f"level must be in [0, {self.n_levels}), got {level}")
         return self._views[level]
@@ -223,7 +224,7 @@ class CrossFidelityTransitionModels:
         }
 
     def load_level_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore one level's GPs from :meth:`level_state_dict` (factors recomputed)."""
+        """Restore one level's GPs from `level_state_dict` (factors recomputed)."""
         k = int(state["level"])
         self.gps[k] = [AR1GP.from_state_dict(s) for s in state["gps"]]
         self.qids[k] = [int(s["queries"][0][0]) for s in state["gps"]]
@@ -236,11 +237,11 @@ class CrossFidelityTransitionModels:
 
 
 class CrossFidelityTransitionModel:
-    """One level's view of :class:`CrossFidelityTransitionModels`.
+    """One level's view of `CrossFidelityTransitionModels`.
 
     It has the interface the planner reads from
-    :class:`~mf_agents.model_based.models.GPTransitionModel`; ``std()`` is the posterior standard
-    deviation of the latent displacement of this level, in cells.
+    [`GPTransitionModel`][mf_agents.model_based.models.GPTransitionModel]; ``std()`` is the
+    posterior standard deviation of the latent displacement of this level, in cells.
 
     Args:
         models: The models of every level.
@@ -270,7 +271,7 @@ class CrossFidelityTransitionModel:
         return self.models.level_state_dict(self.level)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Rebuild this level's GPs from :meth:`state_dict`.
+        """Rebuild this level's GPs from `state_dict`.
 
         Raises:
             ValueError: When the state belongs to another level.

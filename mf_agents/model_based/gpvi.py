@@ -33,9 +33,9 @@ class GPVIMFRL(ModelBasedAlgorithm):
 
     With ``cross_fidelity=True`` (beyond the paper) level ``k``'s model is instead the
     autoregressive GP ``f_k = ρ_k f_{k-1} + δ_k`` over the samples of levels ``0 … k``
-    (:class:`~mf_agents.model_based.cross_fidelity.CrossFidelityTransitionModels`): the top level
-    borrows every cheaper sample, and a sample at level ``j`` replans levels ``j`` and above. The
-    switching rules are unchanged (one level at a time).
+    ([`CrossFidelityTransitionModels`][mf_agents.model_based.cross_fidelity.CrossFidelityTransitionModels]):
+    the top level borrows every cheaper sample, and a sample at level ``j`` replans levels ``j`` and
+    above. The switching rules are unchanged (one level at a time).
 
     Args:
         env: The chain, e.g. ``gym.make("mf_gym/GridNav-v0")``.
@@ -57,7 +57,7 @@ class GPVIMFRL(ModelBasedAlgorithm):
         rho: Cross-fidelity: ``ρ_k``, one float or one per level above the lowest (default 1).
         fit_every: Cross-fidelity: refit ``ρ`` and the kernels of an action's GPs by marginal
             likelihood every so many samples of that action (``None``: fixed).
-        **kwargs: See :class:`~mf_agents.model_based.base.ModelBasedAlgorithm` (e.g.
+        **kwargs: See [`ModelBasedAlgorithm`][mf_agents.model_based.base.ModelBasedAlgorithm] (e.g.
             ``cost_aware``, ``cost_exponent``).
 
     Raises:

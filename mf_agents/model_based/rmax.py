@@ -28,7 +28,7 @@ class RMaxMFRL(ModelBasedAlgorithm):
         m_known: Consecutive known steps before moving up.
         beta: β_i.
         gamma: Discount γ.
-        **kwargs: See :class:`~mf_agents.model_based.base.ModelBasedAlgorithm`.
+        **kwargs: See [`ModelBasedAlgorithm`][mf_agents.model_based.base.ModelBasedAlgorithm].
     """
 
     def __init__(

@@ -1,14 +1,14 @@
 """Q functions that share data across fidelities: an AR1 GP over (state, action) per level.
 
 The paper's GPQ-MFRL fits each level's ``Q̂_i`` to that level's transitions only. Here level
-``k``'s ``Q̂_k`` is the Kennedy–O'Hagan autoregressive GP (:class:`~mf_agents.gp.AR1GP`),
+``k``'s ``Q̂_k`` is the Kennedy–O'Hagan autoregressive GP ([`AR1GP`][mf_agents.gp.AR1GP]),
 ``Q_k = ρ_k Q_{k-1} + δ_k``, conditioned on the transitions of levels ``0 … k``, so the top
 level borrows every cheaper sample and a level never sees the data of a level above it.
 
-Targets are recomputed per level as in :class:`~mf_agents.model_free.qmodel.QFunctionGP`: level
-``j``'s transitions carry ``y = r + γ max_a Q̂_j(s', a)`` (``y = r`` at a terminal), computed with
-level ``j``'s own posterior, and appear with those targets in the GPs of every level ``k >= j``.
-A sample at level ``j`` therefore retrains levels ``j, j+1, …`` in that order, each one sweep.
+Targets are recomputed per level as in [`QFunctionGP`][mf_agents.model_free.qmodel.QFunctionGP]:
+level ``j``'s transitions carry ``y = r + γ max_a Q̂_j(s', a)`` (``y = r`` at a terminal), computed
+with level ``j``'s own posterior, and appear with those targets in the GPs of every level ``k >=
+j``. A sample at level ``j`` therefore retrains levels ``j, j+1, …`` in that order, each one sweep.
 
 The cost. Level ``k``'s GP holds ``N_k`` samples (levels ``≤ k``), ``n_k`` of them its own.
 Reading ``Q̂_k(s'_i, a)`` for its own ``n_k`` next states and ``A`` actions uses the SE kernel's
@@ -123,7 +123,7 @@ class CrossFidelityQFunctions:
         )
 
     def view(self, level: int) -> CrossFidelityQFunction:
-        """The Q function of one level, with :class:`QFunctionGP`'s interface."""
+        """The Q function of one level, with `QFunctionGP`'s interface."""
         if not 0 <= level < self.n_levels:
             raise ValueError(f"level must be in [0, {self.n_levels}), got {level}")
         return self._views[level]
@@ -298,7 +298,7 @@ class CrossFidelityQFunctions:
         }
 
     def load_level_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore one level from :meth:`level_state_dict` (factor and caches recomputed)."""
+        """Restore one level from `level_state_dict` (factor and caches recomputed)."""
         k = int(state["level"])
         self.gps[k] = AR1GP.from_state_dict(state["gp"])
         self._obs[k] = [np.array(s) for s in state["obs"]]
@@ -315,8 +315,8 @@ class CrossFidelityQFunctions:
 
 
 class CrossFidelityQFunction:
-    """One level's view of :class:`CrossFidelityQFunctions`, with
-    :class:`~mf_agents.model_free.qmodel.QFunctionGP`'s interface.
+    """One level's view of `CrossFidelityQFunctions`, with
+    [`QFunctionGP`][mf_agents.model_free.qmodel.QFunctionGP]'s interface.
 
     Args:
         models: The Q functions of every level.
@@ -373,7 +373,7 @@ class CrossFidelityQFunction:
         return self.models.level_state_dict(self.level)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Rebuild this level from :meth:`state_dict`.
+        """Rebuild this level from `state_dict`.
 
         Raises:
             ValueError: When the state belongs to another level.

@@ -34,7 +34,7 @@ def default_kernel(observation_space: spaces.Space[Any], n_actions: int) -> SEKe
     """The kernel GPQ-MFRL uses when none is given.
 
     For 7-dimensional observations with 19 actions (the paper's laser chain) the paper's kernel
-    :data:`LASERNAV_KERNEL`. Otherwise the same σ and ω² with observation length scales
+    `LASERNAV_KERNEL`. Otherwise the same σ and ω² with observation length scales
     ``0.25 · (high - low) · sqrt(d)`` (so the kernel's reach does not shrink as beams are added)
     and action length scale 1 (actions one step apart correlate at ``exp(-1/2)``).
 
@@ -59,24 +59,24 @@ class GPQMFRL(MultiFidelityAlgorithm):
     """Model-free multi-fidelity RL with one GP Q function per level (GPQ-MFRL).
 
     Each level ``i`` keeps its transitions ``D_i`` and a GP ``Q̂_i`` over (observation, action)
-    (:class:`~mf_agents.model_free.qmodel.QFunctionGP`). ``chooseAction`` at level ``i`` values
-    every action with ``Q̂_k(s, a)`` of the highest level ``k >= i`` that knows the pair (posterior
-    std ≤ ``sigma_th``); failing that, with the level below, ``Q̂_{i-1}(s, a) + β_i``, recursively
-    down to ``Q̂_0`` whose constant prior mean ``q_init`` is optimistic. It acts greedily on those
-    values (ties broken at random), with optional ε-greedy exploration. After each step the level
-    retrains all its targets ``y_j = r_j + γ max_a Q̂_i(s'_j, a)`` (``y = r`` at a terminal) and
-    refits the posterior mean without refactorising. The switching rules (down when a pair is
-    unknown below, up when the last ``window`` pairs are known in sum) are the base class's;
+    ([`QFunctionGP`][mf_agents.model_free.qmodel.QFunctionGP]). ``chooseAction`` at level ``i``
+    values every action with ``Q̂_k(s, a)`` of the highest level ``k >= i`` that knows the pair
+    (posterior std ≤ ``sigma_th``); failing that, with the level below, ``Q̂_{i-1}(s, a) + β_i``,
+    recursively down to ``Q̂_0`` whose constant prior mean ``q_init`` is optimistic. It acts
+    greedily on those values (ties broken at random), with optional ε-greedy exploration. After each
+    step the level retrains all its targets ``y_j = r_j + γ max_a Q̂_i(s'_j, a)`` (``y = r`` at a
+    terminal) and refits the posterior mean without refactorising. The switching rules (down when a
+    pair is unknown below, up when the last ``window`` pairs are known in sum) are the base class's;
     σ is the posterior standard deviation throughout.
 
     With ``cross_fidelity=True`` (beyond the paper) ``Q̂_k`` is instead the autoregressive GP
     ``Q_k = ρ_k Q_{k-1} + δ_k`` over the transitions of levels ``0 … k``
-    (:class:`~mf_agents.model_free.cross_fidelity.CrossFidelityQFunctions`), each level's
-    targets still computed with its own posterior; a sample at level ``j`` retrains levels ``j``
-    and above. Switching is unchanged (one level at a time).
+    ([`CrossFidelityQFunctions`][mf_agents.model_free.cross_fidelity.CrossFidelityQFunctions]), each
+    level's targets still computed with its own posterior; a sample at level ``j`` retrains levels
+    ``j`` and above. Switching is unchanged (one level at a time).
 
     Defaults are the paper's laser-chain values: σ_th = 15, σ_th^sum = 60, L = 5 and the kernel
-    of :func:`default_kernel`.
+    of `default_kernel`.
 
     Args:
         env: The chain, e.g. ``gym.make("mf_gym/LaserNav-v0")``.
@@ -86,7 +86,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         beta: β_i, one float or one per level (``beta[0]`` unused).
         gamma: Discount γ.
         kernel: SE kernel over ``(observation, action · action_scale)``; default
-            :func:`default_kernel`.
+            `default_kernel`.
         q_init: Constant prior mean of every ``Q̂_i`` (optimism for unvisited pairs).
         action_scale: Scale of the action input.
         epsilon: Final ε of ε-greedy exploration (0: greedy).
@@ -111,8 +111,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
         delta_kernel: Cross-fidelity: kernel of each discrepancy ``δ_k`` (default ``kernel``'s
             length scales and noise with a tenth of its output scale).
         rho: Cross-fidelity: ``ρ_k``, one float or one per level above the lowest (default 1).
-        **kwargs: SB3 options of :class:`~mf_agents.common.base.MultiFidelityAlgorithm`
-            (``top_only``, ``seed``, ``verbose``, ``tensorboard_log``, ...).
+        **kwargs: SB3 options of
+            [`MultiFidelityAlgorithm`][mf_agents.common.base.MultiFidelityAlgorithm] (``top_only``,
+            ``seed``, ``verbose``, ``tensorboard_log``, ...).
 
     Raises:
         ValueError: On a non-Box observation space, a bad ``beta``, ε or option (e.g.
@@ -351,7 +352,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         return self._predict(obs, self.top if level is None else level)[0].copy()
 
     def value(self, obs: Any, level: int | None = None) -> float:
-        """``max_a`` of :meth:`q_estimate` at a level (default the top), e.g. ``V(s0)``."""
+        """``max_a`` of `q_estimate` at a level (default the top), e.g. ``V(s0)``."""
         return float(self.q_estimate(obs, self.top if level is None else level).max())
 
     # ------------------------------------------------------------------ hyperparameters
@@ -440,8 +441,8 @@ class GPQMFRL(MultiFidelityAlgorithm):
 class GPQ(GPQMFRL):
     """GPQ: GPQ-MFRL's Q learner at the top level only (the paper's single-fidelity baseline).
 
-    Inside :class:`~mf_agents.baselines.Frozen` / :class:`~mf_agents.baselines.Transferred` it
-    learns wherever the pinned chain lets it act, with one GP.
+    Inside [`Frozen`][mf_agents.baselines.Frozen] / [`Transferred`][mf_agents.baselines.Transferred]
+    it learns wherever the pinned chain lets it act, with one GP.
     """
 
     def __init__(self, env: gym.Env | str | None, **kwargs: Any) -> None:

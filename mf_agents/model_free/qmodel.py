@@ -41,7 +41,7 @@ class QFunctionGP:
         q_init: Constant prior mean of ``Q̂`` (optimistic: unvisited pairs look good).
         gamma: Discount γ of the targets.
         action_scale: The action input is ``a · action_scale``.
-        inducing_fraction: ``None`` for an exact GP; else a :class:`~mf_agents.gp.SparseGP`
+        inducing_fraction: ``None`` for an exact GP; else a [`SparseGP`][mf_agents.gp.SparseGP]
             keeping this fraction of the data as inducing points.
         refresh_every: Sparse GP only: samples between two refreshes of the inducing points
             (and of the hyperparameters when ``fit_every`` is set).
@@ -247,7 +247,7 @@ class QFunctionGP:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Rebuild from :meth:`state_dict` (factor and caches recomputed)."""
+        """Rebuild from `state_dict` (factor and caches recomputed)."""
         self.gp = type(self.gp).from_state_dict(state["gp"])
         self._qid = int(state["qid"])
         self._rewards = [float(r) for r in state["rewards"]]

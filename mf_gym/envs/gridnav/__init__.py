@@ -7,24 +7,24 @@ east, south, west, each meant to move the robot one 1 m cell. The state is the p
 ``(x, y)`` in metres, the same coordinates at every level; the observation is that position
 (``Box(0, 21, (2,), float32)`` at every level).
 
-Levels, lowest fidelity first, with their default cost per step (:data:`GRIDNAV_COSTS`):
+Levels, lowest fidelity first, with their default cost per step (`GRIDNAV_COSTS`):
 
 =========================  ======================================================  =====
 level                      what it is                                              cost
 =========================  ======================================================  =====
-:class:`GridNavGrid`       point robot on cell centres, two walls, optional noise      1
-:class:`GridNavPhysics`    pymunk disc with mass and traction, four walls             10
-:class:`GridNavBullet`     pybullet cylinder: ground friction, lag, sensor noise     100
+`GridNavGrid`       point robot on cell centres, two walls, optional noise      1
+`GridNavPhysics`    pymunk disc with mass and traction, four walls             10
+`GridNavBullet`     pybullet cylinder: ground friction, lag, sensor noise     100
 =========================  ======================================================  =====
 
-Chains: :func:`make_gridnav` (Grid → Physics, as in the paper) and :func:`make_gridnav3`
+Chains: `make_gridnav` (Grid → Physics, as in the paper) and `make_gridnav3`
 (Grid → Physics → Bullet). Down to the grid a state goes to its cell's centre
-(:class:`~mf_gym.spaces.CellCenterMap`); between the physics levels it crosses unchanged. A state
-that lands inside a wall of the target level (a grid cell that is a wall only at the physics
+([`CellCenterMap`][mf_gym.spaces.CellCenterMap]); between the physics levels it crosses unchanged. A
+state that lands inside a wall of the target level (a grid cell that is a wall only at the physics
 levels) is moved to the nearest position where the robot fits. The chain's ``reward_fn`` and
 ``terminal_fn`` are those of the top level's layout; they are functions of the states alone and
-equal every level's own reward (how hits are recognised: :mod:`mf_gym.envs.gridnav.layout`).
-The registered ids end episodes after 200 steps.
+equal every level's own reward (how hits are recognised: `mf_gym.envs.gridnav.layout`). The
+registered ids end episodes after 200 steps.
 
 Example:
     >>> import gymnasium as gym
@@ -84,8 +84,8 @@ def make_gridnav(
         noise: Displacement noise of the grid level, in cells (the fidelity experiment's knob).
         diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
         render_mode: ``None`` or ``"rgb_array"``, for every level.
-        **chain_kwargs: Passed to :class:`~mf_gym.core.MultiFidelityEnv` (``costs`` defaults to
-            ``(1, 10)``).
+        **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
+            defaults to ``(1, 10)``).
     """
     layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
     envs = [
@@ -115,8 +115,8 @@ def make_gridnav3(
         noise: Displacement noise of the grid level, in cells.
         diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
         render_mode: ``None`` or ``"rgb_array"``, for every level.
-        **chain_kwargs: Passed to :class:`~mf_gym.core.MultiFidelityEnv` (``costs`` defaults to
-            ``(1, 10, 100)``).
+        **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
+            defaults to ``(1, 10, 100)``).
     """
     layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
     envs = [

@@ -18,8 +18,8 @@ __all__ = ["GridNavLevel"]
 class GridNavLevel(gym.Env):
     """Base of the GridNav levels: the robot's ``(x, y)`` is the state and the observation.
 
-    A level implements :meth:`get_state`, :meth:`_place` (put the robot at rest at a free
-    position) and :meth:`_move` (carry out one commanded displacement). The reward of every
+    A level implements `get_state`, `_place` (put the robot at rest at a free
+    position) and `_move` (carry out one commanded displacement). The reward of every
     transition is ``layout.reward(s, a, s_next)`` on the level's own states, so it equals the
     chain's ``reward_fn`` by construction; reaching the goal cell terminates the episode.
 

@@ -38,7 +38,7 @@ class GridNavBullet(GridNavLevel):
 
     With the defaults a free move covers about 0.93 m (the pymunk level: 1 m). Pickling
     reconnects to a fresh physics client, rebuilds the world and puts the robot back where it was;
-    :meth:`close` disconnects.
+    `close` disconnects.
 
     Args:
         walls: Wall rectangles ``(x0, y0, x1, y1)`` on whole cells (default: the paper's four).

@@ -18,7 +18,7 @@ simulator whether there was a contact. A transition is a *hit* (``-50``) when ei
   ``u`` is below one half (a bump at the grid level makes no progress at all; a physics robot that
   runs into a wall stops short of it), or
 * the move ended in contact after approaching an obstacle: the distance from ``s_next`` to some
-  wall or border side is below :data:`CONTACT_CLEARANCE` (the robot's radius, 0.3 m, plus 5 cm)
+  wall or border side is below `CONTACT_CLEARANCE` (the robot's radius, 0.3 m, plus 5 cm)
   and more than 2 cm smaller than it was from ``s``, so a robot that runs into a wall mid-move
   pays, while one that slides along a wall it already touches does not (as a grid robot moving
   along a wall does not).
@@ -91,7 +91,7 @@ _DIAGONALS = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))
 class GridNavLayout:
     """One GridNav world: walls, start and goal cells, and the action set.
 
-    Its :meth:`reward` and :meth:`terminal` are the chain's ``reward_fn`` and ``terminal_fn``
+    Its `reward` and `terminal` are the chain's ``reward_fn`` and ``terminal_fn``
     (see the module docstring for how a hit is recognised).
 
     Args:
@@ -258,7 +258,7 @@ class GridNavLayout:
 
         Args:
             s: State before the move, shape ``(2,)`` (or ``(N, 2)`` for a batch).
-            a: The action (an index into :attr:`directions`), or shape ``(N,)``.
+            a: The action (an index into `directions`), or shape ``(N,)``.
             s_next: State after the move, shape ``(2,)`` (or ``(N, 2)``).
 
         Returns:

@@ -1,10 +1,10 @@
 """GridNav's physics level (the paper's Σ2): a pymunk rigid body among four walls.
 
 The robot is a dynamic disc (radius 0.3 m, 1 kg) seen from above. A velocity controller drags it
-towards the commanded velocity through a :class:`pymunk.PivotJoint` to a kinematic control body
-with ``max_bias = 0`` (pymunk's tank example): the joint's ``max_force`` is the traction, so the
-robot accelerates and brakes at a finite rate. Walls and the border are static segments with
-friction, so the robot stops against a wall and slides along it. One action lasts
+towards the commanded velocity through a [`pymunk.PivotJoint`][pymunk.PivotJoint] to a kinematic
+control body with ``max_bias = 0`` (pymunk's tank example): the joint's ``max_force`` is the
+traction, so the robot accelerates and brakes at a finite rate. Walls and the border are static
+segments with friction, so the robot stops against a wall and slides along it. One action lasts
 ``action_time`` seconds of ``dt`` substeps: the command for ``action_time - brake_time``, then zero
 so that the robot ends each action at rest, and its ``(x, y)`` is the whole state.
 """
@@ -30,7 +30,7 @@ class GridNavPhysics(GridNavLevel):
     position; ``reset(options={"state": s})`` puts it there at rest (the nearest position clear of
     the walls when ``s`` is too close to one). ``info["contact"]`` says whether the disc touches a
     wall at the end of the move; the reward follows the state rule of
-    :mod:`mf_gym.envs.gridnav.layout`. The level draws no random numbers.
+    `mf_gym.envs.gridnav.layout`. The level draws no random numbers.
 
     Args:
         walls: Wall rectangles ``(x0, y0, x1, y1)`` on whole cells (default: the paper's four).

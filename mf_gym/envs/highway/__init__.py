@@ -1,6 +1,6 @@
 """Highway: a two-level chain on highway-env, for the deep-RL baselines.
 
-The levels (:mod:`mf_gym.envs.highway.levels`) share the task, the ``Kinematics`` observation and
+The levels (`mf_gym.envs.highway.levels`) share the task, the ``Kinematics`` observation and
 the ``DiscreteMetaAction`` actions, and differ in simulation frequency, traffic and collision
 checking. They cannot be placed, so a switch resets the target level (the chain warns once).
 
@@ -26,12 +26,12 @@ def make_highway(
     render_mode: str | None = None,
     **chain_kwargs: Any,
 ) -> MultiFidelityEnv:
-    """The two-level Highway chain: :class:`HighwayFast` (cost 1) → :class:`HighwayFull` (10).
+    """The two-level Highway chain: `HighwayFast` (cost 1) → `HighwayFull` (10).
 
     Args:
         config: highway-env configuration overrides applied to both levels.
         render_mode: ``None`` or ``"rgb_array"``.
-        **chain_kwargs: Passed to :class:`~mf_gym.core.MultiFidelityEnv`.
+        **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv].
 
     Example:
         >>> import gymnasium as gym

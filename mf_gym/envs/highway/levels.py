@@ -7,9 +7,9 @@ highway-env's default normalised and clipped features), so that a chain can appe
 in agent-switching mode and SB3's ``MlpPolicy`` takes it as it is. They differ in what they
 simulate:
 
-* :class:`HighwayFast`: like ``highway-fast-v0``: simulation frequency 5 Hz, 20 other vehicles,
+* `HighwayFast`: like ``highway-fast-v0``: simulation frequency 5 Hz, 20 other vehicles,
   only the ego vehicle checks collisions.
-* :class:`HighwayFull`: like ``highway-v0``: simulation frequency 15 Hz, 50 other vehicles, every
+* `HighwayFull`: like ``highway-v0``: simulation frequency 15 Hz, 50 other vehicles, every
   vehicle checks collisions.
 
 Neither can be placed in a state (no ``get_state``): a chain resets them on a switch.
@@ -124,7 +124,7 @@ class HighwayFull(HighwayEnv):
 class HighwayFast(HighwayFull):
     """Highway, low fidelity: like ``highway-fast-v0`` (5 Hz, 20 vehicles, ego collisions only).
 
-    Args are those of :class:`HighwayFull`.
+    Args are those of `HighwayFull`.
     """
 
     @classmethod

@@ -1,11 +1,11 @@
 """LaserNav: the laser-navigation chain of the model-free experiments (paper §5.2).
 
-Three levels over one arena (:mod:`mf_gym.envs.lasernav.arena`, a 10 m × 10 m room with four box
+Three levels over one arena (`mf_gym.envs.lasernav.arena`, a 10 m × 10 m room with four box
 obstacles), the same coordinates at each, so poses cross the chain by identity:
 
-* :class:`LaserNavKinematic` (cost 1): exact unicycle, numpy ray casting.
-* :class:`LaserNavPhysics` (cost 10): pymunk rigid body with bounded traction and real contacts.
-* :class:`LaserNavBullet` (cost 100): pybullet with ground friction, actuation lag, range noise.
+* `LaserNavKinematic` (cost 1): exact unicycle, numpy ray casting.
+* `LaserNavPhysics` (cost 10): pymunk rigid body with bounded traction and real contacts.
+* `LaserNavBullet` (cost 100): pybullet with ground friction, actuation lag, range noise.
 
 Constant speed 0.2 m/s; ``Discrete(19)`` angular velocities evenly spaced in [-1, 1] rad/s, each
 held 0.5 s; observation ``n_beams`` ranges in [1e-3, 5] m spread evenly over a 6·π/8 fan centred
@@ -97,7 +97,7 @@ def make_lasernav(
         render_mode: ``None`` or ``"rgb_array"``.
         level_kwargs: Extra keyword arguments for every level (e.g. ``start_noise``).
         bullet_kwargs: Extra keyword arguments for the pybullet level (e.g. ``range_noise``).
-        **chain_kwargs: Passed to :class:`~mf_gym.core.MultiFidelityEnv` (default costs
+        **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (default costs
             ``(1, 10, 100)``).
 
     Example:

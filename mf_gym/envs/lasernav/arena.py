@@ -1,7 +1,7 @@
 """The LaserNav arena, shared by every level: a 10 m × 10 m room with four box obstacles.
 
 Coordinates are metres, the room is ``[0, 10] × [0, 10]``, angles are radians counter-clockwise
-from the x axis. Every level builds its simulator from the same :data:`OBSTACLES` and the same
+from the x axis. Every level builds its simulator from the same `OBSTACLES` and the same
 walls, so a pose ``(x, y, θ)`` means the same place at every level and moves across the chain by
 identity. This module also holds the numpy geometry that the kinematic level simulates with and
 that every level uses to validate poses and to draw.

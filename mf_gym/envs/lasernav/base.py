@@ -1,9 +1,9 @@
 """What every LaserNav level shares: spaces, actions, reward, placing, rendering.
 
-The robot drives at a constant :data:`LINEAR_SPEED` and each action picks one of
-:data:`N_ACTIONS` angular velocities, evenly spaced in ``[-OMEGA_MAX, OMEGA_MAX]`` (action 9 drives
-straight), held for :data:`CONTROL_PERIOD`. The observation is ``n_beams`` laser ranges in
-``[MIN_RANGE, MAX_RANGE]``; the reward is the sum of the readings, or :data:`COLLISION_REWARD`
+The robot drives at a constant `LINEAR_SPEED` and each action picks one of
+`N_ACTIONS` angular velocities, evenly spaced in ``[-OMEGA_MAX, OMEGA_MAX]`` (action 9 drives
+straight), held for `CONTROL_PERIOD`. The observation is ``n_beams`` laser ranges in
+``[MIN_RANGE, MAX_RANGE]``; the reward is the sum of the readings, or `COLLISION_REWARD`
 on a collision, which ends the episode (``terminated=True``). There is no goal.
 
 The simulator state is the pose ``(x, y, θ)``, shape ``(3,)``, the same coordinates at every level.
@@ -61,9 +61,9 @@ def wrap_angle(theta: float) -> float:
 class LaserNavBase(gym.Env[NDArray[np.float32], np.int64]):
     """Common part of the LaserNav levels; a level supplies the simulator.
 
-    A subclass implements :meth:`_place` (put the robot at a pose, at rest), :meth:`_advance`
-    (hold an angular velocity for one control period, return whether it collided), :meth:`_pose`
-    and :meth:`_ranges`.
+    A subclass implements `_place` (put the robot at a pose, at rest), `_advance`
+    (hold an angular velocity for one control period, return whether it collided), `_pose`
+    and `_ranges`.
 
     Args:
         n_beams: Number of laser beams.

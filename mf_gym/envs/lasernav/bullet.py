@@ -52,7 +52,7 @@ class LaserNavBullet(LaserNavBase):
             0 applies the command at once. The lag state starts at 0 after each reset.
         friction: Lateral friction coefficient of the ground and the robot.
         time_step: Physics step [s]; ``CONTROL_PERIOD`` must be a multiple of it.
-        **kwargs: Those of :class:`~mf_gym.envs.lasernav.base.LaserNavBase`.
+        **kwargs: Those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 
     Raises:
         ValueError: When an argument is invalid.

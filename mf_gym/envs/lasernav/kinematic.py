@@ -21,7 +21,7 @@ __all__ = ["LaserNavKinematic"]
 class LaserNavKinematic(LaserNavBase):
     """LaserNav on an ideal unicycle: no dynamics, no noise, exact ranges.
 
-    Args are those of :class:`~mf_gym.envs.lasernav.base.LaserNavBase`.
+    Args are those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 
     Example:
         >>> env = LaserNavKinematic()

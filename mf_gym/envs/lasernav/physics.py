@@ -1,11 +1,12 @@
 """LaserNav, middle fidelity: a pymunk 7 rigid body driven through joints.
 
 The robot is a dynamic disc. As in pymunk's *tank* example, a kinematic *control body* carries the
-commanded velocity and drags the robot along with a :class:`pymunk.PivotJoint` (linear) and a
-:class:`pymunk.GearJoint` (angular) whose ``max_force`` bounds the traction, so the robot speeds up
-and turns with a short transient and is pushed back by what it touches. Walls and obstacle edges
-are static segments; a collision is a real contact reported by ``space.on_collision``. Ranges
-come from ``Space.segment_query_first`` (``alpha`` × range), skipping the robot by shape filter.
+commanded velocity and drags the robot along with a [`pymunk.PivotJoint`][pymunk.PivotJoint]
+(linear) and a [`pymunk.GearJoint`][pymunk.GearJoint] (angular) whose ``max_force`` bounds the
+traction, so the robot speeds up and turns with a short transient and is pushed back by what it
+touches. Walls and obstacle edges are static segments; a collision is a real contact reported by
+``space.on_collision``. Ranges come from ``Space.segment_query_first`` (``alpha`` × range), skipping
+the robot by shape filter.
 
 The space (callback included: a module-level function writing to a dict) pickles with the env.
 """
@@ -41,7 +42,7 @@ class LaserNavPhysics(LaserNavBase):
         mass: Mass of the robot [kg].
         max_force: Traction of the linear joint [N]; bounds the robot's acceleration.
         max_torque: Traction of the angular joint [N·m].
-        **kwargs: Those of :class:`~mf_gym.envs.lasernav.base.LaserNavBase`.
+        **kwargs: Those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
     """
 
     def __init__(
