@@ -97,11 +97,13 @@ def _cum_rows(groups: dict[str, list[Result]], at: int) -> list[dict[str, str]]:
     for label, rs in groups.items():
         cum = [float(np.sum(r["top_rewards"][:at])) for r in rs]
         n = [len(r["top_rewards"]) for r in rs]
+        per = [float(np.mean(r["top_rewards"])) for r in rs if len(r["top_rewards"])]
         rows.append(
             {
                 "learner": label,
                 "real samples": _ms(n, 0),
                 f"cumulative reward, first {at} real samples": _ms(cum, 0),
+                "mean reward per real sample": _ms(per, 1) if per else "nan",
                 "wall-clock (s)": _ms([r["wall_time"] for r in rs], 1),
             }
         )
@@ -266,13 +268,14 @@ def _sparse_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
 def _sparse_analyse(results: Sequence[Result], out: Path) -> list[str]:
     groups = by_label(results)
     _reward_figure(groups, out, "sparse", "LaserNav180: sparse GPs against the full GP")
-    top = min(len(r["top_rewards"]) for r in results)
-    cum = _cum_rows(groups, top)
+    reached = [len(r["top_rewards"]) for r in results if len(r["top_rewards"])]
+    cum = _cum_rows(groups, min(reached, default=0))
     conv, _ = convergence_rows(groups)
     write_csv(out / "cumulative.csv", cum)
     notes = [
         "GPQ-MFRL with inducing points a fraction of each level's data (refreshed every 10 "
-        "samples) against the exact GP.",
+        "samples) against the exact GP. The cumulative reward is over the real samples that "
+        "every run which reached the top level took; a run that never went up has none.",
         _table(conv),
         _conv_doc(),
     ]
