@@ -177,3 +177,10 @@ def test_compare_smoke_writes_figure_and_table(tmp_path: Path) -> None:
     for name in ("compare.png", "compare.csv", "ratios.csv", "summary.md"):
         assert (tmp_path / name).stat().st_size > 0, name
     assert "gpvi-mfrl" in (tmp_path / "summary.md").read_text()
+
+
+def test_registry_lists_every_registered_chain() -> None:
+    import mf_gym
+    from mf_agents.experiments.registry import CHAINS
+
+    assert set(CHAINS) == set(mf_gym.CHAIN_IDS)
