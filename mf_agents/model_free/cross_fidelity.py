@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from mf_agents.gp import AR1GP, SEKernel
 from mf_agents.model_based.cross_fidelity import check_cross_fidelity_options, default_delta_kernel
+from mf_agents.model_free.qmodel import bootstrap_targets
 
 __all__ = ["CrossFidelityQFunction", "CrossFidelityQFunctions"]
 
@@ -275,9 +276,9 @@ class CrossFidelityQFunctions:
         if lower_changed:
             gp.set_targets(self._assemble(k)[:, None])
         if self.n_at(k):
-            best = self.next_values(k).max(axis=1)
-            r = np.asarray(self._rewards[k])
-            self._targets[k] = r + self.gamma * best * ~np.asarray(self._terminal[k], dtype=bool)
+            self._targets[k] = bootstrap_targets(
+                self._rewards[k], self._terminal[k], self.next_values(k), self.gamma
+            )
             gp.set_targets(self._assemble(k)[:, None])
 
     # ------------------------------------------------------------------ persistence

@@ -26,9 +26,36 @@ from numpy.typing import NDArray
 
 from mf_agents.gp import ExactGP, SEKernel
 
-__all__ = ["QFunctionGP"]
+__all__ = ["QFunctionGP", "bootstrap_targets"]
 
 FloatArray = NDArray[np.float64]
+
+
+def bootstrap_targets(
+    rewards: Any, terminal: Any, next_values: FloatArray, gamma: float
+) -> FloatArray:
+    """Batch-retraining targets ``y_j = r_j + γ max_a Q̂(s'_j, a)`` (``y_j = r_j`` at terminals).
+
+    The bootstrapped value is clipped to the range every return can take given the rewards seen,
+    ``[min(r_min, 0) / (1 - γ), max(r_max, 0) / (1 - γ)]``. Without it the fixed-point iteration
+    can diverge: a GP that nearly interpolates its targets extrapolates to ``s'`` with weights
+    whose sum exceeds ``1/γ``, and every sweep multiplies the error (seen on LaserNav with the
+    paper's kernel: ``V(s0)`` reached 1e24 within 1500 samples). Clipping to values no policy can
+    exceed keeps the iteration bounded and changes nothing when the GP behaves.
+
+    Args:
+        rewards: ``r_j``, shape ``(n,)``.
+        terminal: Whether ``s'_j`` ended the episode, shape ``(n,)``.
+        next_values: ``Q̂(s'_j, a)``, shape ``(n, A)``.
+        gamma: Discount γ.
+    """
+    r = np.asarray(rewards, dtype=np.float64)
+    if not r.size:
+        return r
+    lo = min(float(r.min()), 0.0) / (1.0 - gamma)
+    hi = max(float(r.max()), 0.0) / (1.0 - gamma)
+    best = np.clip(np.asarray(next_values).max(axis=1), lo, hi)
+    return r + gamma * best * ~np.asarray(terminal, dtype=bool)
 
 
 class QFunctionGP:
@@ -220,9 +247,7 @@ class QFunctionGP:
 
     def targets(self) -> FloatArray:
         """``y_j = r_j + γ max_a Q̂(s'_j, a)`` (``r_j`` at terminals) from the current posterior."""
-        best = self.next_values().max(axis=1)
-        r = np.asarray(self._rewards)
-        return r + self.gamma * best * ~np.asarray(self._terminal, dtype=bool)
+        return bootstrap_targets(self._rewards, self._terminal, self.next_values(), self.gamma)
 
     def retarget(self) -> None:
         """One sweep of batch retraining: recompute all targets and refit the posterior mean."""

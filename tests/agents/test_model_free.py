@@ -217,3 +217,24 @@ class _StopAt(BaseCallback):
 def test_callback_returning_false_stops(learner: type[GPQMFRL], chain: str) -> None:
     model = learner(_make(chain), seed=0, **_kwargs(chain)).learn(500, callback=_StopAt(37))
     assert model.num_timesteps == 37
+
+
+def test_bootstrap_targets_are_clipped_to_the_possible_returns() -> None:
+    from mf_agents.model_free.qmodel import bootstrap_targets
+
+    r = np.array([1.0, -2.0, 3.0])
+    nv = np.array([[1e9, 0.0], [-1e9, -1e9], [5.0, 7.0]])
+    y = bootstrap_targets(r, np.array([False, False, True]), nv, gamma=0.5)
+    # returns lie in [-2 / 0.5, 3 / 0.5] = [-4, 6]
+    np.testing.assert_allclose(y, [1.0 + 0.5 * 6.0, -2.0 + 0.5 * -4.0, 3.0])
+
+
+def test_batch_retraining_stays_bounded_on_lasernav() -> None:
+    """With the paper's kernel the fixed-point iteration diverged (V(s0) ~ 1e24) before the
+    bootstrap was clipped; every value must stay within max|r| / (1 - γ)."""
+    env = gym.make("mf_gym/LaserNav-v0")
+    model = GPQMFRL(env, seed=0).learn(600)
+    obs, _ = env.reset(seed=0)
+    bound = 50.0 / (1.0 - model.gamma)
+    for level in range(3):
+        assert abs(model.value(obs, level=level)) <= bound
