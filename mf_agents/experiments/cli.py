@@ -22,6 +22,8 @@ from mf_agents.experiments.registry import (
     DEFAULT_CHAIN,
     EXPERIMENTS,
     LEARNERS,
+    VALUE_TOP,
+    VALUE_TOTAL,
     UnknownNameError,
 )
 
@@ -189,8 +191,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="the model-based learners on GridNav: figure + table")
     p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--steps", type=int, default=3000, help="budget of the MFRL learners")
-    p.add_argument("--top-steps", type=int, default=400, help="top-level samples per learner")
+    p.add_argument(
+        "--steps", type=int, default=VALUE_TOTAL, help="budget of the MFRL learners (all levels)"
+    )
+    p.add_argument(
+        "--top-steps", type=int, default=VALUE_TOP, help="top-level samples per learner (at most)"
+    )
     p.add_argument("--out", default="results/compare")
     _add_backend(p)
     p.set_defaults(func=_compare)

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.convergence import trial_convergence
+from mf_agents.experiments.convergence import CONVERGENCE_TOL, trial_convergence
 from mf_agents.experiments.plotting import (
     fmt,
     on_grid,
@@ -23,6 +23,7 @@ from mf_agents.experiments.plotting import (
     write_csv,
     write_summary,
 )
+from mf_agents.experiments.registry import VALUE_TOP, VALUE_TOTAL
 from mf_agents.experiments.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS", "by_label", "convergence_rows", "ratio_rows"]
@@ -52,21 +53,30 @@ def convergence_rows(
 ) -> tuple[list[dict[str, str]], dict[str, float]]:
     """One table row per learner: samples to convergence (top, total), final return and value.
 
+    A learner can "converge" to a poor policy, so each row also counts the runs whose final
+    greedy return is within the convergence tolerance (5%) of the best final return of any run in
+    the table (on GridNav: the runs that reach the goal).
+
     Returns:
         The rows (formatted strings) and each label's mean top-level samples to convergence.
     """
+    conv_of = {label: [trial_convergence(r) for r in rs] for label, rs in groups.items()}
+    finals = [c["final_return"] for conv in conv_of.values() for c in conv]
+    best = max(finals, default=float("nan"))
+    band = CONVERGENCE_TOL * abs(best)
     rows, means = [], {}
-    for label, rs in groups.items():
-        conv = [trial_convergence(r) for r in rs]
+    for label, conv in conv_of.items():
         top = [c["top"] for c in conv]
         means[label] = float(np.mean(top))
+        good = sum(c["final_return"] >= best - band - 1e-12 for c in conv)
         rows.append(
             {
                 "learner": label,
-                "seeds": str(len(rs)),
+                "seeds": str(len(conv)),
                 "top samples to convergence": _ms(top, 0),
                 "all samples to convergence": _ms([c["total"] for c in conv], 0),
                 "final greedy return": _ms([c["final_return"] for c in conv]),
+                f"runs within {CONVERGENCE_TOL:.0%} of the best return": f"{good}/{len(conv)}",
                 "final V(s0)": _ms([c["final_value"] for c in conv]),
             }
         )
@@ -371,12 +381,16 @@ VALUE_LEARNERS = ("gpvi-mfrl", "rmax-mfrl", "gpvi", "rmax")
 
 
 def value_trials(
-    seeds: Sequence[int], smoke: bool, top: int = 400, total: int = 3000, name: str = "value"
+    seeds: Sequence[int],
+    smoke: bool,
+    top: int = VALUE_TOP,
+    total: int = VALUE_TOTAL,
+    name: str = "value",
 ) -> list[Trial]:
     """GP-VI-MFRL, RMax-MFRL (``total`` samples, at most ``top`` at the top), GP-VI and RMax."""
     if smoke:
         top, total = 60, 200
-    every = 20 if smoke else 50
+    every = 20 if smoke else 100
     trials = []
     for learner in VALUE_LEARNERS:
         mf = learner.endswith("-mfrl")

@@ -121,8 +121,8 @@ REWARD_LEARNERS = ("gpq-mfrl", "direct", "frozen", "transferred")
 
 
 def _reward_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
-    top, total, sim = (40, 200, 40) if smoke else (300, 2000, 300)
-    every, cap = (20, 30) if smoke else (100, 200)
+    top, total, sim = (40, 200, 40) if smoke else (600, 4000, 300)
+    every, cap = (20, 30) if smoke else (50, 200)
     trials = []
     for learner in REWARD_LEARNERS:
         for s in seeds:
@@ -285,7 +285,8 @@ def _sparse_analyse(results: Sequence[Result], out: Path) -> list[str]:
 
 # ---------------------------------------------------------------------- vi-vs-q
 def _vi_vs_q_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
-    top, total, every = (30, 150, 30) if smoke else (300, 3000, 50)
+    # GP-VI-MFRL reaches GridNav's goal after about 600 top-level samples (2500 in all)
+    top, total, every = (30, 150, 30) if smoke else (1000, 5000, 100)
     return [
         Trial("vi-vs-q", learner, GRIDNAV, total, s, top_steps=top, eval_every=every)
         for learner in ("gpvi-mfrl", "gpq-mfrl")
@@ -317,7 +318,7 @@ def _vi_vs_q_analyse(results: Sequence[Result], out: Path) -> list[str]:
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in (
-        Experiment("reward", "reward vs real samples", _reward_trials, _reward_analyse, 3),
+        Experiment("reward", "reward vs real samples", _reward_trials, _reward_analyse, 5),
         Experiment(
             "value-change", "per-level ΣV and std", _value_change_trials, _value_change_analyse, 3
         ),

@@ -19,6 +19,8 @@ __all__ = [
     "DEFAULT_CHAIN",
     "EXPERIMENTS",
     "LEARNERS",
+    "VALUE_TOP",
+    "VALUE_TOTAL",
     "LearnerSpec",
     "UnknownNameError",
     "check_chain",
@@ -42,7 +44,11 @@ CHAINS: tuple[str, ...] = (
     "mf_gym/Highway-v0",
 )
 
-#: Experiment ids of DESIGN.md §4 → one-line description.
+#: Top-level samples and total budget of ``value`` and ``mfrl compare``: on GridNav GP-VI (top
+#: only) needs about 3700 real samples to reach the goal, GP-VI-MFRL about 600 of its first 2500.
+VALUE_TOP, VALUE_TOTAL = 4000, 6000
+
+#: Experiment ids (DESIGN.md §4, and cross-fidelity beyond the paper) → one-line description.
 EXPERIMENTS: dict[str, str] = {
     "switching": "samples per level over time, one GP-VI-MFRL run on GridNav",
     "heatmap": "posterior std of the top-level transition model, start vs converged (GP-VI-MFRL)",
@@ -53,6 +59,8 @@ EXPERIMENTS: dict[str, str] = {
     "value-change": "% change of sum V and mean std over time, per level (GPQ-MFRL, LaserNav)",
     "sparse": "reward and wall-clock for 5/15/25% inducing points and the full GP (LaserNav180)",
     "vi-vs-q": "GP-VI-MFRL vs GPQ-MFRL cumulative reward (GridNav: GP-VI needs pose observations)",
+    "cross-fidelity": "cross-fidelity GPs and cost-aware switching vs the paper's learners "
+    "(GridNav, GridNav3, LaserNav)",
 }
 
 
@@ -237,7 +245,12 @@ def parse_params(items: list[str] | None, spec: LearnerSpec) -> dict[str, Any]:
     return out
 
 
-_MODEL_BASED = ("switching", "heatmap", "fidelity", "thresholds", "value")
+#: The module under ``mf_agents.experiments`` that defines each experiment.
+_FAMILY: dict[str, str] = {
+    **dict.fromkeys(("switching", "heatmap", "fidelity", "thresholds", "value"), "model_based"),
+    **dict.fromkeys(("reward", "value-change", "sparse", "vi-vs-q"), "model_free"),
+    "cross-fidelity": "cross_fidelity",
+}
 
 
 def experiment(name: str) -> Any:
@@ -248,6 +261,5 @@ def experiment(name: str) -> Any:
     """
     if name not in EXPERIMENTS:
         raise UnknownNameError("experiment", name, list(EXPERIMENTS))
-    family = "model_based" if name in _MODEL_BASED else "model_free"
-    module = importlib.import_module(f"mf_agents.experiments.{family}")
+    module = importlib.import_module(f"mf_agents.experiments.{_FAMILY[name]}")
     return module.EXPERIMENTS[name]

@@ -184,3 +184,25 @@ def test_registry_lists_every_registered_chain() -> None:
     from mf_agents.experiments.registry import CHAINS
 
     assert set(CHAINS) == set(mf_gym.CHAIN_IDS)
+
+
+def test_cross_fidelity_smoke_runs_every_chain_and_variant(
+    smoke_runs: dict[str, tuple[Path, list[str]]],
+) -> None:
+    from mf_agents.experiments.cross_fidelity import CROSS_CHAINS, VARIANTS
+
+    folder, files = smoke_runs["cross-fidelity"]
+    assert {"cross_fidelity.png", "runs.csv", "ratios.csv"} <= set(files)
+    with (folder / "runs.csv").open() as f:
+        runs = list(csv.DictReader(f))
+    assert {(r["env"], r["variant"]) for r in runs} == {
+        (e, v) for e in CROSS_CHAINS for v in VARIANTS
+    }
+    for r in runs:
+        assert float(r["total_cost"]) >= float(r["cost_to_conv"]) >= 0.0
+    trials = experiment("cross-fidelity").make_trials([0], True)
+    params = {t.label: t.params for t in trials}
+    assert params["GridNav3 cross+cost"] == {"cross_fidelity": True, "cost_aware": True}
+    assert params["LaserNav paper"] == {}
+    with (folder / "ratios.csv").open() as f:
+        assert len(list(csv.DictReader(f))) == len(CROSS_CHAINS) * (len(VARIANTS) - 1)
