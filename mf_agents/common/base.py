@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 import time
 from abc import abstractmethod
+from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -139,6 +140,22 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         self._learned: dict[str, Any] | None = None
         if _init_setup_model:
             self._setup_model()
+
+    def _beta_array(self, beta: float | Sequence[float]) -> NDArray[np.float64]:
+        """β_i per level from one float or one entry per level (``beta[0]`` is unused).
+
+        Raises:
+            ValueError: On the wrong length, a negative or a non-finite entry.
+        """
+        d = self.n_fidelities
+        arr = np.atleast_1d(np.asarray(beta, dtype=np.float64))
+        if arr.size == 1 and np.ndim(beta) == 0:
+            arr = np.full(d, float(arr[0]))
+        if arr.shape != (d,):
+            raise ValueError(f"beta needs one entry per level ({d}), got {len(arr)}")
+        if np.any(arr < 0) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"beta must be finite and >= 0, got {arr.tolist()}")
+        return arr
 
     # ------------------------------------------------------------------ the chain
     @staticmethod

@@ -85,17 +85,6 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         if _init_setup_model:
             self._setup_model()
 
-    def _beta_array(self, beta: float | Sequence[float]) -> NDArray[np.float64]:
-        d = self.n_fidelities
-        arr = np.atleast_1d(np.asarray(beta, dtype=np.float64))
-        if arr.size == 1 and np.ndim(beta) == 0:
-            arr = np.full(d, float(arr[0]))
-        if arr.shape != (d,):
-            raise ValueError(f"beta needs one entry per level ({d}), got {len(arr)}")
-        if np.any(arr < 0) or not np.all(np.isfinite(arr)):
-            raise ValueError(f"beta must be finite and >= 0, got {arr.tolist()}")
-        return arr
-
     def _check_grid(self) -> None:
         assert self.grid is not None
         space = self.observation_space

@@ -18,6 +18,7 @@ One action lasts ``action_time`` seconds of ``dt`` steps; the command is zero fo
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -152,18 +153,14 @@ class GridNavBullet(GridNavLevel):
     def close(self) -> None:
         """Disconnect from the physics server (safe to call twice)."""
         if self.client >= 0:
-            try:
+            with contextlib.suppress(p.error):
                 p.disconnect(physicsClientId=self.client)
-            except p.error:
-                pass
             self.client = -1
         super().close()
 
     def __del__(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # at shutdown pybullet may be torn down already
             self.close()
-        except Exception:  # interpreter shutdown may have torn pybullet down already
-            pass
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()

@@ -16,6 +16,7 @@ restores the robot's pose and velocities (bullet's contact caches are not carrie
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -165,10 +166,8 @@ class LaserNavBullet(LaserNavBase):
         return (pos, orn, lin, ang)
 
     def __del__(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # at shutdown pybullet may be torn down already
             self.close()
-        except Exception:  # at interpreter shutdown pybullet may be torn down already
-            pass
 
     # ------------------------------------------------------------------ simulator hooks
     def _place(self, pose: NDArray[np.float64]) -> None:
