@@ -72,7 +72,7 @@ def _list(args: argparse.Namespace) -> int:
         print(f"  {spec.name:<12} {spec.description}")
     print("experiments:")
     for name, text in EXPERIMENTS.items():
-        print(f"  {name:<12} {text}")
+        print(f"  {name:<14} {text}")
     return 0
 
 

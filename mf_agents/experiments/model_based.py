@@ -236,7 +236,8 @@ NOISES = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
 def _fidelity_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
-    steps, noises = (150, NOISES[::2]) if smoke else (2000, NOISES)
+    # GP-VI-MFRL reaches GridNav's goal after about 2500 samples without noise
+    steps, noises = (150, NOISES[::2]) if smoke else (4000, NOISES)
     return [
         Trial(
             "fidelity",
@@ -246,7 +247,7 @@ def _fidelity_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
             s,
             env_kwargs={"noise": x},
             label=f"noise={x}",
-            eval_every=50,
+            eval_every=50 if smoke else 100,
         )
         for x in noises
         for s in seeds

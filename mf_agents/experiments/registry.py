@@ -59,8 +59,7 @@ EXPERIMENTS: dict[str, str] = {
     "value-change": "% change of sum V and mean std over time, per level (GPQ-MFRL, LaserNav)",
     "sparse": "reward and wall-clock for 5/15/25% inducing points and the full GP (LaserNav180)",
     "vi-vs-q": "GP-VI-MFRL vs GPQ-MFRL cumulative reward (GridNav: GP-VI needs pose observations)",
-    "cross-fidelity": "cross-fidelity GPs and cost-aware switching vs the paper's learners "
-    "(GridNav, GridNav3, LaserNav)",
+    "cross-fidelity": "cross-fidelity GPs, cost-aware switching (GridNav, GridNav3, LaserNav)",
 }
 
 
