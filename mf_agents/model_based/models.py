@@ -120,18 +120,20 @@ class TabularTransitionModel:
         self.grid, self.n_actions, self.m = grid, int(n_actions), int(m)
         n = grid.n_cells
         self.counts = np.zeros((n, self.n_actions, n), dtype=np.int64)
+        self._visits = np.zeros((n, self.n_actions), dtype=np.int64)
         self._P = np.zeros((n, self.n_actions, n))
 
     def add(self, state: NDArray[np.float64], action: int, next_state: NDArray[np.float64]) -> None:
         """Count one transition."""
         c, c2 = int(self.grid.cell_of(state)), int(self.grid.cell_of(next_state))
         self.counts[c, int(action), c2] += 1
+        self._visits[c, int(action)] += 1
         row = self.counts[c, int(action)]
         self._P[c, int(action)] = row / row.sum()
 
     def visits(self) -> NDArray[np.int64]:
-        """Visits per pair, shape ``(n_cells, n_actions)``."""
-        return self.counts.sum(axis=2)
+        """Visits per pair, shape ``(n_cells, n_actions)`` (kept up to date by `add`)."""
+        return self._visits
 
     def probabilities(self) -> NDArray[np.float64]:
         """Empirical next-cell distribution per pair (zero rows for unvisited pairs)."""
@@ -149,6 +151,7 @@ class TabularTransitionModel:
         """Restore the counts."""
         self.counts = np.asarray(state["counts"], dtype=np.int64).copy()
         self.m = int(state["m"])
+        self._visits = self.counts.sum(axis=2)
         totals = self.counts.sum(axis=2, keepdims=True)
         self._P = np.divide(self.counts, totals, out=np.zeros(self.counts.shape), where=totals > 0)
 
