@@ -8,6 +8,12 @@ later return stays within ``tol`` (5%) of ``G*``: ``|G_k - G*| <= tol * |G*|`` f
 ``k >= j`` (when ``G* = 0``, ``tol`` times the range of the curve instead). The samples to
 convergence are ``n_j``. A run that only settles at its last evaluations therefore reports (nearly)
 its whole budget, a lower bound on what it would need.
+
+A run can also converge to a poor policy (on GridNav: one that never reaches the goal), so the
+tables add a second figure, **samples to the target**: the samples at the first evaluation from
+which every later return stays at or above ``target - tol * |target|``, where the target is the
+best final return of any run in the table; a run that never gets there counts its whole budget
+(a lower bound, flagged as censored).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ __all__ = [
     "CONVERGENCE_TOL",
     "convergence_index",
     "samples_to_convergence",
+    "samples_to_target",
     "trial_convergence",
 ]
 
@@ -87,6 +94,46 @@ def samples_to_convergence(
     """
     n = np.asarray(samples, dtype=np.float64).reshape(-1)
     return float(n[convergence_index(returns, tol, tail)])
+
+
+def samples_to_target(
+    samples: Sequence[float] | ArrayLike,
+    returns: ArrayLike,
+    target: float,
+    tol: float = CONVERGENCE_TOL,
+) -> tuple[float, bool]:
+    """Samples from which the greedy return stays at or above ``target`` (within ``tol``).
+
+    Args:
+        samples: Sample count at each evaluation, shape ``(m,)``.
+        returns: Greedy return at each evaluation, shape ``(m,)``.
+        target: The return to reach, e.g. the best final return of any run compared.
+        tol: Allowed shortfall, as a fraction of ``|target|``.
+
+    Returns:
+        ``(n, reached)``: the samples at the first evaluation from which every later return is
+        at least ``target - tol * |target|``, and ``True``; or the last evaluation's samples (the
+        whole budget, a lower bound) and ``False`` when the last return falls short.
+
+    Raises:
+        ValueError: When ``samples`` and ``returns`` are empty or differ in length.
+
+    Example:
+        >>> samples_to_target([0, 10, 20, 30], [0.0, 100.0, 0.0, 100.0], target=100.0)
+        (30.0, True)
+        >>> samples_to_target([0, 10, 20, 30], [0.0, 100.0, 0.0, 0.0], target=100.0)
+        (30.0, False)
+    """
+    n = np.asarray(samples, dtype=np.float64).reshape(-1)
+    g = np.asarray(returns, dtype=np.float64).reshape(-1)
+    if g.size == 0 or g.size != n.size:
+        raise ValueError(f"need as many samples as returns (> 0), got {n.size} and {g.size}")
+    short = np.flatnonzero(g < target - tol * abs(target) - 1e-12)
+    if short.size == 0:
+        return float(n[0]), True
+    if short[-1] == g.size - 1:
+        return float(n[-1]), False
+    return float(n[short[-1] + 1]), True
 
 
 def trial_convergence(result: dict[str, Any]) -> dict[str, float]:

@@ -13,7 +13,11 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.convergence import CONVERGENCE_TOL, trial_convergence
+from mf_agents.experiments.convergence import (
+    CONVERGENCE_TOL,
+    samples_to_target,
+    trial_convergence,
+)
 from mf_agents.experiments.plotting import (
     fmt,
     on_grid,
@@ -26,7 +30,7 @@ from mf_agents.experiments.plotting import (
 from mf_agents.experiments.registry import VALUE_TOP, VALUE_TOTAL
 from mf_agents.experiments.trials import Experiment, Trial
 
-__all__ = ["EXPERIMENTS", "by_label", "convergence_rows", "ratio_rows"]
+__all__ = ["EXPERIMENTS", "by_label", "convergence_rows", "ratio_rows", "top_samples_to_best"]
 
 GRIDNAV = "mf_gym/GridNav-v0"
 Result = dict[str, Any]
@@ -48,6 +52,21 @@ def _ms(values: Sequence[float], digits: int = 1) -> str:
     return f"{fmt(float(np.mean(v)), digits)} ± {fmt(float(np.std(v)), digits)}"
 
 
+def top_samples_to_best(groups: dict[str, list[Result]]) -> dict[str, list[tuple[float, bool]]]:
+    """Per label and run: top-level samples to the best final return of the table, and reached.
+
+    The target is the best final greedy return (the mean of the last evaluations) of any run in
+    ``groups``; see [`samples_to_target`][mf_agents.experiments.convergence.samples_to_target]. A
+    run that never reaches it counts its whole top-level budget.
+    """
+    finals = [trial_convergence(r)["final_return"] for rs in groups.values() for r in rs]
+    best = max(finals, default=float("nan"))
+    return {
+        label: [samples_to_target(r["curve"]["top"], r["curve"]["greedy_return"], best) for r in rs]
+        for label, rs in groups.items()
+    }
+
+
 def convergence_rows(
     groups: dict[str, list[Result]],
 ) -> tuple[list[dict[str, str]], dict[str, float]]:
@@ -61,6 +80,7 @@ def convergence_rows(
         The rows (formatted strings) and each label's mean top-level samples to convergence.
     """
     conv_of = {label: [trial_convergence(r) for r in rs] for label, rs in groups.items()}
+    to_best = top_samples_to_best(groups)
     finals = [c["final_return"] for conv in conv_of.values() for c in conv]
     best = max(finals, default=float("nan"))
     band = CONVERGENCE_TOL * abs(best)
@@ -75,12 +95,19 @@ def convergence_rows(
                 "seeds": str(len(conv)),
                 "top samples to convergence": _ms(top, 0),
                 "all samples to convergence": _ms([c["total"] for c in conv], 0),
+                "top samples to the best return": _ms([n for n, _ in to_best[label]], 0)
+                + _censored(to_best[label]),
                 "final greedy return": _ms([c["final_return"] for c in conv]),
                 f"runs within {CONVERGENCE_TOL:.0%} of the best return": f"{good}/{len(conv)}",
                 "final V(s0)": _ms([c["final_value"] for c in conv]),
             }
         )
     return rows, means
+
+
+def _censored(runs: Sequence[tuple[float, bool]]) -> str:
+    missed = sum(not reached for _, reached in runs)
+    return f" ({missed} never: a lower bound)" if missed else ""
 
 
 def ratio_rows(
@@ -449,13 +476,25 @@ def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> 
         ("rmax-mfrl", "rmax"),
     ]
     ratios = ratio_rows(means, pairs, PAPER_MODEL_BASED)
-    write_csv(out / "ratios.csv", ratios)
+    best_means = {
+        label: float(np.mean([n for n, _ in runs]))
+        for label, runs in top_samples_to_best(groups).items()
+    }
+    to_best = ratio_rows(best_means, pairs, PAPER_MODEL_BASED)
+    write_csv(
+        out / "ratios.csv",
+        [{"metric": "to convergence", **r} for r in ratios]
+        + [{"metric": "to the best return", **r} for r in to_best],
+    )
     from mf_agents.experiments.convergence import __doc__ as conv_doc
 
     notes = [
         "Top-level samples to convergence: see the definition below. Ratios are of the mean "
         "top-level samples to convergence (learner / baseline).",
         _table(ratios),
+        "Ratios of the mean top-level samples to the best return (runs that never reach it count "
+        "their whole top-level budget):",
+        _table(to_best),
         "Convergence: " + " ".join((conv_doc or "").split("**Definition.**")[-1].split()),
     ]
     write_summary(out, f"{name}: V(s0) vs top-level samples", rows, notes, [f"{name}.png"])

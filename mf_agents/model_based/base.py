@@ -207,8 +207,20 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         return not self._converged
 
     def _greedy_action(self, obs: Any, deterministic: bool = True) -> int:
-        q = self.planner.Q[self._plan_index(self.top)][self._cell(obs)]
-        return self._argmax(q, deterministic=deterministic)
+        cell = self._cell(obs)
+        q = self.planner.Q[self._plan_index(self.top)][cell]
+        if not deterministic:
+            return self._argmax(q, deterministic=False)
+        # The learned policy exploits: among equally good actions it takes the one a model knows
+        # at the highest level, not one whose value is only the optimism for an unknown pair
+        # (with v_max equal to the goal's reward, "unknown" ties with "reaches the goal").
+        best = np.flatnonzero(q >= q.max() - 1e-9)
+        if len(best) == 1:
+            return int(best[0])
+        known_at = np.full(len(q), -1)
+        for k in self.levels:
+            known_at[self.models[k].std()[cell] <= self.sigma_th] = k
+        return int(best[np.argmax(known_at[best])])
 
     def value(self, obs: Any, level: int | None = None) -> float:
         """The planner's ``V(s)`` at a level (default the top), e.g. ``V(s0)`` for the plots."""

@@ -83,6 +83,22 @@ def test_save_load_predicts_the_same(cls: type, tmp_path: Path) -> None:
     assert loaded.num_timesteps == model.num_timesteps + 20
 
 
+@pytest.mark.parametrize("cls", [RMaxMFRL, GPVIMFRL], ids=lambda c: c.__name__)
+def test_greedy_policy_prefers_a_known_action_over_an_equally_valued_unknown_one(
+    cls: type,
+) -> None:
+    """An unknown pair's optimism can tie with a known way to the goal: the policy exploits."""
+    model = cls(chainwalk(), seed=0)
+    s = np.array([5.0])
+    cell = model._cell(s)
+    model.models[model.top].add(s, 1, np.array([6.0]))  # "right" becomes known at the top
+    model.planner.Q[model._plan_index(model.top)][cell] = [3.0, 3.0]  # a tie, "left" first
+    assert model.predict(s[None].astype(np.float32))[0][0] == 1
+    # stochastic predictions still break ties at random
+    picks = {int(model.predict(s[None], deterministic=False)[0][0]) for _ in range(50)}
+    assert picks == {0, 1}
+
+
 def test_load_without_env_still_predicts(tmp_path: Path) -> None:
     model = GPVIMFRL(chainwalk(), seed=1).learn(100)
     model.save(tmp_path / "m.zip")

@@ -11,7 +11,12 @@ import pytest
 
 from mf_agents.experiments.backends import result_path, run_trials
 from mf_agents.experiments.cli import main, reproduce
-from mf_agents.experiments.convergence import convergence_index, samples_to_convergence
+from mf_agents.experiments.convergence import (
+    convergence_index,
+    samples_to_convergence,
+    samples_to_target,
+)
+from mf_agents.experiments.model_based import convergence_rows, top_samples_to_best
 from mf_agents.experiments.registry import EXPERIMENTS, experiment
 from mf_agents.experiments.trials import Trial, run_trial
 
@@ -141,6 +146,28 @@ def test_convergence_definition() -> None:
     assert convergence_index([100.0, 100.0, 100.0]) == 0
     assert convergence_index([0.0, 100.0, 0.0, 100.0, 0.0]) == 4  # never settles: the budget
     assert samples_to_convergence([0, 10, 20, 30], [-50.0, 96.0, 100.0, 100.0]) == 10.0
+
+
+def test_samples_to_target_counts_a_run_stuck_on_a_poor_policy_at_its_budget() -> None:
+    assert samples_to_target([0, 10, 20], [0.0, 97.0, 100.0], 100.0) == (10.0, True)
+    assert samples_to_target([0, 10, 20], [100.0, 100.0, 0.0], 100.0) == (20.0, False)
+    with pytest.raises(ValueError, match="as many samples as returns"):
+        samples_to_target([0, 10], [1.0], 100.0)
+
+    def run(label: str, top: list[int], g: list[float]) -> dict[str, Any]:
+        curve = {"top": top, "step": top, "greedy_return": g, "value": [0.0] * len(g)}
+        return {"trial": {"label": label, "learner": label}, "curve": curve}
+
+    # "fast" settles early on a policy that never reaches the goal; "slow" gets there
+    groups = {
+        "fast": [run("fast", [0, 10, 20, 30, 40], [-5.0, 0.0, 0.0, 0.0, 0.0])],
+        "slow": [run("slow", [0, 10, 20, 30, 40], [-5.0, 0.0, 100.0, 100.0, 100.0])],
+    }
+    assert top_samples_to_best(groups) == {"fast": [(40.0, False)], "slow": [(20.0, True)]}
+    rows, means = convergence_rows(groups)
+    assert means == {"fast": 10.0, "slow": 20.0}  # by convergence alone "fast" looks better
+    assert rows[0]["top samples to the best return"] == "40 ± 0 (1 never: a lower bound)"
+    assert rows[1]["top samples to the best return"] == "20 ± 0"
 
 
 def _assert_same(a: dict[str, Any], b: dict[str, Any]) -> None:
