@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> None:
     steps = 60 if args.smoke else args.steps
 
     env = gym.make("mf_gym/GridNav-v0")
-    model = GPVIMFRL(env, sigma_th=0.3, sigma_sum_th=1.0, window=5, seed=args.seed)
+    model = GPVIMFRL(env, sigma_th=0.5, sigma_sum_th=1.5, window=5, seed=args.seed)
     top = model.n_fidelities - 1
     before = std_map(model, top).copy()
     model.learn(total_timesteps=steps)

@@ -48,11 +48,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "cross+cost": {"cross_fidelity": True, "cost_aware": True},
 }
 
-#: Chain id → (learner, budget over all levels, greedy-evaluation cap per episode).
-CROSS_CHAINS: dict[str, tuple[str, int, int | None]] = {
-    "mf_gym/GridNav-v0": ("gpvi-mfrl", 3000, None),
-    "mf_gym/GridNav3-v0": ("gpvi-mfrl", 3000, None),
-    "mf_gym/LaserNav-v0": ("gpq-mfrl", 1000, None),
+#: GridNav3's pybullet level moves about 0.94 cells a step, with lag: the default kernel (length
+#: scale 2.5) smooths its wall hits over whole corridors, the learner settles at the top on a
+#: model with no way to the goal and spends most of its budget there (measured: 5435 of 6000
+#: samples at the top, greedy return 0 throughout), so GridNav3 keeps the short kernel.
+_SHORT_KERNEL: dict[str, Any] = {"kernel_lengthscale": 0.7, "sigma_th": 0.3, "sigma_sum_th": 1.0}
+
+#: Chain id → (learner, budget over all levels, greedy-evaluation cap per episode, parameters).
+CROSS_CHAINS: dict[str, tuple[str, int, int | None, dict[str, Any]]] = {
+    "mf_gym/GridNav-v0": ("gpvi-mfrl", 3000, None, {}),
+    "mf_gym/GridNav3-v0": ("gpvi-mfrl", 3000, None, _SHORT_KERNEL),
+    "mf_gym/LaserNav-v0": ("gpq-mfrl", 1000, None, {}),
 }
 
 #: Budget, evaluation interval and evaluation cap of ``--smoke``.
@@ -61,6 +67,16 @@ _SMOKE = (100, 50, 30)
 
 def _short(env_id: str) -> str:
     return env_id.split("/")[-1].removesuffix("-v0")
+
+
+def _params(chain_params: dict[str, Any]) -> dict[str, Any]:
+    """The chain's learner parameters, with ``kernel_lengthscale`` made into a kernel."""
+    out = dict(chain_params)
+    if "kernel_lengthscale" in out:
+        from mf_agents.gp import SEKernel
+
+        out["kernel"] = SEKernel(out.pop("kernel_lengthscale"), 1.0, 1e-2)
+    return out
 
 
 def cross_fidelity_trials(
@@ -72,7 +88,7 @@ def cross_fidelity_trials(
     """Every (chain, variant, seed) trial; labels are ``"<chain> <variant>"``."""
     trials = []
     for env_id in chains:
-        learner, budget, cap = CROSS_CHAINS[env_id]
+        learner, budget, cap, chain_params = CROSS_CHAINS[env_id]
         every = 100
         if smoke:
             budget, every, cap = _SMOKE
@@ -85,7 +101,7 @@ def cross_fidelity_trials(
                         env_id,
                         budget,
                         s,
-                        params=dict(VARIANTS[variant]),
+                        params={**_params(chain_params), **VARIANTS[variant]},
                         label=f"{_short(env_id)} {variant}",
                         eval_every=every,
                         eval_max_steps=cap,

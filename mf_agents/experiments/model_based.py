@@ -240,7 +240,11 @@ def _heatmap_analyse(results: Sequence[Result], out: Path) -> list[str]:
             for j, c in enumerate(centers)
         ],
     )
-    sigma_th = 0.3  # GPVIMFRL's default σ_th, in cells
+    import inspect
+
+    from mf_agents.model_based import GPVIMFRL
+
+    sigma_th = inspect.signature(GPVIMFRL).parameters["sigma_th"].default  # in cells
     rows = [
         {
             "moment": name,
@@ -346,7 +350,7 @@ def _fidelity_analyse(results: Sequence[Result], out: Path) -> list[str]:
 
 
 # ---------------------------------------------------------------------- thresholds
-SIGMA_TH = (0.1, 0.2, 0.3, 0.4)
+SIGMA_TH = (0.2, 0.3, 0.5, 0.7)
 SIGMA_SUM_TH = (0.5, 1.0, 2.0, 4.0)
 
 
@@ -420,7 +424,9 @@ def value_trials(
         top, total = 60, 200
     every = 20 if smoke else 100
     trials = []
-    for learner in VALUE_LEARNERS:
+    runs = [(learner, {}, "") for learner in VALUE_LEARNERS]
+    runs.insert(2, ("rmax-mfrl", {"m": 2}, "rmax-mfrl m=2"))  # is a pair known after one visit?
+    for learner, params, label in runs:
         mf = learner.endswith("-mfrl")
         for s in seeds:
             trials.append(
@@ -430,6 +436,8 @@ def value_trials(
                     GRIDNAV,
                     total if mf else top,
                     s,
+                    params=params,
+                    label=label,
                     top_steps=top if mf else None,
                     eval_every=every,
                 )
@@ -473,6 +481,7 @@ def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> 
         ("gpvi-mfrl", "gpvi"),
         ("gpvi-mfrl", "rmax"),
         ("gpvi-mfrl", "rmax-mfrl"),
+        ("gpvi-mfrl", "rmax-mfrl m=2"),
         ("rmax-mfrl", "rmax"),
     ]
     ratios = ratio_rows(means, pairs, PAPER_MODEL_BASED)
@@ -501,6 +510,79 @@ def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> 
     return [f"{name}.png", f"{name}.csv", "ratios.csv", "summary.md"]
 
 
+# ---------------------------------------------------------------------- kernel
+#: (length scale, σ_th, σ_th^sum) in cells: the old default (0.7, 0.3, 1.0), then the longer ones
+#: with the thresholds the default uses.
+KERNELS = ((0.7, 0.3, 1.0), (1.5, 0.5, 1.5), (2.5, 0.5, 1.5), (3.5, 0.5, 1.5), (5.0, 0.5, 1.5))
+
+
+def _kernel_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
+    from mf_agents.gp import SEKernel
+
+    top, total, kernels = (60, 200, KERNELS[::2]) if smoke else (1500, 6000, KERNELS)
+    return [
+        Trial(
+            "kernel",
+            "gpvi-mfrl",
+            GRIDNAV,
+            total,
+            s,
+            params={"kernel": SEKernel(ls, 1.0, 1e-2), "sigma_th": th, "sigma_sum_th": th_sum},
+            label=f"length scale {ls}, sigma_th {th}",
+            top_steps=top,
+            eval_every=20 if smoke else 100,
+        )
+        for ls, th, th_sum in kernels
+        for s in seeds
+    ]
+
+
+def _kernel_analyse(results: Sequence[Result], out: Path) -> list[str]:
+    groups = by_label(results)
+    rows, _ = convergence_rows(groups)
+    to_best = top_samples_to_best(groups)
+    lengths, top_runs, csv_rows = [], [], []
+    for label, rs in groups.items():
+        kernel = rs[0]["trial"]["params"]["kernel"]  # a dict once the trial is recorded
+        ls = float(np.atleast_1d(getattr(kernel, "lengthscale", None) or kernel["lengthscale"])[0])
+        lengths.append(ls)
+        top_runs.append([n for n, _ in to_best[label]])
+        for r, (n, reached) in zip(rs, to_best[label], strict=True):
+            conv = trial_convergence(r)
+            csv_rows.append(
+                {
+                    "lengthscale": ls,
+                    "sigma_th": rs[0]["trial"]["params"]["sigma_th"],
+                    "seed": r["trial"]["seed"],
+                    "top_to_best": n,
+                    "reached_best": reached,
+                    "final_return": conv["final_return"],
+                    "all_samples_to_convergence": conv["total"],
+                }
+            )
+    fig, axes = subplots(1, width=4.6)
+    _sweep_plot(
+        out,
+        "kernel",
+        "length scale of the transition kernel (cells)",
+        {"GP-VI-MFRL": (lengths, top_runs)},
+        "top-level samples to the best return",
+        axes[0, 0],
+    )
+    fig.suptitle("GP-VI-MFRL on GridNav: how far one sample reaches")
+    save(fig, out / "kernel.png")
+    write_csv(out / "kernel.csv", csv_rows)
+    notes = [
+        "Top-level samples until the greedy policy reaches the best return of the table (the "
+        "goal) and stays there; a run that never does counts the top-level samples it took, a "
+        "lower bound. SE kernels in cell units, output scale 1, noise 1e-2; the shortest one "
+        "comes with the thresholds it was used with (σ_th = 0.3, σ_th^sum = 1), the others with "
+        "σ_th = 0.5, σ_th^sum = 1.5. Mean ± std over seeds."
+    ]
+    write_summary(out, "kernel: samples vs the GP's length scale", rows, notes, ["kernel.png"])
+    return ["kernel.png", "kernel.csv", "summary.md"]
+
+
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in (
@@ -513,5 +595,6 @@ EXPERIMENTS: dict[str, Experiment] = {
             "thresholds", "top share vs thresholds", _thresholds_trials, _thresholds_analyse, 1
         ),
         Experiment("value", "V(s0) vs top samples", value_trials, value_analyse, 3),
+        Experiment("kernel", "samples vs kernel length scale", _kernel_trials, _kernel_analyse, 3),
     )
 }

@@ -55,6 +55,7 @@ EXPERIMENTS: dict[str, str] = {
     "fidelity": "samples to convergence and top-level share vs noise added to GridNav's grid",
     "thresholds": "top-level share vs sigma_th for four sigma_sum_th values (GP-VI-MFRL)",
     "value": "V(s0) vs top-level samples: GP-VI-MFRL, RMax-MFRL, RMax, GP-VI on GridNav",
+    "kernel": "top-level samples to the goal vs the GP's length scale (GP-VI-MFRL, GridNav)",
     "reward": "cumulative reward vs real samples: GPQ-MFRL, Direct, Frozen, Transferred, LaserNav",
     "value-change": "% change of sum V and mean std over time, per level (GPQ-MFRL, LaserNav)",
     "sparse": "reward and wall-clock for 5/15/25% inducing points and the full GP (LaserNav180)",
@@ -246,7 +247,9 @@ def parse_params(items: list[str] | None, spec: LearnerSpec) -> dict[str, Any]:
 
 #: The module under ``mf_agents.experiments`` that defines each experiment.
 _FAMILY: dict[str, str] = {
-    **dict.fromkeys(("switching", "heatmap", "fidelity", "thresholds", "value"), "model_based"),
+    **dict.fromkeys(
+        ("switching", "heatmap", "fidelity", "thresholds", "value", "kernel"), "model_based"
+    ),
     **dict.fromkeys(("reward", "value-change", "sparse", "vi-vs-q"), "model_free"),
     "cross-fidelity": "cross_fidelity",
 }

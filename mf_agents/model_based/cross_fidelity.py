@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mf_agents.gp import AR1GP, SEKernel
+from mf_agents.model_based.models import default_transition_kernel
 from mf_agents.model_based.planner import gaussian_cell_probabilities
 from mf_gym import Grid
 
@@ -93,8 +94,9 @@ class CrossFidelityTransitionModels:
         grid: The planner's grid.
         n_actions: Number of discrete actions.
         n_levels: Number of levels ``L`` (at least two).
-        kernel: Kernel of the lowest level ``f_0``, in cell units (default length scale 0.7,
-            output scale 1, noise 1e-2, as GP-VI-MFRL's).
+        kernel: Kernel of the lowest level ``f_0``, in cell units (default
+            [`default_transition_kernel`][mf_agents.model_based.models.default_transition_kernel],
+            as GP-VI-MFRL's).
         delta_kernel: Kernel of every discrepancy ``δ_k`` (its noise is level ``k``'s); default
             `default_delta_kernel` of ``kernel``.
         rho: ``ρ_k``, one float or one per level above the lowest (default 1).
@@ -126,7 +128,7 @@ class CrossFidelityTransitionModels:
     ) -> None:
         self.rho = check_cross_fidelity_options(n_levels, rho, fit_every)
         self.grid, self.n_actions, self.n_levels = grid, int(n_actions), int(n_levels)
-        base = kernel if kernel is not None else SEKernel(0.7, 1.0, 1e-2)
+        base = kernel if kernel is not None else default_transition_kernel()
         delta = delta_kernel if delta_kernel is not None else default_delta_kernel(base)
         self.fit_every = None if fit_every is None else int(fit_every)
         self._centers = grid.centers()

@@ -44,8 +44,9 @@ class GPVIMFRL(ModelBasedAlgorithm):
         window: L.
         beta: β_i (one float or one per level).
         gamma: Discount γ.
-        kernel: Kernel of the transition GPs in cell units (default length scale 0.7, output
-            scale 1, noise 1e-2).
+        kernel: Kernel of the transition GPs in cell units (default
+            [`default_transition_kernel`][mf_agents.model_based.models.default_transition_kernel]:
+            length scale 2.5, output scale 1, noise 1e-2).
         convergence_tol: Stop when the mean top-level value changes by less than this fraction
             between checks (the paper uses 10%). Default ``None``, the whole budget: while
             unknown pairs keep their optimistic value the mean can stall long before the policy
@@ -75,8 +76,8 @@ class GPVIMFRL(ModelBasedAlgorithm):
     def __init__(
         self,
         env: gym.Env | str | None,
-        sigma_th: float = 0.3,
-        sigma_sum_th: float = 1.0,
+        sigma_th: float = 0.5,
+        sigma_sum_th: float = 1.5,
         window: int = 5,
         beta: float | Sequence[float] = 0.0,
         gamma: float = 0.95,

@@ -17,7 +17,19 @@ from mf_agents.gp import ExactGP, SEKernel
 from mf_agents.model_based.planner import gaussian_cell_probabilities
 from mf_gym import Grid
 
-__all__ = ["GPTransitionModel", "TabularTransitionModel"]
+__all__ = ["GPTransitionModel", "TabularTransitionModel", "default_transition_kernel"]
+
+
+def default_transition_kernel() -> SEKernel:
+    """The transition GPs' default kernel, in cell units: length scale 2.5, output scale 1,
+    noise 1e-2.
+
+    The length scale lets one sample inform the pairs a few cells around it, which is where a GP
+    saves samples over a table. Measured on GridNav (5 seeds, with σ_th = 0.5): top-level samples
+    to the goal fall from 700 with length scale 0.7 to 245 with 2.5; at 5.0 the model smooths
+    over walls and most runs never reach the goal (docs/results.md, "Choosing the kernel").
+    """
+    return SEKernel(2.5, 1.0, 1e-2)
 
 
 class GPTransitionModel:
@@ -33,12 +45,12 @@ class GPTransitionModel:
     Args:
         grid: The planner's grid.
         n_actions: Number of discrete actions.
-        kernel: Kernel in cell units (default: length scale 0.7, output scale 1, noise 1e-2).
+        kernel: Kernel in cell units (default: `default_transition_kernel`).
     """
 
     def __init__(self, grid: Grid, n_actions: int, kernel: SEKernel | None = None) -> None:
         self.grid, self.n_actions = grid, int(n_actions)
-        self.kernel = kernel if kernel is not None else SEKernel(0.7, 1.0, 1e-2)
+        self.kernel = kernel if kernel is not None else default_transition_kernel()
         d = grid.ndim
         self._centers = grid.centers()
         self._query = (self._centers - grid.low) / grid.width

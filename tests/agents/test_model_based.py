@@ -12,6 +12,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 from mf_agents.common.callbacks import LearningCurveCallback
+from mf_agents.gp import SEKernel
 from mf_agents.model_based import GPVI, GPVIMFRL, RMax, RMaxMFRL
 from mf_gym import Grid
 
@@ -19,6 +20,11 @@ LEARNERS = [GPVIMFRL, GPVI, RMaxMFRL, RMax]
 # Reachable positions below the obstacle at the top level: the optimal action there is "left".
 PROBE = np.arange(1, 5, dtype=np.float32)[:, None]
 OPTIMAL = np.zeros(4, dtype=np.int64)
+
+
+# ChainWalk's transitions change from one cell to the next (the obstacle), so its GP gets a short
+# kernel there; GridNav's walls are long and straight, where the default kernel generalises.
+CHAINWALK_GP = {"kernel": SEKernel(0.7, 1.0, 1e-2), "sigma_th": 0.3, "sigma_sum_th": 1.0}
 
 
 def chainwalk() -> gym.Env:
@@ -44,20 +50,52 @@ def test_reaches_the_optimal_policy_within_300_samples(cls: type) -> None:
     assert model.value(np.array([3.0])) == pytest.approx(20 * 0.95**2, rel=0.05)
 
 
-@pytest.mark.parametrize(("multi", "single"), [(GPVIMFRL, GPVI), (RMaxMFRL, RMax)])
+@pytest.mark.parametrize(
+    ("multi", "single", "kwargs"), [(GPVIMFRL, GPVI, CHAINWALK_GP), (RMaxMFRL, RMax, {})]
+)
 def test_multi_fidelity_needs_fewer_top_samples_than_single_level(
-    multi: type, single: type
+    multi: type, single: type, kwargs: dict[str, Any]
 ) -> None:
     """The paper's direction of effect: learning below first saves real samples."""
     counts: dict[type, list[int]] = {multi: [], single: []}
     for seed in range(4):
         for cls in (multi, single):
             cb = LearningCurveCallback(probe_obs_set=PROBE)
-            cls(chainwalk(), seed=seed).learn(300, callback=cb)
+            cls(chainwalk(), seed=seed, **kwargs).learn(300, callback=cb)
             n = top_samples_to_optimal(cb.records)
             assert n is not None
             counts[cls].append(n)
     assert np.mean(counts[multi]) < np.mean(counts[single])
+
+
+def test_gp_learner_needs_no_more_top_samples_than_rmax_on_chainwalk() -> None:
+    """On a 10-cell chain the GP and the table know a pair after one visit: a tie at best."""
+    counts: dict[str, list[int]] = {"gp": [], "rmax": []}
+    for seed in range(8):
+        for name, cls, kw in (("gp", GPVIMFRL, CHAINWALK_GP), ("rmax", RMaxMFRL, {})):
+            cb = LearningCurveCallback(probe_obs_set=PROBE)
+            cls(chainwalk(), seed=seed, **kw).learn(300, callback=cb)
+            n = top_samples_to_optimal(cb.records)
+            assert n is not None
+            counts[name].append(n)
+    assert np.mean(counts["gp"]) <= np.mean(counts["rmax"])
+
+
+def test_gp_learner_needs_fewer_top_samples_than_rmax_on_gridnav() -> None:
+    """The paper's direction of effect: the GP generalises where the table has to visit."""
+    from mf_agents.experiments.convergence import samples_to_target
+    from mf_agents.experiments.trials import Trial, run_trial
+
+    top: dict[str, list[float]] = {"gpvi-mfrl": [], "rmax-mfrl": []}
+    for seed in range(3):
+        for learner in top:
+            trial = Trial("test", learner, "mf_gym/GridNav-v0", 4000, seed, top_steps=800)
+            curve = run_trial(trial)["curve"]
+            n, reached = samples_to_target(curve["top"], curve["greedy_return"], 100.0)
+            if learner == "gpvi-mfrl":
+                assert reached, f"GP-VI-MFRL seed {seed} did not reach the goal"
+            top[learner].append(n)
+    assert np.mean(top["gpvi-mfrl"]) < np.mean(top["rmax-mfrl"])
 
 
 def test_multi_fidelity_learner_explores_the_cheap_level_first() -> None:
@@ -75,8 +113,11 @@ def test_save_load_predicts_the_same(cls: type, tmp_path: Path) -> None:
     loaded = cls.load(tmp_path / "model", env=chainwalk())
     obs = np.arange(0, 10, dtype=np.float32)[:, None]
     np.testing.assert_array_equal(loaded.predict(obs)[0], model.predict(obs)[0])
+    # the loaded model replans from the saved Q; value iteration stops within its tolerance,
+    # so Q agrees to tol / (1 - γ)
+    bound = model.planner.tol / (1.0 - model.gamma)
     for k in model.levels:
-        np.testing.assert_allclose(loaded.q_values(k), model.q_values(k), rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(loaded.q_values(k), model.q_values(k), rtol=0.0, atol=bound)
     np.testing.assert_array_equal(loaded.samples_per_fidelity, model.samples_per_fidelity)
     assert loaded.switch_history == model.switch_history
     loaded.learn(20, reset_num_timesteps=False)  # and it goes on learning

@@ -229,7 +229,11 @@ def test_cross_fidelity_smoke_runs_every_chain_and_variant(
         assert float(r["total_cost"]) >= float(r["cost_to_conv"]) >= 0.0
     trials = experiment("cross-fidelity").make_trials([0], True)
     params = {t.label: t.params for t in trials}
-    assert params["GridNav3 cross+cost"] == {"cross_fidelity": True, "cost_aware": True}
+    assert params["GridNav cross+cost"] == {"cross_fidelity": True, "cost_aware": True}
     assert params["LaserNav paper"] == {}
+    # GridNav3 keeps the short kernel in every variant
+    g3 = params["GridNav3 cross+cost"]
+    assert g3["cross_fidelity"] and g3["cost_aware"] and g3["sigma_th"] == 0.3
+    assert g3["kernel"].lengthscale == 0.7
     with (folder / "ratios.csv").open() as f:
         assert len(list(csv.DictReader(f))) == len(CROSS_CHAINS) * (len(VARIANTS) - 1)
