@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from mf_agents.experiments.convergence import convergence_index, trial_convergence
-from mf_agents.experiments.model_based import by_label
+from mf_agents.experiments.model_based import _censored, by_label, top_samples_to_best
 from mf_agents.experiments.plotting import (
     fmt,
     on_grid,
@@ -162,8 +162,13 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
         label: [run_stats(r, costs[r["trial"]["env_id"]]) for r in rs]
         for label, rs in groups.items()
     }
+    # per chain, top samples until the greedy return reaches the chain's best final return
+    to_best: dict[str, list[tuple[float, bool]]] = {}
+    for env_id in envs:
+        of_env = {k: rs for k, rs in groups.items() if rs[0]["trial"]["env_id"] == env_id}
+        to_best.update(top_samples_to_best(of_env))
     rows, runs_rows, ratio_rows = [], [], []
-    for st in stats.values():
+    for label, st in stats.items():
         firsts = [s["first_top"] for s in st if s["first_top"] is not None]
         reached = f"{len(firsts)}/{len(st)}"
         rows.append(
@@ -172,6 +177,8 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
                 "variant": st[0]["variant"],
                 "seeds": str(len(st)),
                 "top samples to convergence": _ms([s["top_to_conv"] for s in st]),
+                "top samples to the chain's best return": _ms([n for n, _ in to_best[label]])
+                + _censored(to_best[label]),
                 "cost to convergence": _ms([s["cost_to_conv"] for s in st]),
                 "total cost": _ms([s["total_cost"] for s in st]),
                 "final greedy return": _ms([s["final_return"] for s in st], 1),

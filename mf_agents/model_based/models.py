@@ -24,10 +24,11 @@ def default_transition_kernel() -> SEKernel:
     """The transition GPs' default kernel, in cell units: length scale 2.5, output scale 1,
     noise 1e-2.
 
-    The length scale lets one sample inform the pairs a few cells around it, which is where a GP
-    saves samples over a table. Measured on GridNav (5 seeds, with σ_th = 0.5): top-level samples
-    to the goal fall from 700 with length scale 0.7 to 245 with 2.5; at 5.0 the model smooths
-    over walls and most runs never reach the goal (docs/results.md, "Choosing the kernel").
+    With σ_th = 0.5 one sample makes the pairs one cell away known (posterior std 0.40 there),
+    which is where a GP saves samples over a table. Measured on GridNav (5 seeds,
+    `mfrl reproduce kernel`): top-level samples to the goal fall from 700 with length scale 0.7
+    (σ_th = 0.3) to 245 with 2.5; at 5.0 the model smooths over walls and two of five runs never
+    reach the goal (docs/results.md, "Choosing the kernel").
     """
     return SEKernel(2.5, 1.0, 1e-2)
 
