@@ -15,7 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.model_based import by_label, convergence_rows, ratio_rows
+from mf_agents.experiments.model_based import (
+    by_label,
+    convergence_rows,
+    ratio_rows,
+    top_samples_to_best,
+)
 from mf_agents.experiments.plotting import (
     fmt,
     on_grid,
@@ -299,8 +304,10 @@ def _vi_vs_q_analyse(results: Sequence[Result], out: Path) -> list[str]:
     _reward_figure(groups, out, "vi_vs_q", "GridNav: GP-VI-MFRL against GPQ-MFRL")
     top = min(len(r["top_rewards"]) for r in results)
     rows = _cum_rows(groups, top)
-    conv, means = convergence_rows(groups)
-    ratios = ratio_rows(means, [("gpvi-mfrl", "gpq-mfrl")], "model-based needs fewer samples")
+    conv, _ = convergence_rows(groups)
+    # a learner that settles on a poor policy "converges" early: compare samples to the best return
+    to_best = {k: float(np.mean([n for n, _ in v])) for k, v in top_samples_to_best(groups).items()}
+    ratios = ratio_rows(to_best, [("gpvi-mfrl", "gpq-mfrl")], "model-based needs fewer samples")
     write_csv(out / "convergence.csv", conv)
     notes = [
         "Run on GridNav, not on the laser chain: GP-VI-MFRL plans on a grid over the states and "
@@ -308,6 +315,8 @@ def _vi_vs_q_analyse(results: Sequence[Result], out: Path) -> list[str]:
         "readings, not the pose its grid covers, so GP-VI-MFRL cannot run there. GridNav is "
         "the chain both learners can run.",
         _table(conv),
+        "Ratio of the mean top-level samples to the best return (a run that never reaches it "
+        "counts its whole top-level budget, so a lower bound for that learner):",
         _table(ratios),
         _conv_doc(),
     ]
