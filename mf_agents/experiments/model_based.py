@@ -267,7 +267,7 @@ NOISES = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
 def _fidelity_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
-    # GP-VI-MFRL reaches GridNav's goal after about 2500 samples without noise
+    # GP-VI-MFRL reaches GridNav's goal after about 640 samples without noise, more with noise
     steps, noises = (150, NOISES[::2]) if smoke else (4000, NOISES)
     return [
         Trial(
@@ -424,7 +424,7 @@ def value_trials(
         top, total = 60, 200
     every = 20 if smoke else 100
     trials = []
-    runs = [(learner, {}, "") for learner in VALUE_LEARNERS]
+    runs: list[tuple[str, dict[str, Any], str]] = [(learner, {}, "") for learner in VALUE_LEARNERS]
     runs.insert(2, ("rmax-mfrl", {"m": 2}, "rmax-mfrl m=2"))  # is a pair known after one visit?
     for learner, params, label in runs:
         mf = learner.endswith("-mfrl")

@@ -44,8 +44,8 @@ CHAINS: tuple[str, ...] = (
     "mf_gym/Highway-v0",
 )
 
-#: Top-level samples and total budget of ``value`` and ``mfrl compare``: on GridNav GP-VI (top
-#: only) needs about 3700 real samples to reach the goal, GP-VI-MFRL about 600 of its first 2500.
+#: Top-level samples and total budget of ``value`` and ``mfrl compare``: on GridNav RMax needs
+#: about 2100 real samples to reach the goal, RMax-MFRL with m = 2 about 4600 samples in all.
 VALUE_TOP, VALUE_TOTAL = 4000, 6000
 
 #: Experiment ids (DESIGN.md §4, and cross-fidelity beyond the paper) → one-line description.
