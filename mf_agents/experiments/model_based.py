@@ -30,7 +30,14 @@ from mf_agents.experiments.plotting import (
 from mf_agents.experiments.registry import VALUE_TOP, VALUE_TOTAL
 from mf_agents.experiments.trials import Experiment, Trial
 
-__all__ = ["EXPERIMENTS", "by_label", "convergence_rows", "ratio_rows", "top_samples_to_best"]
+__all__ = [
+    "EXPERIMENTS",
+    "by_label",
+    "convergence_rows",
+    "mean_samples_to_best",
+    "ratio_rows",
+    "top_samples_to_best",
+]
 
 GRIDNAV = "mf_gym/GridNav-v0"
 Result = dict[str, Any]
@@ -64,6 +71,15 @@ def top_samples_to_best(groups: dict[str, list[Result]]) -> dict[str, list[tuple
     return {
         label: [samples_to_target(r["curve"]["top"], r["curve"]["greedy_return"], best) for r in rs]
         for label, rs in groups.items()
+    }
+
+
+def mean_samples_to_best(groups: dict[str, list[Result]]) -> dict[str, float]:
+    """Per label, the mean of `top_samples_to_best` (a run that never reaches the best return
+    counts the top-level samples it took)."""
+    return {
+        label: float(np.mean([n for n, _ in runs]))
+        for label, runs in top_samples_to_best(groups).items()
     }
 
 
@@ -244,7 +260,8 @@ def _heatmap_analyse(results: Sequence[Result], out: Path) -> list[str]:
 
     from mf_agents.model_based import GPVIMFRL
 
-    sigma_th = inspect.signature(GPVIMFRL).parameters["sigma_th"].default  # in cells
+    default = inspect.signature(GPVIMFRL).parameters["sigma_th"].default
+    sigma_th = r["trial"]["params"].get("sigma_th", default)  # in cells
     rows = [
         {
             "moment": name,
@@ -485,11 +502,7 @@ def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> 
         ("rmax-mfrl", "rmax"),
     ]
     ratios = ratio_rows(means, pairs, PAPER_MODEL_BASED)
-    best_means = {
-        label: float(np.mean([n for n, _ in runs]))
-        for label, runs in top_samples_to_best(groups).items()
-    }
-    to_best = ratio_rows(best_means, pairs, PAPER_MODEL_BASED)
+    to_best = ratio_rows(mean_samples_to_best(groups), pairs, PAPER_MODEL_BASED)
     write_csv(
         out / "ratios.csv",
         [{"metric": "to convergence", **r} for r in ratios]
@@ -543,8 +556,8 @@ def _kernel_analyse(results: Sequence[Result], out: Path) -> list[str]:
     to_best = top_samples_to_best(groups)
     lengths, top_runs, csv_rows = [], [], []
     for label, rs in groups.items():
-        kernel = rs[0]["trial"]["params"]["kernel"]  # a dict once the trial is recorded
-        ls = float(np.atleast_1d(getattr(kernel, "lengthscale", None) or kernel["lengthscale"])[0])
+        # a recorded trial holds its parameters as plain data: the kernel is a dict
+        ls = float(np.atleast_1d(rs[0]["trial"]["params"]["kernel"]["lengthscale"])[0])
         lengths.append(ls)
         top_runs.append([n for n, _ in to_best[label]])
         for r, (n, reached) in zip(rs, to_best[label], strict=True):

@@ -18,8 +18,8 @@ import numpy as np
 from mf_agents.experiments.model_based import (
     by_label,
     convergence_rows,
+    mean_samples_to_best,
     ratio_rows,
-    top_samples_to_best,
 )
 from mf_agents.experiments.plotting import (
     fmt,
@@ -306,8 +306,9 @@ def _vi_vs_q_analyse(results: Sequence[Result], out: Path) -> list[str]:
     rows = _cum_rows(groups, top)
     conv, _ = convergence_rows(groups)
     # a learner that settles on a poor policy "converges" early: compare samples to the best return
-    to_best = {k: float(np.mean([n for n, _ in v])) for k, v in top_samples_to_best(groups).items()}
-    ratios = ratio_rows(to_best, [("gpvi-mfrl", "gpq-mfrl")], "model-based needs fewer samples")
+    ratios = ratio_rows(
+        mean_samples_to_best(groups), [("gpvi-mfrl", "gpq-mfrl")], "model-based needs fewer samples"
+    )
     write_csv(out / "convergence.csv", conv)
     notes = [
         "Run on GridNav, not on the laser chain: GP-VI-MFRL plans on a grid over the states and "

@@ -171,11 +171,20 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         assert self.grid is not None
         return int(self.grid.cell_of(np.asarray(obs, dtype=np.float64)))
 
-    def _argmax(self, q: NDArray[np.float64], deterministic: bool) -> int:
+    def _argmax(
+        self,
+        q: NDArray[np.float64],
+        deterministic: bool,
+        prefer: NDArray[np.int64] | None = None,
+    ) -> int:
+        """Best action; ties go at random, or (deterministic) to the largest ``prefer``, then
+        the first index."""
         best = np.flatnonzero(q >= q.max() - 1e-9)
-        if deterministic or len(best) == 1:
+        if len(best) == 1:
             return int(best[0])
-        return int(self._rng.choice(best))
+        if not deterministic:
+            return int(self._rng.choice(best))
+        return int(best[0] if prefer is None else best[np.argmax(prefer[best])])
 
     def _select_action(self, obs: Any, level: int) -> int:
         q = self.planner.Q[self._plan_index(level)][self._cell(obs)]
@@ -209,18 +218,13 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
     def _greedy_action(self, obs: Any, deterministic: bool = True) -> int:
         cell = self._cell(obs)
         q = self.planner.Q[self._plan_index(self.top)][cell]
-        if not deterministic:
-            return self._argmax(q, deterministic=False)
         # The learned policy exploits: among equally good actions it takes the one a model knows
         # at the highest level, not one whose value is only the optimism for an unknown pair
         # (with v_max equal to the goal's reward, "unknown" ties with "reaches the goal").
-        best = np.flatnonzero(q >= q.max() - 1e-9)
-        if len(best) == 1:
-            return int(best[0])
         known_at = np.full(len(q), -1)
         for k in self.levels:
             known_at[self.models[k].std()[cell] <= self.sigma_th] = k
-        return int(best[np.argmax(known_at[best])])
+        return self._argmax(q, deterministic=deterministic, prefer=known_at)
 
     def value(self, obs: Any, level: int | None = None) -> float:
         """The planner's ``V(s)`` at a level (default the top), e.g. ``V(s0)`` for the plots."""
