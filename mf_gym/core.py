@@ -273,6 +273,38 @@ class MultiFidelityEnv(gym.Env):
         self.samples_per_fidelity[:] = 0
         self.cost_per_fidelity[:] = 0.0
 
+    def accounting(self) -> dict[str, list[float]]:
+        """The counters as plain lists, for saving with a learner (see `restore_accounting`).
+
+        Returns:
+            ``{"samples_per_fidelity": [...], "cost_per_fidelity": [...]}``, one entry per level.
+        """
+        return {
+            "samples_per_fidelity": [int(n) for n in self.samples_per_fidelity],
+            "cost_per_fidelity": [float(c) for c in self.cost_per_fidelity],
+        }
+
+    def restore_accounting(self, accounting: dict[str, Sequence[float]]) -> None:
+        """Set the counters to what `accounting` returned (e.g. when a learner is loaded).
+
+        Raises:
+            ChainError: When the counts have another number of levels than this chain, or are
+                negative or non-finite.
+        """
+        d = self.n_fidelities
+        samples = np.asarray(accounting["samples_per_fidelity"], dtype=np.float64)
+        costs = np.asarray(accounting["cost_per_fidelity"], dtype=np.float64)
+        for name, arr in (("samples_per_fidelity", samples), ("cost_per_fidelity", costs)):
+            if arr.shape != (d,):
+                raise ChainError(
+                    f"{name} has {arr.size} entries but this chain has {d} levels: the counts "
+                    "belong to another chain"
+                )
+            if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise ChainError(f"{name} must be finite and >= 0, got {arr.tolist()}")
+        self.samples_per_fidelity[:] = samples.astype(np.int64)
+        self.cost_per_fidelity[:] = costs
+
     @property
     def current_env(self) -> gym.Env:
         """The level being acted in."""

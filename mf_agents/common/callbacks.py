@@ -5,9 +5,35 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
+from stable_baselines3.common.type_aliases import MaybeCallback
 
-__all__ = ["LearningCurveCallback"]
+__all__ = ["LearningCurveCallback", "merge_callbacks"]
+
+
+def merge_callbacks(*callbacks: MaybeCallback) -> CallbackList:
+    """One SB3 ``CallbackList`` of everything given, in order.
+
+    Each argument is what SB3's ``learn(callback=...)`` takes: ``None`` (skipped), a
+    ``BaseCallback``, a list of them, or a function ``f(locals, globals) -> bool``. The baselines
+    put their sample budget in front of the user's callbacks this way.
+
+    Example:
+        >>> from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes as Stop
+        >>> len(merge_callbacks(None, Stop(3), [Stop(1)]).callbacks)
+        2
+    """
+    merged: list[BaseCallback] = []
+    for cb in callbacks:
+        if cb is None:
+            continue
+        if isinstance(cb, BaseCallback):
+            merged.append(cb)
+        elif isinstance(cb, list):
+            merged.append(CallbackList(list(cb)))
+        else:
+            merged.append(ConvertCallback(cb))
+    return CallbackList(merged)
 
 
 class LearningCurveCallback(BaseCallback):
