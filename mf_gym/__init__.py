@@ -7,22 +7,29 @@
 
     env = gym.make("mf_gym/ChainWalk-v0")
     chain = env.unwrapped          # the MultiFidelityEnv: set_fidelity, samples_per_fidelity, ...
+
+    agent = gym.make("mf_gym/ChainWalk-v0", switching="agent", cost_penalty=0.01)
+    # AgentSwitchingWrapper(CostPenalty(chain)): the agent picks the level (mf_gym.wrappers)
 """
 
 from mf_gym.core import ChainError, InvalidObservationError, MultiFidelityEnv
 from mf_gym.registration import CHAIN_IDS, LEVEL_IDS, register_all
 from mf_gym.spaces import CellCenterMap, Grid, IdentityMap, StateMap
+from mf_gym.wrappers import AgentSwitchingWrapper, CostPenalty, find_wrapper
 
 __all__ = [
     "CHAIN_IDS",
     "LEVEL_IDS",
+    "AgentSwitchingWrapper",
     "CellCenterMap",
     "ChainError",
+    "CostPenalty",
     "Grid",
     "IdentityMap",
     "InvalidObservationError",
     "MultiFidelityEnv",
     "StateMap",
+    "find_wrapper",
     "register_all",
 ]
 __version__ = "0.1.0"

@@ -9,8 +9,8 @@ switching carries that state across the chain hop by hop through the state maps.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Sequence
-from typing import Any, Literal, SupportsFloat
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -30,7 +30,8 @@ class ChainError(ValueError):
 
 
 class InvalidObservationError(RuntimeError):
-    """A level returned an observation that is NaN or outside the observation space."""
+    """A level returned an observation that is NaN or outside the observation space, or a
+    reward that is NaN or infinite."""
 
 
 def _level_name(env: gym.Env, k: int) -> str:
@@ -46,19 +47,12 @@ def _placeable(env: gym.Env) -> bool:
 class MultiFidelityEnv(gym.Env):
     """A chain of simulators Σ1 … Σd of rising fidelity and cost, as one ``gymnasium.Env``.
 
-    Two ways to choose the level:
-
-    * ``switching="algorithm"`` (default): the action space is the levels' own; a learner moves
-      between levels with `set_fidelity` (reach it through ``env.unwrapped``).
-    * ``switching="agent"``: the action space grows by two *switch* actions, "down" and "up", so
-      an ordinary agent (SB3's DQN or PPO) chooses the level itself. A switch moves the level and
-      carries the state across **without stepping any simulator**: it costs no sample and pays a
-      reward of 0 (minus ``switch_penalty``). With ``Discrete(n)`` base actions the switches are
-      actions ``n`` (down) and ``n + 1`` (up); with ``Box`` base actions one last component is
-      added, in ``[-1, 1]``: below ``-1/3`` is down, above ``1/3`` is up, between is "act with the
-      other components". The observation gains the current level: a one-hot vector appended to a
-      ``Box`` observation, or ``obs + n * level`` for a ``Discrete(n)`` observation. A switch past
-      either end of the chain is a no-op.
+    The action and observation spaces are the levels' own. A learner moves between levels with
+    `set_fidelity` (reach it through ``env.unwrapped``); to let an ordinary agent (SB3's DQN or
+    PPO) choose the level itself, wrap the chain in
+    [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper], and shape rewards by cost
+    with [`CostPenalty`][mf_gym.wrappers.CostPenalty] (``gym.make(chain_id, switching="agent",
+    cost_penalty=...)`` does both).
 
     Every step reports ``info["fidelity"]`` and ``info["cost"]`` and is counted in
     `samples_per_fidelity`, `cost_per_fidelity` and `total_cost`; these count
@@ -69,21 +63,18 @@ class MultiFidelityEnv(gym.Env):
         state_maps: ``state_maps[i-1]`` maps states between level ``i-1`` and ``i``
             (``StateMap.down`` is the paper's ρ_i). Identity by default.
         costs: Cost of one sample at each level, non-decreasing. Default ``10**k`` at level ``k``.
-        switching: ``"algorithm"`` or ``"agent"``.
         initial_fidelity: Level that `reset` starts in unless told otherwise.
-        cost_penalty: Each step's reward is reduced by ``cost_penalty * cost``; with agent
-            switching this is how an agent learns that high levels are expensive.
-        switch_penalty: Reward of a switch action in agent mode is ``-switch_penalty``.
         reward_fn: ``reward_fn(s, a, s_next)`` on simulator states, for model-based planners.
         terminal_fn: ``terminal_fn(s)`` on simulator states, for model-based planners.
         grid: A [`Grid`][mf_gym.spaces.Grid] over the states, for planners.
         check_observations: Raise `InvalidObservationError` when a level returns a NaN or
-            out-of-space observation.
+            out-of-space observation or a non-finite reward.
 
     Raises:
         ChainError: At construction, naming the level, when there are fewer than two levels,
             action or observation spaces differ, a state map's output has the wrong shape,
-            costs are negative or decrease, or an argument is invalid.
+            costs are negative or decrease, or an argument is invalid (``initial_fidelity`` not
+            a level index, for one).
 
     Example:
         >>> import gymnasium as gym
@@ -104,11 +95,8 @@ class MultiFidelityEnv(gym.Env):
         envs: Sequence[gym.Env],
         state_maps: Sequence[StateMap] | None = None,
         costs: Sequence[float] | None = None,
-        switching: Literal["algorithm", "agent"] = "algorithm",
-        initial_fidelity: int = 0,
         *,
-        cost_penalty: float = 0.0,
-        switch_penalty: float = 0.0,
+        initial_fidelity: int = 0,
         reward_fn: RewardFn | None = None,
         terminal_fn: TerminalFn | None = None,
         grid: Grid | None = None,
@@ -118,9 +106,6 @@ class MultiFidelityEnv(gym.Env):
         d = len(self.envs)
         if d < 2:
             raise ChainError(f"a chain needs at least two levels, got {d}")
-        if switching not in ("algorithm", "agent"):
-            raise ChainError(f"switching must be 'algorithm' or 'agent', got {switching!r}")
-        self.switching = switching
         self.n_fidelities = d
 
         base = self.envs[0]
@@ -135,8 +120,8 @@ class MultiFidelityEnv(gym.Env):
                     f"{_level_name(env, k)} has observation space {env.observation_space}, "
                     f"level 0 has {base.observation_space}"
                 )
-        self.base_action_space = base.action_space
-        self.base_observation_space = base.observation_space
+        self.action_space = base.action_space
+        self.observation_space = base.observation_space
 
         if costs is None:
             costs = [10.0**k for k in range(d)]
@@ -165,12 +150,8 @@ class MultiFidelityEnv(gym.Env):
         self.placeable = [_placeable(env) for env in self.envs]
         self._check_state_maps()
 
-        if not 0 <= initial_fidelity < d:
-            raise ChainError(f"initial_fidelity must be in [0, {d - 1}], got {initial_fidelity}")
-        self.initial_fidelity = int(initial_fidelity)
+        self.initial_fidelity = self._level_index(initial_fidelity, "initial_fidelity")
         self.fidelity = self.initial_fidelity
-        self.cost_penalty = float(cost_penalty)
-        self.switch_penalty = float(switch_penalty)
         self.check_observations = check_observations
         self.reward_fn = reward_fn
         self.terminal_fn = terminal_fn
@@ -181,13 +162,12 @@ class MultiFidelityEnv(gym.Env):
             "render_modes": list(base.metadata.get("render_modes", ["rgb_array"])),
             "render_fps": base.metadata.get("render_fps", 30),
         }
-        self.action_space = self._make_action_space()
-        self.observation_space = self._make_observation_space()
         self.samples_per_fidelity = np.zeros(d, dtype=np.int64)
         self.cost_per_fidelity = np.zeros(d, dtype=np.float64)
         self._step_in_episode = 0
         self._warned_unplaceable = False
         self._last_obs: Any = None
+        self._has_reset = False
 
     # ------------------------------------------------------------------ construction helpers
     def _check_state_maps(self) -> None:
@@ -228,34 +208,17 @@ class MultiFidelityEnv(gym.Env):
             return np.asarray((space.low + space.high) / 2.0, dtype=np.float64)
         return np.asarray(self.envs[k].get_state(), dtype=np.float64)  # type: ignore[attr-defined]
 
-    def _make_action_space(self) -> spaces.Space[Any]:
-        base = self.base_action_space
-        if self.switching == "algorithm":
-            return base
-        if isinstance(base, spaces.Discrete):
-            return spaces.Discrete(int(base.n) + 2, start=int(base.start))
-        if isinstance(base, spaces.Box) and len(base.shape) == 1:
-            low = np.append(base.low, -1.0).astype(base.dtype)
-            high = np.append(base.high, 1.0).astype(base.dtype)
-            return spaces.Box(low, high, dtype=base.dtype)
-        raise ChainError(
-            f"agent switching supports Discrete or 1-D Box actions, level 0 has {base}"
-        )
+    def _level_index(self, value: Any, name: str) -> int:
+        """``value`` as a level index, or a `ChainError` naming ``name`` and the value.
 
-    def _make_observation_space(self) -> spaces.Space[Any]:
-        base = self.base_observation_space
-        if self.switching == "algorithm":
-            return base
+        Python and numpy integers are accepted; booleans, floats (even ``1.0``) and anything
+        out of ``[0, d-1]`` are not: a float level is more often a bug than a level.
+        """
         d = self.n_fidelities
-        if isinstance(base, spaces.Box) and len(base.shape) == 1:
-            low = np.concatenate([base.low, np.zeros(d)]).astype(base.dtype)
-            high = np.concatenate([base.high, np.ones(d)]).astype(base.dtype)
-            return spaces.Box(low, high, dtype=base.dtype)
-        if isinstance(base, spaces.Discrete):
-            return spaces.Discrete(int(base.n) * d, start=int(base.start))
-        raise ChainError(
-            f"agent switching supports Discrete or 1-D Box observations, level 0 has {base}"
-        )
+        ok = isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+        if not ok or not 0 <= int(value) < d:
+            raise ChainError(f"{name} must be a level index, an int in [0, {d - 1}], got {value!r}")
+        return int(value)
 
     # ------------------------------------------------------------------ accounting
     @property
@@ -284,7 +247,7 @@ class MultiFidelityEnv(gym.Env):
             "cost_per_fidelity": [float(c) for c in self.cost_per_fidelity],
         }
 
-    def restore_accounting(self, accounting: dict[str, Sequence[float]]) -> None:
+    def restore_accounting(self, accounting: Mapping[str, Sequence[float]]) -> None:
         """Set the counters to what `accounting` returned (e.g. when a learner is loaded).
 
         Raises:
@@ -343,13 +306,12 @@ class MultiFidelityEnv(gym.Env):
                 ``{"state": s}`` places that level in simulator state ``s``.
 
         Raises:
-            ChainError: When the fidelity is out of range or the level cannot take the state.
+            ChainError: When the fidelity is not a level index or the level cannot take the
+                state.
         """
         super().reset(seed=seed)
         options = dict(options or {})
-        k = int(options.pop("fidelity", self.initial_fidelity))
-        if not 0 <= k < self.n_fidelities:
-            raise ChainError(f"fidelity must be in [0, {self.n_fidelities - 1}], got {k}")
+        k = self._level_index(options.pop("fidelity", self.initial_fidelity), 'options["fidelity"]')
         state = options.pop("state", None)
         if seed is not None:
             for j, env in enumerate(self.envs):
@@ -358,7 +320,8 @@ class MultiFidelityEnv(gym.Env):
         self.fidelity = k
         self._step_in_episode = 0
         obs, info = self._reset_level(k, state, seed=None if seed is None else seed + k)
-        return self._observe(obs), self._info(info, cost=0.0)
+        self._has_reset = True
+        return obs, self._info(info, cost=0.0)
 
     def _reset_level(
         self, k: int, state: NDArray[np.float64] | None, seed: int | None = None
@@ -396,13 +359,18 @@ class MultiFidelityEnv(gym.Env):
             The observation and info of the target level, as ``reset`` returns them.
 
         Raises:
-            ChainError: When ``k`` is out of range or the target refuses the mapped state.
+            ChainError: When ``k`` is not a level index (an int in ``[0, d-1]``) or the target
+                refuses the mapped state.
+            gymnasium.error.ResetNeeded: Before the first `reset` (there is no state to carry).
         """
-        k = int(k)
-        if not 0 <= k < self.n_fidelities:
-            raise ChainError(f"fidelity must be in [0, {self.n_fidelities - 1}], got {k}")
+        k = self._level_index(k, "set_fidelity(k): k")
+        if not self._has_reset:
+            raise gym.error.ResetNeeded(
+                "set_fidelity() was called before reset(): there is no state to carry across; "
+                "call reset(options={'fidelity': k}) to start an episode at level k"
+            )
         if k == self.fidelity:
-            return self._observe(self._last_obs), self._info({}, cost=0.0)
+            return self._last_obs, self._info({}, cost=0.0)
         state: NDArray[np.float64] | None = None
         if self.placeable[self.fidelity] and self.placeable[k]:
             state = self.map_state(self.get_state(), self.fidelity, k)
@@ -415,55 +383,28 @@ class MultiFidelityEnv(gym.Env):
             self._warned_unplaceable = True
         obs, info = self._reset_level(k, state)
         self.fidelity = k
-        return self._observe(obs), self._info(info, cost=0.0)
+        return obs, self._info(info, cost=0.0)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Act in the current level (or, in agent mode, possibly switch level)."""
+        """Act in the current level: one sample, counted with its cost.
+
+        Raises:
+            InvalidObservationError: With ``check_observations``, when the level returns a
+                non-finite or out-of-space observation or a non-finite reward (naming the
+                level and the step).
+        """
         self._step_in_episode += 1
-        if self.switching == "agent":
-            move, action = self._split_agent_action(action)
-            if move != 0:
-                target = min(max(self.fidelity + move, 0), self.n_fidelities - 1)
-                obs, info = self.set_fidelity(target)
-                info["switched"] = True
-                return obs, -self.switch_penalty, False, False, info
         k = self.fidelity
         obs, reward, terminated, truncated, info = self.current_env.step(action)
         self._check_obs(obs, k)
+        reward = float(reward)
+        if self.check_observations and not np.isfinite(reward):
+            raise InvalidObservationError(f"{self._where(k)} returned a non-finite reward {reward}")
         self._last_obs = obs
         cost = float(self.costs[k])
         self.samples_per_fidelity[k] += 1
         self.cost_per_fidelity[k] += cost
-        reward = float(reward) - self.cost_penalty * cost
-        return self._observe(obs), reward, bool(terminated), bool(truncated), self._info(info, cost)
-
-    def _split_agent_action(self, action: Any) -> tuple[int, Any]:
-        base = self.base_action_space
-        if isinstance(base, spaces.Discrete):
-            a = int(action)
-            n = int(base.start) + int(base.n)
-            if a == n:
-                return -1, None
-            if a == n + 1:
-                return 1, None
-            return 0, a
-        a_arr = np.asarray(action, dtype=np.float64)
-        switch = a_arr[-1]
-        if switch < -1.0 / 3.0:
-            return -1, None
-        if switch > 1.0 / 3.0:
-            return 1, None
-        return 0, a_arr[:-1].astype(base.dtype)
-
-    def _observe(self, obs: Any) -> Any:
-        if self.switching == "algorithm":
-            return obs
-        base = self.base_observation_space
-        if isinstance(base, spaces.Discrete):
-            return int(obs) + int(base.n) * self.fidelity
-        onehot = np.zeros(self.n_fidelities, dtype=base.dtype)
-        onehot[self.fidelity] = 1
-        return np.concatenate([np.asarray(obs, dtype=base.dtype), onehot])
+        return obs, reward, bool(terminated), bool(truncated), self._info(info, cost)
 
     def _info(self, info: dict[str, Any], cost: float) -> dict[str, Any]:
         info = dict(info)
@@ -474,14 +415,17 @@ class MultiFidelityEnv(gym.Env):
     def _check_obs(self, obs: Any, k: int) -> None:
         if not self.check_observations:
             return
-        where = f"{_level_name(self.envs[k], k)} at step {self._step_in_episode} of the episode"
+        where = self._where(k)
         arr = np.asarray(obs)
         if arr.dtype.kind in "fc" and not np.all(np.isfinite(arr)):
             raise InvalidObservationError(f"{where} returned a non-finite observation {arr}")
-        if not self.base_observation_space.contains(obs):
+        if not self.observation_space.contains(obs):
             raise InvalidObservationError(
-                f"{where} returned an observation outside {self.base_observation_space}: {obs}"
+                f"{where} returned an observation outside {self.observation_space}: {obs}"
             )
+
+    def _where(self, k: int) -> str:
+        return f"{_level_name(self.envs[k], k)} at step {self._step_in_episode} of the episode"
 
     def render(self) -> Any:
         """Render the current level."""
@@ -494,4 +438,4 @@ class MultiFidelityEnv(gym.Env):
 
     def __repr__(self) -> str:
         names = ", ".join(_level_name(e, k) for k, e in enumerate(self.envs))
-        return f"MultiFidelityEnv([{names}], switching={self.switching!r})"
+        return f"MultiFidelityEnv([{names}])"

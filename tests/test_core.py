@@ -1,4 +1,5 @@
-"""MultiFidelityEnv: accounting, state transfer, validation, agent switching."""
+"""MultiFidelityEnv: accounting, state transfer, validation; agent switching through the wrapper
+(the wrappers' own tests are in test_wrappers.py)."""
 
 from __future__ import annotations
 
@@ -20,16 +21,23 @@ from mf_gym import (
     MultiFidelityEnv,
 )
 from mf_gym.envs.testing import ChainWalkLevel, make_chainwalk, make_chainwalk3
+from mf_gym.wrappers import AgentSwitchingWrapper
 
 
 class PointLevel(gym.Env):
     """A 1-D point with Box actions: x' = clip(x + a), for Box-action and validation tests."""
 
-    def __init__(self, offset: float = 0.0, nan_after: int | None = None, state_dim: int = 1):
+    def __init__(
+        self,
+        offset: float = 0.0,
+        nan_after: int | None = None,
+        state_dim: int = 1,
+        bad_reward_after: int | None = None,
+    ):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = spaces.Box(-10.0, 10.0, shape=(1,), dtype=np.float32)
         self.state_space = spaces.Box(-10.0, 10.0, shape=(state_dim,), dtype=np.float64)
-        self.offset, self.nan_after = offset, nan_after
+        self.offset, self.nan_after, self.bad_reward_after = offset, nan_after, bad_reward_after
         self.x = 0.0
         self.t = 0
 
@@ -49,6 +57,8 @@ class PointLevel(gym.Env):
         obs = np.array([self.x], dtype=np.float32)
         if self.nan_after is not None and self.t >= self.nan_after:
             obs[:] = np.nan
+        if self.bad_reward_after is not None and self.t >= self.bad_reward_after:
+            return obs, float("inf"), False, False, {}
         return obs, -abs(self.x), False, False, {}
 
 
@@ -101,7 +111,7 @@ def test_reset_options_fidelity_and_state() -> None:
     obs, info = env.reset(seed=1, options={"fidelity": 2, "state": np.array([6.0])})
     assert info["fidelity"] == 2 and env.fidelity == 2
     assert obs.tolist() == [6.0]
-    with pytest.raises(ChainError, match="fidelity must be in"):
+    with pytest.raises(ChainError, match=r'options\["fidelity"\] must be a level index.* 3'):
         env.reset(options={"fidelity": 3})
 
 
@@ -215,43 +225,110 @@ def test_nan_observation_names_level_and_step() -> None:
 
 def test_out_of_space_observation_is_caught() -> None:
     env = MultiFidelityEnv([PointLevel(offset=5.0), PointLevel()])
-    env.observation_space = env.base_observation_space = spaces.Box(-6, 6, (1,), np.float32)
+    env.observation_space = spaces.Box(-6, 6, (1,), np.float32)
     env.reset(seed=0)
     env.step(np.zeros(1, dtype=np.float32))
     with pytest.raises(InvalidObservationError, match=r"level 0 .* outside"):
         env.step(np.zeros(1, dtype=np.float32))
 
 
+@pytest.mark.parametrize("level", [0.999, 1.0, True, np.bool_(True), "1", None, -1, 2])
+def test_set_fidelity_refuses_what_is_not_a_level_index(level: Any) -> None:
+    env = make_chainwalk()
+    env.reset(seed=0)
+    with pytest.raises(ChainError, match=rf"set_fidelity\(k\): k must be a level index.*{level!r}"):
+        env.set_fidelity(level)
+    assert env.fidelity == 0
+
+
+@pytest.mark.parametrize("level", [1.5, 1.0, True, np.bool_(False), 7])
+def test_reset_refuses_a_fidelity_that_is_not_a_level_index(level: Any) -> None:
+    env = make_chainwalk()
+    with pytest.raises(ChainError, match=r'options\["fidelity"\] must be a level index'):
+        env.reset(options={"fidelity": level})
+
+
+@pytest.mark.parametrize("level", [0.7, 1.0, True, np.bool_(True), 2])
+def test_initial_fidelity_must_be_a_level_index(level: Any) -> None:
+    with pytest.raises(ChainError, match=rf"initial_fidelity must be a level index.*{level!r}"):
+        MultiFidelityEnv([PointLevel(), PointLevel()], initial_fidelity=level)
+
+
+def test_numpy_integers_are_level_indices() -> None:
+    env = MultiFidelityEnv([PointLevel()] * 3, initial_fidelity=np.int64(1))
+    assert env.initial_fidelity == 1 and type(env.initial_fidelity) is int
+    env.reset(seed=0, options={"fidelity": np.int32(2)})
+    _obs, info = env.set_fidelity(np.uint8(0))
+    assert env.fidelity == 0 and info["fidelity"] == 0 and type(env.fidelity) is int
+
+
+def test_set_fidelity_before_reset_is_refused() -> None:
+    env = make_chainwalk()
+    with pytest.raises(gym.error.ResetNeeded, match=r"set_fidelity\(\) was called before reset"):
+        env.set_fidelity(1)
+    env.reset(seed=0)
+    obs, _ = env.set_fidelity(1)
+    assert obs is not None
+
+
+def test_non_finite_reward_names_level_and_step() -> None:
+    env = MultiFidelityEnv([PointLevel(), PointLevel(bad_reward_after=2)])
+    env.reset(seed=0, options={"fidelity": 1})
+    env.step(np.zeros(1, dtype=np.float32))
+    with pytest.raises(InvalidObservationError, match=r"level 1 .* step 2 .* non-finite reward"):
+        env.step(np.zeros(1, dtype=np.float32))
+    assert env.total_samples == 1, "the refused step is not counted"
+
+
+def test_non_finite_reward_passes_without_check_observations() -> None:
+    env = MultiFidelityEnv([PointLevel(bad_reward_after=1), PointLevel()], check_observations=False)
+    env.reset(seed=0)
+    _, reward, *_ = env.step(np.zeros(1, dtype=np.float32))
+    assert reward == float("inf")
+
+
 # ---------------------------------------------------------------------------- agent switching
 
 
+def test_the_chain_has_no_agent_mode() -> None:
+    chain = make_chainwalk()
+    assert isinstance(chain, MultiFidelityEnv)
+    assert chain.action_space == spaces.Discrete(2)
+    for removed in ("switching", "cost_penalty", "switch_penalty"):
+        assert not hasattr(chain, removed)
+        with pytest.raises(TypeError, match=removed):
+            MultiFidelityEnv([PointLevel(), PointLevel()], **{removed: 0.0})  # type: ignore[arg-type]
+
+
 def test_agent_mode_discrete_actions_and_observation() -> None:
-    env = make_chainwalk(switching="agent")
+    env = AgentSwitchingWrapper(make_chainwalk())
+    chain = env.unwrapped
     assert env.action_space == spaces.Discrete(4)
     assert env.observation_space.shape == (3,)
     obs, _ = env.reset(seed=0)
     assert obs.tolist() == [3.0, 1.0, 0.0]
     obs, reward, _term, _trunc, info = env.step(3)  # up
     assert obs.tolist() == [3.0, 0.0, 1.0] and reward == 0.0 and info["switched"]
-    assert env.total_samples == 0
+    assert chain.total_samples == 0
     obs, *_ = env.step(3)  # past the top: no-op
-    assert env.fidelity == 1
+    assert chain.fidelity == 1
     env.step(1)
-    assert env.samples_per_fidelity.tolist() == [0, 1]
+    assert chain.samples_per_fidelity.tolist() == [0, 1]
     env.step(2)  # down
-    assert env.fidelity == 0
+    assert chain.fidelity == 0
 
 
 def test_agent_mode_box_actions() -> None:
-    env = MultiFidelityEnv([PointLevel(), PointLevel()], switching="agent")
+    env = AgentSwitchingWrapper(MultiFidelityEnv([PointLevel(), PointLevel()]))
+    chain = env.unwrapped
     assert env.action_space.shape == (2,)
     env.reset(seed=0)
     env.step(np.array([0.5, 0.9], dtype=np.float32))
-    assert env.fidelity == 1 and env.total_samples == 0
+    assert chain.fidelity == 1 and chain.total_samples == 0
     obs, *_ = env.step(np.array([0.5, 0.0], dtype=np.float32))
-    assert obs[0] == pytest.approx(0.5) and env.samples_per_fidelity.tolist() == [0, 1]
+    assert obs[0] == pytest.approx(0.5) and chain.samples_per_fidelity.tolist() == [0, 1]
     env.step(np.array([0.0, -0.9], dtype=np.float32))
-    assert env.fidelity == 0
+    assert chain.fidelity == 0
 
 
 def test_cost_penalty_is_subtracted() -> None:
@@ -281,7 +358,7 @@ def test_ppo_trains_with_box_actions_in_agent_mode() -> None:
     from stable_baselines3 import PPO
 
     gym_env = gym.wrappers.TimeLimit(
-        MultiFidelityEnv([PointLevel(), PointLevel()], switching="agent"), 20
+        AgentSwitchingWrapper(MultiFidelityEnv([PointLevel(), PointLevel()])), 20
     )
     PPO("MlpPolicy", gym_env, n_steps=64, seed=0).learn(256)
     assert gym_env.unwrapped.total_samples > 0
@@ -306,25 +383,34 @@ def test_random_sequences_keep_accounting_and_spaces(
     ops: list[tuple[str, int]], agent: bool
 ) -> None:
     env = make_chainwalk3(switching="agent" if agent else "algorithm")
+    chain = env.unwrapped
+    assert isinstance(chain, MultiFidelityEnv)
+    bound = 2 * (chain.n_fidelities - 1)
     obs, _ = env.reset(seed=0)
     expected = np.zeros(3, dtype=np.int64)
     done = False
+    in_a_row = 0
     for op, arg in ops:
         if op == "reset" or done:
             obs, info = env.reset(options={"fidelity": arg if op == "reset" else 0})
-            done = False
+            done, in_a_row = False, 0
         elif op == "switch":
             if agent:
-                obs, _, _, _, info = env.step(2 if arg < env.fidelity else 3)
+                obs, reward, term, trunc, info = env.step(2 if arg < chain.fidelity else 3)
+                in_a_row += 1
+                assert reward == 0.0 and not term and info["switched"]
+                assert trunc == (in_a_row > bound) == info.get("switch_limit", False)
+                done = trunc
             else:
-                obs, info = env.set_fidelity(arg)
+                obs, info = chain.set_fidelity(arg)
         else:
-            k = env.fidelity
+            k = chain.fidelity
             obs, _, term, trunc, info = env.step(arg)
             expected[k] += 1
-            assert info["cost"] == env.costs[k]
+            in_a_row = 0
+            assert info["cost"] == chain.costs[k]
             done = term or trunc
         assert env.observation_space.contains(obs)
-        assert info["fidelity"] == env.fidelity
-        assert env.samples_per_fidelity.tolist() == expected.tolist()
-        assert env.total_cost == pytest.approx(float(expected @ env.costs))
+        assert info["fidelity"] == chain.fidelity
+        assert chain.samples_per_fidelity.tolist() == expected.tolist()
+        assert chain.total_cost == pytest.approx(float(expected @ chain.costs))

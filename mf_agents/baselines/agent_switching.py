@@ -1,104 +1,175 @@
 """A learned-switching baseline: an ordinary SB3 agent that picks the level itself.
 
-The chain is put in agent-switching mode ([`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] with
-``switching="agent"``): two extra actions move down or up the chain without taking a sample, the
-observation carries the level, and every sample's reward is reduced by ``cost_penalty · cost`` so
-that the agent learns that high levels are dear. Unlike the GP learners of Suryan et al. (arXiv
-1712.06489) no rule decides when to switch; the agent's value function does.
+The chain is wrapped for agent switching
+([`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]): two extra actions move down
+or up the chain without taking a sample and the observation carries the level; and
+([`CostPenalty`][mf_gym.wrappers.CostPenalty]) every sample's reward is reduced by
+``cost_penalty · cost`` so that the agent learns that high levels are dear. Unlike the GP
+learners of Suryan et al. (arXiv 1712.06489) no rule decides when to switch; the agent's value
+function does.
 """
 
 from __future__ import annotations
 
+import math
+import warnings
 from typing import Any, TypeVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.wrappers import TimeLimit
 from numpy.typing import NDArray
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from mf_agents.baselines.pinned import chain_of
 from mf_agents.baselines.wrapped import WrappedLearner
+from mf_agents.common.callbacks import merge_callbacks
 from mf_gym import MultiFidelityEnv
+from mf_gym.wrappers import AgentSwitchingWrapper, CostPenalty, find_wrapper
 
 __all__ = ["AgentSwitching", "agent_switching_env"]
 
 SelfAS = TypeVar("SelfAS", bound="AgentSwitching")
 
 
+def _penalty(value: Any, name: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}") from None
+    if not math.isfinite(number) or number < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return number
+
+
 def agent_switching_env(
-    env: gym.Env | str, cost_penalty: float = 0.0, switch_penalty: float = 0.0
+    env: gym.Env | str,
+    cost_penalty: float = 0.0,
+    switch_penalty: float = 0.0,
+    max_consecutive_switches: int | None = None,
 ) -> gym.Env:
-    """The chain of ``env`` in agent-switching mode.
+    """The chain of ``env``, wrapped for agent switching and cost shaping.
 
     Args:
-        env: A registered chain id (made with ``switching="agent"``), a chain already in agent
-            mode (returned as is), or a chain in algorithm mode (rebuilt over the same level
-            environments, with the same time limit).
-        cost_penalty: Reward reduction per unit of sample cost.
-        switch_penalty: Reward of a switch action is ``-switch_penalty``.
+        env: A registered chain id (made with ``switching="agent"``), an environment whose stack
+            already holds an `AgentSwitchingWrapper` (returned as is), or a chain, possibly
+            wrapped (``gym.make(chain_id)``), which gets ``CostPenalty`` (when ``cost_penalty``
+            is not 0) and ``AgentSwitchingWrapper`` on top. A ``TimeLimit`` already in ``env``
+            then counts samples, not switches.
+        cost_penalty: Reward reduction per unit of sample cost, finite and ``>= 0``.
+        switch_penalty: Reward of a switch action is ``-switch_penalty``, finite and ``>= 0``.
+        max_consecutive_switches: Switches allowed in a row before the episode is truncated
+            (``None``: ``2 * (d - 1)``; see `AgentSwitchingWrapper`).
+
+    Raises:
+        TypeError: When ``env`` is not a chain.
+        ValueError: Naming it, when a penalty is negative, infinite or NaN, or ``env`` is
+            already wrapped with other penalties than those asked for.
     """
+    cost_penalty = _penalty(cost_penalty, "cost_penalty")
+    switch_penalty = _penalty(switch_penalty, "switch_penalty")
     if isinstance(env, str):
         return gym.make(
-            env, switching="agent", cost_penalty=cost_penalty, switch_penalty=switch_penalty
+            env,
+            switching="agent",
+            cost_penalty=cost_penalty,
+            switch_penalty=switch_penalty,
+            max_consecutive_switches=max_consecutive_switches,
         )
-    chain = chain_of(env)
-    if chain.switching == "agent":
-        return env
-    agent = MultiFidelityEnv(
-        chain.envs,
-        chain.state_maps,
-        chain.costs.tolist(),
-        switching="agent",
-        initial_fidelity=chain.initial_fidelity,
-        cost_penalty=cost_penalty,
-        switch_penalty=switch_penalty,
-        reward_fn=chain.reward_fn,
-        terminal_fn=chain.terminal_fn,
-        grid=chain.grid,
-        check_observations=chain.check_observations,
-    )
-    spec = getattr(env, "spec", None)
-    steps = getattr(spec, "max_episode_steps", None)
-    return TimeLimit(agent, steps) if steps else agent
+    chain_of(env)
+    switcher = find_wrapper(env, AgentSwitchingWrapper)
+    if switcher is None:
+        if cost_penalty != 0:
+            env = CostPenalty(env, cost_penalty)
+        return AgentSwitchingWrapper(env, switch_penalty, max_consecutive_switches)
+    shaping = find_wrapper(env, CostPenalty)
+    have = {
+        "cost_penalty": 0.0 if shaping is None else shaping.cost_penalty,
+        "switch_penalty": switcher.switch_penalty,
+    }
+    asked = {"cost_penalty": cost_penalty, "switch_penalty": switch_penalty}
+    if max_consecutive_switches is not None:
+        have["max_consecutive_switches"] = switcher.max_consecutive_switches
+        asked["max_consecutive_switches"] = max_consecutive_switches
+    for name, value in asked.items():
+        if have[name] != value:
+            raise ValueError(
+                f"env is already wrapped for agent switching with {name}={have[name]}, "
+                f"but {name}={value} was asked for: pass the chain unwrapped, or the same value"
+            )
+    return env
 
 
 class _SampleBudget(BaseCallback):
-    """Stops learning once the chain has taken ``budget`` samples (switches are not samples)."""
+    """Stops learning at ``budget`` samples or ``max_steps`` agent steps, whichever comes first.
 
-    def __init__(self, chain: MultiFidelityEnv, budget: int) -> None:
+    Switches are agent steps but not samples; the chain counts the samples.
+    """
+
+    def __init__(self, chain: MultiFidelityEnv, budget: int, max_steps: int) -> None:
         super().__init__()
-        self.chain, self.start, self.budget = chain, chain.total_samples, int(budget)
+        self.chain, self.budget, self.max_steps = chain, int(budget), int(max_steps)
+        self.start_samples = chain.total_samples
+        self.start_steps = 0
+
+    def _on_training_start(self) -> None:
+        self.start_steps = self.model.num_timesteps
 
     @property
-    def reached(self) -> bool:
-        return self.chain.total_samples - self.start >= self.budget
+    def samples(self) -> int:
+        """Samples taken since this budget was made."""
+        return self.chain.total_samples - self.start_samples
+
+    @property
+    def steps(self) -> int:
+        """Agent steps (samples and switches) taken since learning started."""
+        return self.model.num_timesteps - self.start_steps
 
     def _on_step(self) -> bool:
-        return not self.reached
+        return self.samples < self.budget and self.steps < self.max_steps
 
 
 class AgentSwitching(WrappedLearner):
     """An SB3 agent that chooses the level itself, compared by samples like the others.
 
+    The chain is the only counter: `samples_per_fidelity` and `num_timesteps` are the chain's
+    own counts, and constructing the baseline calls ``chain.reset_accounting()``, so a new
+    learner starts counting from zero (whatever was sampled in the chain before is forgotten).
+
+    Switching takes no sample, so an agent could switch forever (free switches and a
+    ``cost_penalty`` make every sample look worse than a switch). Two bounds keep `learn`
+    finite: the wrapper truncates an episode after ``K = max_consecutive_switches`` switches in
+    a row (default ``2 * (d - 1)``, see
+    [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]), and `learn` stops after
+    ``total_timesteps * (K + 1)`` agent steps, the most an agent needs to take
+    ``total_timesteps`` samples with at most K switches before each.
+
     Args:
         learner_class: An SB3 algorithm for discrete or box actions (DQN, PPO, A2C, SAC, ...).
         env: The chain or its id (see `agent_switching_env`).
-        cost_penalty: Reward reduction per unit of sample cost (the chain's costs).
-        switch_penalty: Reward of a switch action is ``-switch_penalty``.
+        cost_penalty: Reward reduction per unit of sample cost (the chain's costs); finite and
+            ``>= 0``.
+        switch_penalty: Reward of a switch action is ``-switch_penalty``; finite and ``>= 0``.
+        max_consecutive_switches: K above (``None``: ``2 * (d - 1)``).
         policy: The SB3 policy.
         **learner_kwargs: Passed to ``learner_class``.
+
+    Raises:
+        ValueError: Naming it, when ``cost_penalty`` or ``switch_penalty`` is negative,
+            infinite or NaN.
 
     Example:
         >>> from stable_baselines3 import DQN
         >>> from mf_agents.baselines import AgentSwitching
         >>> model = AgentSwitching(DQN, "mf_gym/ChainWalk-v0", cost_penalty=0.01,
-        ...                        learning_starts=10).learn(50)
-        >>> int(model.samples_per_fidelity.sum())
-        50
+        ...                        switch_penalty=0.1, learning_starts=10, seed=0).learn(50)
+        >>> int(model.samples_per_fidelity.sum()), model.num_timesteps
+        (50, 50)
     """
+
+    env: gym.Env | None
+    chain: MultiFidelityEnv | None
 
     def __init__(
         self,
@@ -106,22 +177,52 @@ class AgentSwitching(WrappedLearner):
         env: gym.Env | str,
         cost_penalty: float = 0.0,
         switch_penalty: float = 0.0,
+        max_consecutive_switches: int | None = None,
         policy: Any = "MlpPolicy",
         **learner_kwargs: Any,
     ) -> None:
         self.learner_class = learner_class
-        self.cost_penalty = float(cost_penalty)
-        self.switch_penalty = float(switch_penalty)
-        self.env = agent_switching_env(env, cost_penalty, switch_penalty)
+        self.cost_penalty = _penalty(cost_penalty, "cost_penalty")
+        self.switch_penalty = _penalty(switch_penalty, "switch_penalty")
+        self.env = agent_switching_env(
+            env, self.cost_penalty, self.switch_penalty, max_consecutive_switches
+        )
         self.chain = chain_of(self.env)
-        self._start = self.chain.samples_per_fidelity.copy()
+        self.max_consecutive_switches = self._switch_bound(self.env)
+        self.chain.reset_accounting()
         self.model: BaseAlgorithm = learner_class(policy, self.env, **learner_kwargs)
-        self.num_timesteps = 0
+
+    @staticmethod
+    def _switch_bound(env: gym.Env) -> int:
+        switcher = find_wrapper(env, AgentSwitchingWrapper)
+        assert switcher is not None, "agent_switching_env always adds the wrapper"
+        return switcher.max_consecutive_switches
+
+    def _counting_chain(self) -> MultiFidelityEnv:
+        if self.chain is None:
+            raise RuntimeError(
+                "this AgentSwitching was loaded without an env, so it has no chain to count "
+                "samples in: load(path, env=...) to learn or count"
+            )
+        return self.chain
 
     @property
     def samples_per_fidelity(self) -> NDArray[np.int64]:
-        """Samples taken per level since construction."""
-        return self.chain.samples_per_fidelity - self._start
+        """Samples taken per level (a copy of the chain's counts).
+
+        Raises:
+            RuntimeError: When loaded without an env.
+        """
+        return self._counting_chain().samples_per_fidelity.copy()
+
+    @property
+    def num_timesteps(self) -> int:  # type: ignore[override]
+        """Samples taken at all levels together: the chain's ``total_samples`` (read-only).
+
+        Raises:
+            RuntimeError: When loaded without an env.
+        """
+        return self._counting_chain().total_samples
 
     def learn(
         self: SelfAS,
@@ -132,37 +233,39 @@ class AgentSwitching(WrappedLearner):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfAS:
-        """Learn until ``total_timesteps`` samples were taken, at all levels together.
+        """Learn until ``total_timesteps`` more samples were taken, at all levels together.
 
-        Switch actions are agent steps but not samples, so the inner learner may take more
-        steps than ``total_timesteps``.
+        Switch actions are agent steps but not samples, so the inner learner takes more steps
+        than ``total_timesteps``, but at most ``total_timesteps * (K + 1)`` with ``K =
+        max_consecutive_switches``; the inner learner's schedules (learning rate, exploration)
+        run over that many steps. A callback returning False stops learning too.
 
         Returns:
             The baseline itself.
+
+        Warns:
+            UserWarning: When stopped by the step cap before ``total_timesteps`` samples, naming
+                how many were taken (the agent mostly switched).
         """
-        budget = _SampleBudget(self.chain, total_timesteps)
-        first = reset_num_timesteps
-        while not budget.reached:
-            remaining = total_timesteps - (self.chain.total_samples - budget.start)
-            steps = max(2 * remaining, 1)
-            before = 0 if first else self.model.num_timesteps
-            cbs: list[BaseCallback] = [budget]
-            if callback is not None:
-                user = callback if isinstance(callback, BaseCallback) else CallbackList(callback)  # type: ignore[arg-type]
-                cbs.append(user)
-            self.model.learn(
-                steps,
-                callback=CallbackList(cbs),
-                log_interval=log_interval,
-                tb_log_name=tb_log_name,
-                reset_num_timesteps=first,
-                progress_bar=progress_bar,
+        chain = self._counting_chain()
+        cap = int(total_timesteps) * (self.max_consecutive_switches + 1)
+        budget = _SampleBudget(chain, total_timesteps, cap)
+        self.model.learn(
+            cap,
+            callback=merge_callbacks(budget, callback),
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+        if budget.samples < total_timesteps and budget.steps >= cap:
+            warnings.warn(
+                f"AgentSwitching.learn({total_timesteps}) stopped after {budget.steps} agent "
+                f"steps (the cap, {total_timesteps} * (max_consecutive_switches + 1)) having "
+                f"taken only {budget.samples} samples: the agent mostly switches levels; a "
+                "switch_penalty > 0 makes switching dear",
+                stacklevel=2,
             )
-            first = False
-            took = self.model.num_timesteps - before
-            if not budget.reached and took < steps:
-                break  # the user's callback stopped learning
-        self.num_timesteps += self.chain.total_samples - budget.start
         return self
 
     def _settings(self) -> dict[str, Any]:
@@ -170,14 +273,19 @@ class AgentSwitching(WrappedLearner):
             **super()._settings(),
             "cost_penalty": self.cost_penalty,
             "switch_penalty": self.switch_penalty,
+            "max_consecutive_switches": self.max_consecutive_switches,
         }
 
     def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
         self.cost_penalty = float(settings["cost_penalty"])
         self.switch_penalty = float(settings["switch_penalty"])
+        bound = settings.get("max_consecutive_switches")
+        # An archive from before the bound was saved leaves it to the env's wrapper (0: unknown).
+        self.max_consecutive_switches = 0 if bound is None else int(bound)
         if env is None:
+            self.env, self.chain = None, None
             return None
-        self.env = agent_switching_env(env, self.cost_penalty, self.switch_penalty)
+        self.env = agent_switching_env(env, self.cost_penalty, self.switch_penalty, bound)
         self.chain = chain_of(self.env)
-        self._start = self.chain.samples_per_fidelity.copy()
+        self.max_consecutive_switches = self._switch_bound(self.env)
         return self.env

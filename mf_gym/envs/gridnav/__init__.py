@@ -39,7 +39,9 @@ Example:
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
+
+import gymnasium as gym
 
 from mf_gym.core import MultiFidelityEnv
 from mf_gym.envs.gridnav.bullet import GridNavBullet
@@ -53,6 +55,7 @@ from mf_gym.envs.gridnav.layout import (
 )
 from mf_gym.envs.gridnav.physics import GridNavPhysics
 from mf_gym.spaces import CellCenterMap, IdentityMap
+from mf_gym.wrappers import wrap_chain
 
 __all__ = [
     "ALL_WALLS",
@@ -76,16 +79,32 @@ def make_gridnav(
     noise: float = 0.0,
     diagonals: bool = False,
     render_mode: str | None = None,
+    *,
+    switching: Literal["algorithm", "agent"] = "algorithm",
+    cost_penalty: float = 0.0,
+    switch_penalty: float = 0.0,
+    max_consecutive_switches: int | None = None,
     **chain_kwargs: Any,
-) -> MultiFidelityEnv:
+) -> gym.Env[Any, Any]:
     """The paper's grid chain: a 21 × 21 grid world with two walls, then pymunk with four.
 
     Args:
         noise: Displacement noise of the grid level, in cells (the fidelity experiment's knob).
         diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
         render_mode: ``None`` or ``"rgb_array"``, for every level.
+        switching: ``"algorithm"`` (the bare chain) or ``"agent"`` (wrapped in
+            [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]; see
+            [`wrap_chain`][mf_gym.wrappers.wrap_chain]).
+        cost_penalty: Reward reduction per unit of sample cost
+            ([`CostPenalty`][mf_gym.wrappers.CostPenalty]), in either mode.
+        switch_penalty: Reward of a switch is ``-switch_penalty`` (agent mode).
+        max_consecutive_switches: Switches allowed in a row before the episode is truncated
+            (agent mode; default ``2 * (d - 1)``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
             defaults to ``(1, 10)``).
+
+    Returns:
+        The `MultiFidelityEnv`, wrapped as ``switching`` and ``cost_penalty`` ask.
     """
     layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
     envs = [
@@ -93,7 +112,7 @@ def make_gridnav(
         GridNavPhysics(diagonals=diagonals, render_mode=render_mode),
     ]
     chain_kwargs.setdefault("costs", GRIDNAV_COSTS[:2])
-    return MultiFidelityEnv(
+    chain = MultiFidelityEnv(
         envs,
         state_maps=[CellCenterMap(layout.grid)],
         reward_fn=layout.reward,
@@ -101,22 +120,39 @@ def make_gridnav(
         grid=layout.grid,
         **chain_kwargs,
     )
+    return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
 
 
 def make_gridnav3(
     noise: float = 0.0,
     diagonals: bool = False,
     render_mode: str | None = None,
+    *,
+    switching: Literal["algorithm", "agent"] = "algorithm",
+    cost_penalty: float = 0.0,
+    switch_penalty: float = 0.0,
+    max_consecutive_switches: int | None = None,
     **chain_kwargs: Any,
-) -> MultiFidelityEnv:
+) -> gym.Env[Any, Any]:
     """Three levels: the grid world, pymunk, then pybullet (ground friction, lag, sensor noise).
 
     Args:
         noise: Displacement noise of the grid level, in cells.
         diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
         render_mode: ``None`` or ``"rgb_array"``, for every level.
+        switching: ``"algorithm"`` (the bare chain) or ``"agent"`` (wrapped in
+            [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]; see
+            [`wrap_chain`][mf_gym.wrappers.wrap_chain]).
+        cost_penalty: Reward reduction per unit of sample cost
+            ([`CostPenalty`][mf_gym.wrappers.CostPenalty]), in either mode.
+        switch_penalty: Reward of a switch is ``-switch_penalty`` (agent mode).
+        max_consecutive_switches: Switches allowed in a row before the episode is truncated
+            (agent mode; default ``2 * (d - 1)``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
             defaults to ``(1, 10, 100)``).
+
+    Returns:
+        The `MultiFidelityEnv`, wrapped as ``switching`` and ``cost_penalty`` ask.
     """
     layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
     envs = [
@@ -125,7 +161,7 @@ def make_gridnav3(
         GridNavBullet(diagonals=diagonals, render_mode=render_mode),
     ]
     chain_kwargs.setdefault("costs", GRIDNAV_COSTS)
-    return MultiFidelityEnv(
+    chain = MultiFidelityEnv(
         envs,
         state_maps=[CellCenterMap(layout.grid), IdentityMap()],
         reward_fn=layout.reward,
@@ -133,3 +169,4 @@ def make_gridnav3(
         grid=layout.grid,
         **chain_kwargs,
     )
+    return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
