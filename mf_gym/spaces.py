@@ -58,7 +58,8 @@ class Grid:
         shape: Number of cells along each dimension, length ``d``.
 
     Raises:
-        ValueError: When the lengths disagree, a side is empty or a count is not positive.
+        ValueError: When the lengths disagree, a bound is not finite, a side is empty or a count
+            is not a positive whole number.
 
     Example:
         >>> g = Grid(low=[0.0, 0.0], high=[2.0, 2.0], shape=(2, 2))
@@ -81,8 +82,13 @@ class Grid:
             raise ValueError(
                 f"Grid: low {lo.shape}, high {hi.shape} and shape (length {len(shp)}) must agree"
             )
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise ValueError(f"Grid: low {lo} and high {hi} must be finite")
         if np.any(hi <= lo):
             raise ValueError(f"Grid: high {hi} must exceed low {lo} in every dimension")
+        raw = np.atleast_1d(np.asarray(shape))
+        if raw.dtype.kind == "f" and np.any(raw != np.floor(raw)):
+            raise ValueError(f"Grid: cell counts must be whole numbers, got {raw.tolist()}")
         if any(n < 1 for n in shp):
             raise ValueError(f"Grid: every cell count must be positive, got {shp}")
         object.__setattr__(self, "low", lo)

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from mf_agents.common.validation import check_integer
 from mf_gym import MultiFidelityEnv
 
 __all__ = ["PinnedFidelity", "chain_of"]
@@ -38,27 +39,34 @@ class PinnedFidelity(gym.Wrapper[Any, Any, Any, Any]):
             ``gymnasium.make`` returns it).
         level: The level to act in.
 
-    Attributes:
-        samples_per_fidelity: Samples taken through this view, per level.
+    The view counts nothing itself: `samples_per_fidelity` is the chain's.
 
     Raises:
         TypeError: When ``env`` is not a chain.
-        ValueError: When the chain is in agent-switching mode or ``level`` is out of range.
+        ValueError: When the chain is in agent-switching mode or ``level`` is not a level.
     """
 
     def __init__(self, env: gym.Env, level: int) -> None:
         super().__init__(env)
         chain = chain_of(env)
-        if chain.switching != "algorithm":
-            raise ValueError("PinnedFidelity needs a chain with switching='algorithm'")
+        if env.action_space != chain.action_space:
+            raise ValueError(
+                "PinnedFidelity needs the chain without agent switching (switching='algorithm')"
+            )
+        self.chain = chain
         self.n_fidelities = chain.n_fidelities
-        self.samples_per_fidelity: NDArray[np.int64] = np.zeros(self.n_fidelities, np.int64)
         self.level = self._checked(level)
 
+    @property
+    def samples_per_fidelity(self) -> NDArray[np.int64]:
+        """Samples taken per level: the chain's counts."""
+        return self.chain.samples_per_fidelity.copy()
+
     def _checked(self, level: int) -> int:
-        if not 0 <= level < self.n_fidelities:
+        k = check_integer("level", level, minimum=0)
+        if k >= self.n_fidelities:
             raise ValueError(f"level must be in [0, {self.n_fidelities - 1}], got {level}")
-        return int(level)
+        return k
 
     def pin(self, level: int) -> None:
         """Act at ``level`` from the next `reset` on."""
@@ -84,6 +92,4 @@ class PinnedFidelity(gym.Wrapper[Any, Any, Any, Any]):
                 f"the chain is at level {chain.fidelity} but this view is pinned to "
                 f"{self.level}: reset() after pin(), and do not call set_fidelity"
             )
-        out = self.env.step(action)
-        self.samples_per_fidelity[self.level] += 1
-        return out
+        return self.env.step(action)

@@ -16,7 +16,6 @@ from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
 import numpy as np
-from numpy.typing import NDArray
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
@@ -25,6 +24,8 @@ from stable_baselines3.common.utils import safe_mean
 from mf_agents.baselines.pinned import PinnedFidelity, chain_of
 from mf_agents.baselines.wrapped import WrappedLearner
 from mf_agents.common.base import MultiFidelityAlgorithm
+from mf_agents.common.callbacks import merge_callbacks
+from mf_agents.common.validation import check_integer
 
 __all__ = ["Direct", "Frozen", "SingleFidelityBaseline", "Transferred"]
 
@@ -32,27 +33,23 @@ SelfBaseline = TypeVar("SelfBaseline", bound="SingleFidelityBaseline")
 
 
 class _LevelBudget(BaseCallback):
-    """Stops learning once ``budget`` samples were taken at the view's pinned level.
+    """Stops learning once ``budget`` samples were taken at the view's pinned level (counted
+    by the chain).
 
     SB3 rolls out in chunks (``train_freq``, ``n_steps``) and would overshoot a budget.
     """
 
     def __init__(self, view: PinnedFidelity, budget: int) -> None:
         super().__init__()
-        self.view, self.level = view, view.level
-        self.stop_at = int(view.samples_per_fidelity[view.level]) + int(budget)
+        self.chain, self.level = view.chain, view.level
+        self.stop_at = int(self.chain.samples_per_fidelity[view.level]) + int(budget)
 
     def _on_step(self) -> bool:
-        return bool(self.view.samples_per_fidelity[self.level] < self.stop_at)
+        return bool(self.chain.samples_per_fidelity[self.level] < self.stop_at)
 
 
 def _with_budget(view: PinnedFidelity, budget: int, callback: MaybeCallback) -> CallbackList:
-    cbs: list[BaseCallback] = [_LevelBudget(view, budget)]
-    if isinstance(callback, BaseCallback):
-        cbs.append(callback)
-    elif callback is not None:
-        cbs.append(CallbackList(list(callback)))  # type: ignore[arg-type]
-    return CallbackList(cbs)
+    return merge_callbacks(_LevelBudget(view, budget), callback)
 
 
 class SingleFidelityBaseline(WrappedLearner):
@@ -87,29 +84,30 @@ class SingleFidelityBaseline(WrappedLearner):
         **learner_kwargs: Any,
     ) -> None:
         gym_env = gym.make(env) if isinstance(env, str) else env
-        top = chain_of(gym_env).n_fidelities - 1
-        if sim_samples < 0:
-            raise ValueError(f"sim_samples must be >= 0, got {sim_samples}")
-        if sim_samples and not 0 <= sim_fidelity < top:
+        self.chain = chain_of(gym_env)
+        top = self.chain.n_fidelities - 1
+        sim_samples = check_integer("sim_samples", sim_samples, minimum=0)
+        sim_fidelity = check_integer("sim_fidelity", sim_fidelity, minimum=0)
+        if sim_samples and not sim_fidelity < top:
             raise ValueError(f"sim_fidelity must be a level below the top ({top}): {sim_fidelity}")
         self.learner_class = learner_class
-        self.sim_samples = int(sim_samples)
-        self.sim_fidelity = int(sim_fidelity)
+        self.sim_samples = sim_samples
+        self.sim_fidelity = sim_fidelity
         self.top = top
         self.sim_done = self.sim_samples == 0
         self.view = PinnedFidelity(gym_env, top if self.sim_done else self.sim_fidelity)
+        self.chain.reset_accounting()  # a new learner counts its own samples
         if issubclass(learner_class, MultiFidelityAlgorithm):
             learner_kwargs.setdefault("top_only", True)
             self.model: BaseAlgorithm = learner_class(self.view, **learner_kwargs)
         else:
             self.model = learner_class(policy, self.view, **learner_kwargs)
-        self.num_timesteps = 0
 
     # ------------------------------------------------------------------ SB3-like surface
     @property
-    def samples_per_fidelity(self) -> NDArray[np.int64]:
-        """Samples taken per level, simulator phase included."""
-        return self.view.samples_per_fidelity.copy()
+    def num_timesteps(self) -> int:
+        """Top-level samples taken (the chain's count; the simulator phase is not included)."""
+        return int(self.samples_per_fidelity[self.top])
 
     def learn(
         self: SelfBaseline,
@@ -133,7 +131,11 @@ class SingleFidelityBaseline(WrappedLearner):
 
         Returns:
             The baseline itself.
+
+        Raises:
+            ValueError: When ``total_timesteps`` is not a whole number ≥ 0.
         """
+        total_timesteps = check_integer("total_timesteps", total_timesteps, minimum=0)
         continuing = not reset_num_timesteps
         if not self.sim_done:
             self.model.learn(
@@ -149,7 +151,6 @@ class SingleFidelityBaseline(WrappedLearner):
             assert env is not None
             self.model.set_env(env, force_reset=True)
             continuing = True
-        before = int(self.view.samples_per_fidelity[self.top])
         if self.learns_at_top:
             self.model.learn(
                 total_timesteps,
@@ -161,7 +162,6 @@ class SingleFidelityBaseline(WrappedLearner):
             )
         else:
             self._act_frozen(total_timesteps, callback, log_interval, tb_log_name, progress_bar)
-        self.num_timesteps += int(self.view.samples_per_fidelity[self.top]) - before
         return self
 
     def _act_frozen(
@@ -211,9 +211,8 @@ class SingleFidelityBaseline(WrappedLearner):
             "sim_samples": self.sim_samples,
             "sim_fidelity": self.sim_fidelity,
             "sim_done": self.sim_done,
-            "level": self.view.level,
+            "level": self.view.level if self.view is not None else self._level,
             "top": self.top,
-            "samples_per_fidelity": self.view.samples_per_fidelity.tolist(),
         }
 
     def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
@@ -221,10 +220,12 @@ class SingleFidelityBaseline(WrappedLearner):
         self.sim_fidelity = int(settings["sim_fidelity"])
         self.sim_done = bool(settings["sim_done"])
         self.top = int(settings["top"])
+        self._level = int(settings["level"])
         view: Any = None
+        self.chain = None
         if env is not None:
-            view = PinnedFidelity(gym.make(env) if isinstance(env, str) else env, settings["level"])
-            view.samples_per_fidelity[:] = settings["samples_per_fidelity"]
+            view = PinnedFidelity(gym.make(env) if isinstance(env, str) else env, self._level)
+            self.chain = view.chain
         self.view = view
         return view
 

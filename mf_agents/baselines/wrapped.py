@@ -2,7 +2,9 @@
 
 A baseline here holds an inner learner (an SB3 algorithm, or GPQ) acting in a view of the
 chain. ``predict``, ``policy``, ``logger`` and ``get_env`` are the inner learner's; ``save``
-writes one zip holding the inner learner's own SB3 zip and a JSON of the baseline's settings.
+writes one zip holding the inner learner's own SB3 zip and a JSON of the baseline's settings and
+of the chain's sample counts, which ``load(path, env=chain)`` puts back into the chain. The chain
+is the only counter: ``samples_per_fidelity`` is read from it.
 """
 
 from __future__ import annotations
@@ -16,9 +18,12 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import gymnasium as gym
+import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import Logger
+
+from mf_gym import MultiFidelityEnv
 
 __all__ = ["WrappedLearner"]
 
@@ -44,7 +49,21 @@ class WrappedLearner(ABC):
 
     learner_class: type[BaseAlgorithm]
     model: BaseAlgorithm
-    num_timesteps: int
+    chain: MultiFidelityEnv | None
+    _saved_accounting: dict[str, list[float]] | None = None
+
+    @property
+    def samples_per_fidelity(self) -> NDArray[np.int64]:
+        """Samples taken per level: the chain's counts (the archive's when loaded without)."""
+        if self.chain is not None:
+            return self.chain.samples_per_fidelity.copy()
+        saved = self._saved_accounting or {"samples_per_fidelity": []}
+        return np.asarray(saved["samples_per_fidelity"], dtype=np.int64)
+
+    @property
+    @abstractmethod
+    def num_timesteps(self) -> int:
+        """Samples the baseline counts as its own (read from the chain)."""
 
     @property
     def policy(self) -> Any:
@@ -73,15 +92,17 @@ class WrappedLearner(ABC):
     # ------------------------------------------------------------------ save / load
     def _settings(self) -> dict[str, Any]:
         """The baseline's own settings, as JSON values (subclasses add theirs)."""
+        counts = self.chain.accounting() if self.chain is not None else self._saved_accounting or {}
         return {
             "baseline": class_path(type(self)),
             "learner_class": class_path(self.learner_class),
-            "num_timesteps": self.num_timesteps,
+            "accounting": counts,
         }
 
     @abstractmethod
     def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
-        """Set the attributes `_settings` saved; return the inner learner's env (or None)."""
+        """Set the attributes `_settings` saved and ``chain`` (when ``env`` is given); return
+        the inner learner's env (or None)."""
 
     def save(self, path: str | Path | io.BufferedIOBase) -> None:
         """Save the inner learner (SB3's zip) and the baseline's settings in one zip archive."""
@@ -106,9 +127,16 @@ class WrappedLearner(ABC):
             **kwargs: Passed to the inner learner's ``load`` (e.g. ``device``).
 
         Raises:
-            TypeError: When the archive holds another kind of baseline.
+            TypeError: When the archive holds another kind of baseline, or is not a baseline's.
+            ValueError: When ``env`` is a chain with another number of levels.
         """
         with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+            if "baseline.json" not in names:
+                raise TypeError(
+                    f"{path} is not a baseline's archive (no baseline.json): a learner's SB3 zip "
+                    "loads with that learner's own load"
+                )
             settings = json.loads(archive.read("baseline.json"))
             inner = archive.read("learner.zip")
         kind = import_class(settings["baseline"])
@@ -116,7 +144,20 @@ class WrappedLearner(ABC):
             raise TypeError(f"the archive holds a {kind.__name__}, not a {cls.__name__}")
         self = kind.__new__(kind)
         self.learner_class = import_class(settings["learner_class"])
-        self.num_timesteps = int(settings["num_timesteps"])
+        counts = settings["accounting"]
+        self._saved_accounting = counts
+        self.chain = None
+        if env is not None:
+            env = gym.make(env) if isinstance(env, str) else env
+            chain = env.unwrapped
+            saved_levels = len(counts["samples_per_fidelity"])
+            if isinstance(chain, MultiFidelityEnv) and chain.n_fidelities != saved_levels:
+                raise ValueError(
+                    f"{kind.__name__} was saved on a chain of {saved_levels} levels, this chain "
+                    f"({chain!r}) has {chain.n_fidelities}"
+                )
         inner_env = self._restore(settings, env)
         self.model = self.learner_class.load(io.BytesIO(inner), env=inner_env, **kwargs)
+        if self.chain is not None:
+            self.chain.restore_accounting(counts)
         return self

@@ -9,6 +9,7 @@ save/load.
 
 from __future__ import annotations
 
+import copy
 import sys
 import time
 from abc import abstractmethod
@@ -23,9 +24,11 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.utils import safe_mean
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from mf_agents.common.protocols import SwitchingRuleLike
 from mf_agents.common.switching import SwitchEvent, SwitchingRule
+from mf_agents.common.validation import check_finite, check_integer, check_observation
 from mf_gym import MultiFidelityEnv
 
 __all__ = ["GreedyPolicy", "MultiFidelityAlgorithm"]
@@ -52,7 +55,14 @@ class GreedyPolicy:
     ) -> tuple[NDArray[Any], tuple[NDArray[Any], ...] | None]:
         obs_space = self.model.observation_space
         obs = np.asarray(observation)
-        single = obs_space is not None and obs.shape == obs_space.shape
+        shape = () if obs_space is None or obs_space.shape is None else tuple(obs_space.shape)
+        single = obs.shape == shape
+        if not single and obs.shape[1:] != shape:
+            raise ValueError(
+                f"predict takes one observation of shape {shape} or a batch of shape "
+                f"(k, {', '.join(map(str, shape))}), got shape {obs.shape}"
+            )
+        check_observation("the observation given to predict", obs)
         batch = obs[None] if single else obs
         actions = np.asarray(
             [self.model._greedy_action(o, deterministic=deterministic) for o in batch]
@@ -76,12 +86,29 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
             going up from ``i`` needs the window's std sum at most ``sigma_sum_th · (c_i /
             c_{i+1})^cost_exponent`` (see [`SwitchingRule`][mf_agents.common.SwitchingRule]).
         cost_exponent: κ of the cost-aware rule (0: the paper's rule).
+        switching_rule: A switching rule object (anything with the methods of
+            [`SwitchingRuleLike`][mf_agents.common.protocols.SwitchingRuleLike]) used instead of
+            the one built from ``sigma_th``, ``sigma_sum_th`` and ``window``; the learner works
+            on a copy, so one object can serve several learners.
         stats_window_size: Episodes averaged in ``rollout/ep_rew_mean``.
         tensorboard_log: Folder for tensorboard logs (SB3's).
         verbose: 0 silent, 1 info.
         seed: Seeds the learner and the chain.
         device: Accepted for SB3 compatibility (the GP engine works in float64 on the CPU).
         _init_setup_model: Build the models now (``load`` passes ``False``).
+
+    **Counting samples.** The chain is the only counter: ``samples_per_fidelity`` and
+    ``num_timesteps`` are read from it (``num_timesteps == chain.total_samples``). A new learner
+    starts the chain's counts from zero; ``save`` stores them and ``load(path, env=chain)`` puts
+    them back into the chain, ``set_env`` carries them to the new chain. ``learn(n)`` always
+    takes ``n`` more samples: unlike SB3, ``reset_num_timesteps=True`` does not forget the samples
+    already taken (a real sample is a real sample); it starts a new episode, a new tensorboard
+    run and a new exploration schedule.
+
+    Raises:
+        TypeError: When ``env`` is not a chain.
+        ValueError: On a non-finite or negative threshold, a window that is not a whole number
+            ≥ 1, ``gamma`` outside ``[0, 1)``, or a chain in agent-switching mode.
     """
 
     policy_aliases: ClassVar[dict[str, type[Any]]] = {"GreedyPolicy": GreedyPolicy}
@@ -97,6 +124,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         top_only: bool = False,
         cost_aware: bool = False,
         cost_exponent: float = 0.5,
+        switching_rule: SwitchingRuleLike | None = None,
         policy: str | type[Any] = "GreedyPolicy",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -107,6 +135,11 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
     ) -> None:
         if isinstance(env, gym.Env):
             self._check_chain(env)
+        if switching_rule is not None and not isinstance(switching_rule, SwitchingRuleLike):
+            raise TypeError(
+                f"switching_rule must have before_action, after_action, record, arrive and "
+                f"history (see SwitchingRuleLike), got {type(switching_rule).__name__}"
+            )
         super().__init__(
             policy=policy,
             env=env,
@@ -120,24 +153,28 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
             seed=seed,
             supported_action_spaces=(spaces.Discrete,),
         )
-        if not 0.0 <= gamma < 1.0:
+        if self.env is not None:
+            self._check_chain(self.gym_env)
+        self.gamma = check_finite("gamma", gamma, minimum=0.0)
+        if self.gamma >= 1.0:
             raise ValueError(f"gamma must be in [0, 1), got {gamma}")
-        self.gamma = float(gamma)
-        self.sigma_th = float(sigma_th)
-        self.sigma_sum_th = float(sigma_sum_th)
-        self.window = int(window)
+        self.sigma_th = check_finite("sigma_th", sigma_th, minimum=0.0)
+        self.sigma_sum_th = check_finite("sigma_sum_th", sigma_sum_th, minimum=0.0)
+        self.window = check_integer("window", window, minimum=1)
         self.top_only = bool(top_only)
         self.n_fidelities = self.chain.n_fidelities if self.env is not None else 0
         self.cost_aware = bool(cost_aware)
-        self.cost_exponent = float(cost_exponent)
+        self.cost_exponent = check_finite("cost_exponent", cost_exponent, minimum=0.0)
         self.level_costs = (
             np.asarray(self.chain.costs, dtype=np.float64).copy() if self.env is not None else None
         )
+        self.switching_rule = switching_rule
         self._make_switching()  # validates
         self.switch_history: list[SwitchEvent] = []
-        self.samples_per_fidelity = np.zeros(self.n_fidelities, dtype=np.int64)
         self._obs: Any = None
         self._learned: dict[str, Any] | None = None
+        # the chain's counts as saved with the learner (None: a new learner)
+        self._saved_accounting: dict[str, list[float]] | None = None
         if _init_setup_model:
             self._setup_model()
 
@@ -160,13 +197,39 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
     # ------------------------------------------------------------------ the chain
     @staticmethod
     def _check_chain(env: gym.Env) -> None:
-        if not isinstance(env.unwrapped, MultiFidelityEnv):
+        chain = env.unwrapped
+        if not isinstance(chain, MultiFidelityEnv):
             raise TypeError(
-                f"{type(env.unwrapped).__name__} is not a MultiFidelityEnv: multi-fidelity "
+                f"{type(chain).__name__} is not a MultiFidelityEnv: multi-fidelity "
                 "learners need a chain (for one simulator, wrap it with Direct)"
             )
-        if env.unwrapped.switching != "algorithm":
-            raise ValueError("these learners switch levels themselves: use switching='algorithm'")
+        if env.action_space != chain.action_space or (
+            env.observation_space != chain.observation_space
+        ):
+            raise ValueError(
+                "these learners switch levels themselves: give them the chain without agent "
+                f"switching (switching='algorithm'); the env's actions are {env.action_space}, "
+                f"the chain's {chain.action_space}"
+            )
+
+    @staticmethod
+    def _chain_of(env: Any) -> MultiFidelityEnv:
+        """The chain under a gymnasium env or a one-env ``DummyVecEnv``."""
+        if isinstance(env, VecEnv):
+            if not isinstance(env, DummyVecEnv) or env.num_envs != 1:
+                raise TypeError("multi-fidelity learners act in exactly one chain, not a VecEnv")
+            env = env.envs[0]
+        MultiFidelityAlgorithm._check_chain(env)
+        chain = env.unwrapped
+        assert isinstance(chain, MultiFidelityEnv)
+        return chain
+
+    def _check_levels(self, chain: MultiFidelityEnv) -> None:
+        if self.n_fidelities and chain.n_fidelities != self.n_fidelities:
+            raise ValueError(
+                f"{type(self).__name__} was built for a chain of {self.n_fidelities} levels, "
+                f"this chain ({chain!r}) has {chain.n_fidelities}: build a new learner for it"
+            )
 
     @property
     def gym_env(self) -> gym.Env:
@@ -184,9 +247,36 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         return chain
 
     def set_env(self, env: Any, force_reset: bool = True) -> None:
+        """Act in another chain from now on; it takes over the learner's sample counts.
+
+        Raises:
+            ValueError: When the new chain has another number of levels (or agent switching).
+            TypeError: When ``env`` is not a chain.
+        """
+        self._check_levels(self._chain_of(env))
+        counts = self.accounting()
         super().set_env(env, force_reset=force_reset)
-        self._check_chain(self.gym_env)
+        self.chain.restore_accounting(counts)
         self._obs = None
+
+    # ------------------------------------------------------------------ counting
+    @property
+    def samples_per_fidelity(self) -> NDArray[np.int64]:
+        """Samples taken per level, read from the chain (the archive's when loaded without)."""
+        if self.env is not None:
+            return self.chain.samples_per_fidelity.copy()
+        saved = self._saved_accounting
+        counts = [] if saved is None else saved["samples_per_fidelity"]
+        return np.asarray(counts, dtype=np.int64)
+
+    def accounting(self) -> dict[str, list[float]]:
+        """The chain's sample and cost counts (what ``save`` stores), per level."""
+        if self.env is not None:
+            return self.chain.accounting()
+        if self._saved_accounting is not None:
+            return self._saved_accounting
+        d = self.n_fidelities
+        return {"samples_per_fidelity": [0] * d, "cost_per_fidelity": [0.0] * d}
 
     @property
     def top(self) -> int:
@@ -217,6 +307,29 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         """The action the learner would take in the top level."""
 
     @abstractmethod
+    def value(self, obs: Any, level: int | None = None) -> float:
+        """The learner's ``V(s)`` at a level (default the top)."""
+
+    @abstractmethod
+    def level_stats(self, probe_obs: Any = None) -> dict[str, list[float]]:
+        """What the value-change experiment plots, one entry per level in ``levels``.
+
+        Returns:
+            ``{"sum_v": [...], "mean_std": [...]}``: the sum of ``V`` and the mean posterior std
+            over the learner's states (model-based: every planner cell; model-free: the
+            ``probe_obs``, shape ``(k, obs_dim)``, which they require).
+        """
+
+    @property
+    @abstractmethod
+    def levels(self) -> list[int]:
+        """The levels holding a model (only the top for the single-level baselines)."""
+
+    def _train_stats(self) -> dict[str, float]:
+        """Numbers for the logger's ``train/`` section (what the models hold)."""
+        return {}
+
+    @abstractmethod
     def _learned_state(self) -> dict[str, Any]:
         """Everything learned, as plain arrays (data, hyperparameters), for ``save``."""
 
@@ -226,6 +339,20 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
 
     # ------------------------------------------------------------------ SB3 plumbing
     def _setup_model(self) -> None:
+        saved_by = self.__dict__.pop("_saved_by", None)
+        if saved_by is not None and saved_by != type(self).__qualname__:
+            raise TypeError(
+                f"this archive was saved by {saved_by}, not {type(self).__qualname__}: load it "
+                f"with {saved_by}.load"
+            )
+        if self.env is not None:
+            self._check_levels(self.chain)
+            if self._saved_accounting is None:
+                self.chain.reset_accounting()  # a new learner counts its own samples
+            else:
+                self.chain.restore_accounting(self._saved_accounting)
+                self._saved_accounting = None
+            self.num_timesteps = self.chain.total_samples
         self._rng = np.random.default_rng(self.seed)
         self.set_random_seed(self.seed)
         self.policy = GreedyPolicy(self)  # type: ignore[assignment]
@@ -236,7 +363,9 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
             self._switching.history = list(self.switch_history)
             self._learned = None
 
-    def _make_switching(self) -> SwitchingRule:
+    def _make_switching(self) -> SwitchingRuleLike:
+        if self.switching_rule is not None:
+            return copy.deepcopy(self.switching_rule)
         costs = self.level_costs if self.cost_aware and self.n_fidelities else None
         return SwitchingRule(
             max(self.n_fidelities, 1),
@@ -260,10 +389,15 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
         """Save the learner; the models go in as data and hyperparameters, not caches."""
         self._learned = self._learned_state()
+        self._saved_accounting = self.accounting()
+        self._saved_by = type(self).__qualname__
         try:
             super().save(path, exclude=exclude, include=include)
         finally:
             self._learned = None
+            del self._saved_by
+            if self.env is not None:
+                self._saved_accounting = None
 
     def predict(
         self,
@@ -285,24 +419,35 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMFA:
-        """Learn for ``total_timesteps`` samples, counted over all levels.
+        """Learn for ``total_timesteps`` more samples, counted over all levels.
 
         Args:
             total_timesteps: Samples to take (every level counts; see ``samples_per_fidelity``).
             callback: SB3 callback(s); one whose ``on_step()`` returns ``False`` stops learning.
             log_interval: Dump the logger every this many episodes.
             tb_log_name: Name of the tensorboard run.
-            reset_num_timesteps: Start counting from zero (else continue).
+            reset_num_timesteps: Start a new episode, tensorboard run and exploration schedule
+                (the sample count goes on either way: it is the chain's).
             progress_bar: Show SB3's progress bar (tqdm and rich).
 
         Returns:
             The learner itself.
+
+        Raises:
+            ValueError: When ``total_timesteps`` is not a whole number ≥ 0.
         """
-        total_timesteps, cb = self._setup_learn(
-            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
-        )
-        cb.on_training_start(locals(), globals())
+        n = check_integer("total_timesteps", total_timesteps, minimum=0)
+        if self.env is None:
+            raise ValueError(f"{type(self).__name__} has no chain to learn in: call set_env first")
+        # SB3 resets the VecEnv when it holds no observation; ours is `_obs`, kept mid-episode
+        self._last_obs = self._obs
+        _, cb = self._setup_learn(n, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        self._last_obs = None
         env, chain = self.gym_env, self.chain
+        self.num_timesteps = chain.total_samples
+        self._num_timesteps_at_start = self.num_timesteps
+        total_timesteps = self._total_timesteps = self.num_timesteps + n
+        cb.on_training_start(locals(), globals())
         if self._obs is None or reset_num_timesteps:
             start = self.top if self.top_only else 0
             self._obs, _ = env.reset(seed=self.seed, options={"fidelity": start})
@@ -331,8 +476,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
                 self._switch(chain, level, target, "down: pair unknown below")
                 return True
         next_obs, reward, terminated, truncated, info = env.step(action)
-        self.num_timesteps += 1
-        self.samples_per_fidelity[level] += 1
+        self.num_timesteps = chain.total_samples
         self._absorb(level, obs, action, float(reward), next_obs, bool(terminated))
         self._ep_reward += float(reward)
         self._ep_len += 1
@@ -388,7 +532,9 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         chain = self.chain
         self.logger.record("fidelity/level", chain.fidelity)
         for k in range(self.n_fidelities):
-            self.logger.record(f"fidelity/samples_{k}", int(self.samples_per_fidelity[k]))
-        self.logger.record("fidelity/cost", float(self.samples_per_fidelity @ chain.costs))
+            self.logger.record(f"fidelity/samples_{k}", int(chain.samples_per_fidelity[k]))
+        self.logger.record("fidelity/cost", chain.total_cost)
         self.logger.record("fidelity/switches", len(self.switch_history))
+        for key, number in self._train_stats().items():
+            self.logger.record(f"train/{key}", number)
         self.logger.dump(step=self.num_timesteps)

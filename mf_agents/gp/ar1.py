@@ -2,16 +2,67 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mf_agents.gp.kernel import SEKernel
+from mf_agents.gp.persistence import (
+    PicklesByStateDict,
+    posterior_options,
+    posterior_state,
+    restore_posterior,
+)
 from mf_agents.gp.posterior import IncrementalPosterior
 from mf_agents.gp.validation import as_inputs, as_targets
 
 FloatArray = NDArray[np.float64]
+
+
+def default_delta_kernel(kernel: SEKernel, scale: float = 0.1) -> SEKernel:
+    """The kernel of each discrepancy ``δ_k`` when none is given.
+
+    ``kernel``'s length scales and noise with ``scale`` times its output scale: by default the
+    levels are assumed to differ by about a third (``sqrt(0.1)``) of the signal's standard
+    deviation, locally, over the same distances.
+
+    Args:
+        kernel: The kernel of the lowest level.
+        scale: Ratio of the output scales (variances) ``δ_k : f_0``.
+
+    Example:
+        >>> default_delta_kernel(SEKernel(0.7, 1.0, 1e-2)).outputscale
+        0.1
+    """
+    return kernel.copy(outputscale=kernel.outputscale * scale)
+
+
+def check_cross_fidelity_options(
+    n_levels: int, rho: float | Sequence[float], fit_every: int | None
+) -> FloatArray:
+    """Validate the cross-fidelity options; returns ``ρ_1 … ρ_{L-1}``, shape ``(L - 1,)``.
+
+    Raises:
+        ValueError: With fewer than two levels, a ``rho`` that is not one positive float or one
+            per level above the lowest, or a ``fit_every`` below one.
+    """
+    if n_levels < 2:
+        raise ValueError(
+            f"cross_fidelity needs a chain of at least two levels to share data across, "
+            f"got {n_levels} (and top_only learners plan one level)"
+        )
+    arr = np.atleast_1d(np.asarray(rho, dtype=np.float64))
+    if arr.size == 1 and np.ndim(rho) == 0:
+        arr = np.full(n_levels - 1, float(arr[0]))
+    if arr.shape != (n_levels - 1,):
+        raise ValueError(f"rho needs one entry per level above the lowest ({n_levels - 1})")
+    if not np.all(np.isfinite(arr) & (arr > 0)):
+        raise ValueError(f"rho must be finite and > 0, got {arr.tolist()}")
+    if fit_every is not None and int(fit_every) < 1:
+        raise ValueError(f"fit_every must be >= 1 or None, got {fit_every}")
+    return arr
 
 
 class AR1Covariance:
@@ -65,7 +116,7 @@ class AR1Covariance:
         return float(min(k.outputscale for k in self.kernels))
 
 
-class AR1GP:
+class AR1GP(PicklesByStateDict):
     """Autoregressive cross-fidelity GP (Kennedy & O'Hagan, 2000).
 
     ``f_k(x) = ρ_k f_{k-1}(x) + δ_k(x)``, ``δ_k ~ GP(0, k_k)``, levels ``0 … L-1`` lowest
@@ -242,7 +293,6 @@ class AR1GP:
 
     def state_dict(self) -> dict[str, Any]:
         """Data, hyperparameters, options and query sets as arrays and plain values."""
-        p = self._post
         return {
             "class": "AR1GP",
             "n_levels": self.n_levels,
@@ -250,15 +300,7 @@ class AR1GP:
             "output_dim": self.output_dim,
             "kernels": [k.to_dict() for k in self.kernels],
             "rho": self.rho,
-            "mean": p.mean,
-            "jitter": p.jitter,
-            "max_jitter": p.max_jitter,
-            "refresh_every": p.refresh_every,
-            "X": self.X,
-            "Y": self.Y,
-            "sample_jitter": p.jitters,
-            "queries": [(qid, p.query_points(qid)) for qid in p.query_ids()],
-            "next_qid": p._next_qid,
+            **posterior_state(self._post),
         }
 
     @classmethod
@@ -270,16 +312,7 @@ class AR1GP:
             d["output_dim"],
             kernels=[SEKernel.from_dict(k) for k in d["kernels"]],
             rho=d["rho"],
-            mean=d["mean"],
-            jitter=d["jitter"],
-            max_jitter=d["max_jitter"],
-            refresh_every=d["refresh_every"],
+            **posterior_options(d),
         )
-        gp._post.restore(d["X"], d["Y"], d["sample_jitter"], d["queries"], d["next_qid"])
+        restore_posterior(gp._post, d)
         return gp
-
-    def __getstate__(self) -> dict[str, Any]:
-        return self.state_dict()
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(type(self).from_state_dict(state).__dict__)

@@ -8,6 +8,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mf_agents.gp.kernel import SEKernel
+from mf_agents.gp.persistence import (
+    PicklesByStateDict,
+    posterior_options,
+    posterior_state,
+    restore_posterior,
+)
 from mf_agents.gp.posterior import IncrementalPosterior
 from mf_agents.gp.validation import as_inputs, as_targets
 
@@ -34,7 +40,7 @@ class SECovariance:
         return self.kernel.outputscale
 
 
-class ExactGP:
+class ExactGP(PicklesByStateDict):
     """Exact GP regression, updated in O(n²) per sample (DESIGN §7).
 
     All outputs share the inputs and the kernel, so they share one Cholesky factor
@@ -254,22 +260,13 @@ class ExactGP:
     # ----------------------------------------------------------- persistence
     def state_dict(self) -> dict[str, Any]:
         """Data, kernel, options and query sets as numpy arrays and plain values."""
-        p = self._post
         return {
             "class": "ExactGP",
             "input_dim": self.input_dim,
             "output_dim": self.output_dim,
             "kernel": self.kernel.to_dict(),
-            "mean": p.mean,
-            "jitter": p.jitter,
-            "max_jitter": p.max_jitter,
-            "refresh_every": p.refresh_every,
             "fit_every": self.fit_every,
-            "X": self.X,
-            "Y": self.Y,
-            "sample_jitter": p.jitters,
-            "queries": [(qid, p.query_points(qid)) for qid in p.query_ids()],
-            "next_qid": p._next_qid,
+            **posterior_state(self._post),
         }
 
     @classmethod
@@ -279,17 +276,8 @@ class ExactGP:
             d["input_dim"],
             d["output_dim"],
             kernel=SEKernel.from_dict(d["kernel"]),
-            mean=d["mean"],
-            jitter=d["jitter"],
-            max_jitter=d["max_jitter"],
-            refresh_every=d["refresh_every"],
             fit_every=d["fit_every"],
+            **posterior_options(d),
         )
-        gp._post.restore(d["X"], d["Y"], d["sample_jitter"], d["queries"], d["next_qid"])
+        restore_posterior(gp._post, d)
         return gp
-
-    def __getstate__(self) -> dict[str, Any]:
-        return self.state_dict()
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(type(self).from_state_dict(state).__dict__)

@@ -47,6 +47,23 @@ class SEKernel:
         self._ls = ls
         self.lengthscale = ls if ls.size > 1 else float(ls[0])
 
+    def copy(self, **changes: float) -> SEKernel:
+        """A new kernel with the same length scales, output scale and noise, or with the given
+        ``outputscale`` / ``noise`` in their place.
+
+        Example:
+            >>> SEKernel([1.0, 2.0], 4.0, 0.1).copy(outputscale=0.4).outputscale
+            0.4
+        """
+        unknown = set(changes) - {"outputscale", "noise"}
+        if unknown:
+            raise TypeError(f"SEKernel.copy takes outputscale and noise, got {sorted(unknown)}")
+        return SEKernel(
+            self._ls.copy(),
+            changes.get("outputscale", self.outputscale),
+            changes.get("noise", self.noise),
+        )
+
     def lengthscales(self, input_dim: int) -> FloatArray:
         """Length scales broadcast to shape ``(input_dim,)``."""
         if self._ls.size == 1:

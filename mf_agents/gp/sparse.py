@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from mf_agents.gp.cholesky import CholeskyError, jitter_sequence, safe_cholesky
 from mf_agents.gp.inducing import select_inducing
 from mf_agents.gp.kernel import SEKernel
+from mf_agents.gp.persistence import PicklesByStateDict
 from mf_agents.gp.posterior import grow_rows
 from mf_agents.gp.validation import as_inputs, as_targets
 
@@ -27,7 +28,7 @@ class _SparseQuerySet:
     quad: FloatArray  # (m,) diag(Wᵀ B⁻¹ W)
 
 
-class SparseGP:
+class SparseGP(PicklesByStateDict):
     """Sparse variational GP regression (SGPR / VFE, Titsias 2009), in numpy.
 
     The inducing inputs ``Z`` are ``max(min_inducing, ⌈inducing_fraction·n⌉)`` of the training
@@ -417,9 +418,3 @@ class SparseGP:
         self._b1 = A.sum(axis=0)
         for qs in self._queries.values():
             self._fill_query(qs)
-
-    def __getstate__(self) -> dict[str, Any]:
-        return self.state_dict()
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(type(self).from_state_dict(state).__dict__)

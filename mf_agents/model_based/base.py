@@ -18,12 +18,12 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from mf_agents.common.base import MultiFidelityAlgorithm
+from mf_agents.common.protocols import PlannerFactory, TransitionModel, TransitionModelFactory
+from mf_agents.common.validation import check_finite, check_integer
 from mf_agents.model_based.planner import MultiFidelityValueIteration
 from mf_gym import Grid
 
 __all__ = ["ModelBasedAlgorithm", "TransitionModel"]
-
-TransitionModel = Any  # GPTransitionModel | TabularTransitionModel (duck-typed)
 
 
 class ModelBasedAlgorithm(MultiFidelityAlgorithm):
@@ -42,12 +42,19 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         convergence_tol: Stop learning once the mean top-level value changes by less than this
             fraction between two checks (``None``: run the whole budget).
         check_every: Top-level samples between two such checks.
-        **kwargs: ``sigma_th``, ``sigma_sum_th``, ``window``, ``gamma`` and the SB3 options of
-            the base class.
+        transition_model: ``transition_model(level, grid, n_actions)`` returns an empty
+            [`TransitionModel`][mf_agents.common.protocols.TransitionModel] for a level: your
+            own model in place of the learner's default (GP or table).
+        planner: ``planner(grid, n_actions, reward, terminal, gamma, beta, v_max)`` returns a
+            [`Planner`][mf_agents.common.protocols.Planner] (default
+            [`MultiFidelityValueIteration`][mf_agents.model_based.planner.MultiFidelityValueIteration]).
+        **kwargs: ``sigma_th``, ``sigma_sum_th``, ``window``, ``gamma``, ``switching_rule`` and
+            the SB3 options of the base class.
 
     Raises:
-        ValueError: When ``beta`` has the wrong length or a negative entry, or the grid does not
-            fit the observation space.
+        ValueError: When ``beta`` has the wrong length or a negative entry, ``v_max`` is not
+            finite, the grid does not fit the observation space, or neither the learner nor the
+            chain has a reward function, terminal function or grid.
     """
 
     def __init__(
@@ -61,29 +68,51 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         grid: Grid | None = None,
         convergence_tol: float | None = None,
         check_every: int = 50,
+        transition_model: TransitionModelFactory | None = None,
+        planner: PlannerFactory | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
         self.beta_arg = beta
-        self.v_max_arg = v_max
+        self.v_max_arg = None if v_max is None else check_finite("v_max", v_max)
         self.reward_fn = reward_fn
         self.terminal_fn = terminal_fn
         self.grid = grid
-        self.convergence_tol = convergence_tol
-        self.check_every = int(check_every)
+        self.convergence_tol = (
+            None
+            if convergence_tol is None
+            else check_finite("convergence_tol", convergence_tol, minimum=0.0)
+        )
+        self.check_every = check_integer("check_every", check_every, minimum=1)
+        self.transition_model = transition_model
+        self.planner_factory = planner
         super().__init__(env, _init_setup_model=False, **kwargs)
         if self.env is not None:
-            chain = self.chain
-            self.reward_fn = reward_fn or chain.reward_fn
-            self.terminal_fn = terminal_fn or chain.terminal_fn
-            self.grid = grid or chain.grid
-            for name in ("reward_fn", "terminal_fn", "grid"):
-                if getattr(self, name) is None:
-                    raise ValueError(f"{type(self).__name__} needs {name}: the chain has none")
-            self._check_grid()
             self.beta = self._beta_array(beta)
         if _init_setup_model:
             self._setup_model()
+
+    def _resolve_planning_inputs(self) -> None:
+        """Take ``reward_fn``, ``terminal_fn`` and ``grid`` from the chain where the learner
+        has none (on ``load`` the archive's come first)."""
+        chain = self.chain
+        self.reward_fn = self.reward_fn or chain.reward_fn
+        self.terminal_fn = self.terminal_fn or chain.terminal_fn
+        self.grid = self.grid or chain.grid
+        for name in ("reward_fn", "terminal_fn", "grid"):
+            if getattr(self, name) is None:
+                raise ValueError(
+                    f"{type(self).__name__} needs {name}: pass it to the learner, the chain "
+                    f"({chain!r}) has none"
+                )
+        self._check_grid()
+
+    def _setup_model(self) -> None:
+        if self.env is not None:
+            self._resolve_planning_inputs()
+        elif self.grid is None:
+            raise ValueError(f"{type(self).__name__} needs a chain or a grid to be built")
+        super()._setup_model()
 
     def _check_grid(self) -> None:
         assert self.grid is not None
@@ -92,13 +121,37 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
             raise ValueError(
                 f"grid of dimension {self.grid.ndim} does not fit the observation space {space}"
             )
+        # a grid covering part of the space would clip observations into its border cells
+        low, high = np.asarray(space.low, np.float64), np.asarray(space.high, np.float64)
+        slack = 1e-6 * np.maximum(1.0, np.abs(self.grid.high - self.grid.low))
+        finite_low, finite_high = np.isfinite(low), np.isfinite(high)
+        if np.any(finite_low & (self.grid.low > low + slack)) or np.any(
+            finite_high & (self.grid.high < high - slack)
+        ):
+            raise ValueError(
+                f"the grid covers [{self.grid.low.tolist()}, {self.grid.high.tolist()}], less "
+                f"than the observation space [{low.tolist()}, {high.tolist()}]: observations "
+                "outside it would be clipped into its border cells"
+            )
         if not isinstance(self.action_space, spaces.Discrete):
             raise ValueError(f"model-based learners need Discrete actions, got {self.action_space}")
 
     # ------------------------------------------------------------------ setup
     @abstractmethod
+    def _default_model(self, level: int) -> TransitionModel:
+        """The learner's own empty transition model for ``level``."""
+
     def _make_model(self, level: int) -> TransitionModel:
-        """An empty transition model for ``level``."""
+        assert self.grid is not None
+        if self.transition_model is None:
+            return self._default_model(level)
+        model = self.transition_model(level, self.grid, int(self.action_space.n))  # type: ignore[attr-defined]
+        if not isinstance(model, TransitionModel):
+            raise TypeError(
+                f"transition_model({level}, ...) returned a {type(model).__name__}, which lacks "
+                "the methods of TransitionModel (add, probabilities, std, state_dict, ...)"
+            )
+        return model
 
     def _live(self) -> list[str]:
         return ["models", "planner"]
@@ -124,7 +177,8 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
             v_max = max(r_terminal, r_going_on / (1.0 - self.gamma), 0.0)
         self.v_max = float(v_max)
         beta = self.beta[self.levels]
-        self.planner = MultiFidelityValueIteration(
+        make_planner = self.planner_factory or MultiFidelityValueIteration
+        self.planner = make_planner(
             grid, A, self._reward_table, self._terminal, self.gamma, beta, self.v_max
         )
         self._last_check: float | None = None
@@ -144,10 +198,24 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
             batch = np.asarray(fn(S, A, S2), dtype=np.float64)
         except (TypeError, ValueError, IndexError):
             batch = np.empty(0)
-        if batch.shape == (len(S),):
+        if batch.shape == (len(S),) and np.all(np.isfinite(batch)):
             return batch.reshape(n, n_actions, n)
-        flat = np.fromiter((fn(s, a, s2) for s, a, s2 in zip(S, A, S2, strict=True)), float)
-        return flat.reshape(n, n_actions, n)
+        table = np.empty(len(S))
+        for j, (s, a, s2) in enumerate(zip(S, A, S2, strict=True)):
+            r = fn(s, a, s2)
+            try:
+                table[j] = float(r)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"reward_fn(s, a, s_next) must return a number, returned {r!r} for "
+                    f"s={s.tolist()}, a={a}, s_next={s2.tolist()}"
+                ) from None
+            if not np.isfinite(table[j]):
+                raise ValueError(
+                    f"reward_fn(s, a, s_next) returned {table[j]} for s={s.tolist()}, a={a}, "
+                    f"s_next={s2.tolist()}: rewards must be finite"
+                )
+        return table.reshape(n, n_actions, n)
 
     def _replan(
         self, changed: int | Sequence[int] | None = None, action: int | None = None
@@ -234,6 +302,26 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
     def q_values(self, level: int | None = None) -> NDArray[np.float64]:
         """``Q(c, a)`` of a level (default the top), shape ``(n_cells, n_actions)``."""
         return self.planner.Q[self._plan_index(self.top if level is None else level)].copy()
+
+    def std_table(self, level: int | None = None) -> NDArray[np.float64]:
+        """The transition model's std of a level (default the top) on every pair, shape
+        ``(n_cells, n_actions)`` (the heatmap experiment's map)."""
+        return np.asarray(self.models[self.top if level is None else level].std()).copy()
+
+    def level_stats(self, probe_obs: Any = None) -> dict[str, list[float]]:
+        """Σ of ``V`` over every planner cell and the mean std over every pair, per level in
+        ``levels`` (``probe_obs`` is not needed: the grid is the state set)."""
+        return {
+            "sum_v": [float(self.planner.values(self._plan_index(k)).sum()) for k in self.levels],
+            "mean_std": [float(np.mean(self.models[k].std())) for k in self.levels],
+        }
+
+    def _train_stats(self) -> dict[str, float]:
+        stats: dict[str, float] = {}
+        for k in self.levels:
+            stats[f"known_pairs_{k}"] = float(np.mean(self.models[k].std() <= self.sigma_th))
+            stats[f"model_samples_{k}"] = float(self.models[k].n)
+        return stats
 
     # ------------------------------------------------------------------ save / load
     def _learned_state(self) -> dict[str, Any]:

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mf_agents.gp import AR1GP, SEKernel
+from mf_agents.gp.ar1 import check_cross_fidelity_options, default_delta_kernel
 from mf_agents.model_based.models import default_transition_kernel
 from mf_agents.model_based.planner import gaussian_cell_probabilities
 from mf_gym import Grid
@@ -34,50 +35,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-
-def default_delta_kernel(kernel: SEKernel, scale: float = 0.1) -> SEKernel:
-    """The kernel of each discrepancy ``δ_k`` when none is given.
-
-    ``kernel``'s length scales and noise with ``scale`` times its output scale: by default the
-    levels are assumed to differ by about a third (``sqrt(0.1)``) of the signal's standard
-    deviation, locally, over the same distances.
-
-    Args:
-        kernel: The kernel of the lowest level.
-        scale: Ratio of the output scales (variances) ``δ_k : f_0``.
-
-    Example:
-        >>> default_delta_kernel(SEKernel(0.7, 1.0, 1e-2)).outputscale
-        0.1
-    """
-    return SEKernel(np.array(kernel._ls), kernel.outputscale * scale, kernel.noise)
-
-
-def check_cross_fidelity_options(
-    n_levels: int, rho: float | Sequence[float], fit_every: int | None
-) -> FloatArray:
-    """Validate the cross-fidelity options; returns ``ρ_1 … ρ_{L-1}``, shape ``(L - 1,)``.
-
-    Raises:
-        ValueError: With fewer than two levels, a ``rho`` that is not one positive float or one
-            per level above the lowest, or a ``fit_every`` below one.
-    """
-    if n_levels < 2:
-        raise ValueError(
-            f"cross_fidelity needs a chain of at least two levels to share data across, "
-            f"got {n_levels} (and top_only learners plan one level)"
-        )
-    arr = np.atleast_1d(np.asarray(rho, dtype=np.float64))
-    if arr.size == 1 and np.ndim(rho) == 0:
-        arr = np.full(n_levels - 1, float(arr[0]))
-    if arr.shape != (n_levels - 1,):
-        raise ValueError(f"rho needs one entry per level above the lowest ({n_levels - 1})")
-    if not np.all(np.isfinite(arr) & (arr > 0)):
-        raise ValueError(f"rho must be finite and > 0, got {arr.tolist()}")
-    if fit_every is not None and int(fit_every) < 1:
-        raise ValueError(f"fit_every must be >= 1 or None, got {fit_every}")
-    return arr
 
 
 class CrossFidelityTransitionModels:

@@ -9,11 +9,11 @@ import gymnasium as gym
 import numpy as np
 
 from mf_agents.gp import SEKernel
+from mf_agents.gp.ar1 import check_cross_fidelity_options
 from mf_agents.model_based.base import ModelBasedAlgorithm
 from mf_agents.model_based.cross_fidelity import (
     CrossFidelityTransitionModel,
     CrossFidelityTransitionModels,
-    check_cross_fidelity_options,
 )
 from mf_agents.model_based.models import GPTransitionModel
 
@@ -59,7 +59,8 @@ class GPVIMFRL(ModelBasedAlgorithm):
         fit_every: Cross-fidelity: refit ``ρ`` and the kernels of an action's GPs by marginal
             likelihood every so many samples of that action (``None``: fixed).
         **kwargs: See [`ModelBasedAlgorithm`][mf_agents.model_based.base.ModelBasedAlgorithm] (e.g.
-            ``cost_aware``, ``cost_exponent``).
+            ``cost_aware``, ``cost_exponent``, your own ``switching_rule`` object or
+            ``transition_model`` factory).
 
     Raises:
         ValueError: On bad options, e.g. cross-fidelity options without ``cross_fidelity``,
@@ -119,7 +120,7 @@ class GPVIMFRL(ModelBasedAlgorithm):
     def _live(self) -> list[str]:
         return [*super()._live(), "_joint"]
 
-    def _make_model(self, level: int) -> GPTransitionModel | CrossFidelityTransitionModel:
+    def _default_model(self, level: int) -> GPTransitionModel | CrossFidelityTransitionModel:
         assert self.grid is not None
         n_actions = int(self.action_space.n)  # type: ignore[attr-defined]
         if not self.cross_fidelity:
@@ -138,9 +139,46 @@ class GPVIMFRL(ModelBasedAlgorithm):
         return self._joint.view(level)
 
 
-class GPVI(GPVIMFRL):
-    """GP-VI: GP-VI-MFRL's model learner and planner at the top level only (a baseline)."""
+class GPVI(ModelBasedAlgorithm):
+    """GP-VI: GP-VI-MFRL's transition GPs and planner at the top level only (a baseline).
 
-    def __init__(self, env: gym.Env | str | None, **kwargs: Any) -> None:
-        kwargs.setdefault("top_only", True)
-        super().__init__(env, **kwargs)
+    The same learner as [`GPVIMFRL`][mf_agents.model_based.GPVIMFRL] with ``top_only=True``: it
+    never leaves the top level, so it has no switching thresholds of its own to set.
+
+    Args:
+        env: The chain; only its top level is used.
+        sigma_th: σ_th, in cells (which pairs the greedy policy counts as known).
+        gamma: Discount γ.
+        kernel: Kernel of the transition GPs in cell units (default
+            [`default_transition_kernel`][mf_agents.model_based.models.default_transition_kernel]).
+        **kwargs: See [`ModelBasedAlgorithm`][mf_agents.model_based.base.ModelBasedAlgorithm].
+
+    Raises:
+        ValueError: When ``top_only=False`` or ``cross_fidelity=True`` is asked for (use
+            ``GPVIMFRL``).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env | str | None,
+        sigma_th: float = 0.5,
+        gamma: float = 0.95,
+        kernel: SEKernel | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if not kwargs.pop("top_only", True):
+            raise ValueError("GPVI learns at the top level only; GPVIMFRL uses the whole chain")
+        if kwargs.pop("cross_fidelity", False):
+            raise ValueError(
+                "cross_fidelity needs at least two levels to share data across; GPVI plans the "
+                "top level only (use GPVIMFRL(cross_fidelity=True))"
+            )
+        self.kernel = kernel
+        kwargs.setdefault("sigma_sum_th", 1.5)
+        kwargs.setdefault("window", 5)
+        super().__init__(env, sigma_th=sigma_th, gamma=gamma, top_only=True, **kwargs)
+
+    def _default_model(self, level: int) -> GPTransitionModel:
+        assert self.grid is not None
+        n_actions = int(self.action_space.n)  # type: ignore[attr-defined]
+        return GPTransitionModel(self.grid, n_actions, kernel=self.kernel)

@@ -7,6 +7,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from mf_agents.common.validation import check_integer
 from mf_agents.model_based.base import ModelBasedAlgorithm
 from mf_agents.model_based.models import TabularTransitionModel
 
@@ -41,12 +42,8 @@ class RMaxMFRL(ModelBasedAlgorithm):
         convergence_tol: float | None = None,
         **kwargs: Any,
     ) -> None:
-        if m < 1:
-            raise ValueError(f"m must be >= 1, got {m}")
-        if m_known < 1:
-            raise ValueError(f"m_known must be >= 1, got {m_known}")
-        self.m = int(m)
-        self.m_known = int(m_known)
+        self.m = check_integer("m", m, minimum=1)
+        self.m_known = check_integer("m_known", m_known, minimum=1)
         super().__init__(
             env,
             sigma_th=0.5,
@@ -58,14 +55,34 @@ class RMaxMFRL(ModelBasedAlgorithm):
             **kwargs,
         )
 
-    def _make_model(self, level: int) -> TabularTransitionModel:
+    def _default_model(self, level: int) -> TabularTransitionModel:
         assert self.grid is not None
         return TabularTransitionModel(self.grid, int(self.action_space.n), m=self.m)  # type: ignore[attr-defined]
 
 
-class RMax(RMaxMFRL):
-    """RMax at the top level only (Brafman & Tennenholtz, 2002)."""
+class RMax(ModelBasedAlgorithm):
+    """RMax at the top level only (Brafman & Tennenholtz, 2002): RMax-MFRL with
+    ``top_only=True``.
 
-    def __init__(self, env: gym.Env | str | None, **kwargs: Any) -> None:
-        kwargs.setdefault("top_only", True)
-        super().__init__(env, **kwargs)
+    Args:
+        env: The chain; only its top level is used.
+        m: Visits after which a pair is known.
+        gamma: Discount γ.
+        **kwargs: See [`ModelBasedAlgorithm`][mf_agents.model_based.base.ModelBasedAlgorithm].
+
+    Raises:
+        ValueError: When ``m`` is not a whole number ≥ 1 or ``top_only=False`` is asked for.
+    """
+
+    def __init__(
+        self, env: gym.Env | str | None, m: int = 1, gamma: float = 0.95, **kwargs: Any
+    ) -> None:
+        if not kwargs.pop("top_only", True):
+            raise ValueError("RMax learns at the top level only; RMaxMFRL uses the whole chain")
+        self.m = check_integer("m", m, minimum=1)
+        kwargs.setdefault("window", 5)
+        super().__init__(env, sigma_th=0.5, sigma_sum_th=0.5, gamma=gamma, top_only=True, **kwargs)
+
+    def _default_model(self, level: int) -> TabularTransitionModel:
+        assert self.grid is not None
+        return TabularTransitionModel(self.grid, int(self.action_space.n), m=self.m)  # type: ignore[attr-defined]

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mf_agents.gp import AR1GP, SEKernel
-from mf_agents.model_based.cross_fidelity import check_cross_fidelity_options, default_delta_kernel
+from mf_agents.gp.ar1 import check_cross_fidelity_options, default_delta_kernel
 from mf_agents.model_free.qmodel import bootstrap_targets
 
 __all__ = ["CrossFidelityQFunction", "CrossFidelityQFunctions"]

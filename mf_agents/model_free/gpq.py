@@ -13,8 +13,10 @@ from numpy.typing import NDArray
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from mf_agents.common.base import MultiFidelityAlgorithm
+from mf_agents.common.protocols import QFunction, QFunctionFactory
+from mf_agents.common.validation import check_finite, check_integer
 from mf_agents.gp import SEKernel
-from mf_agents.model_based.cross_fidelity import check_cross_fidelity_options
+from mf_agents.gp.ar1 import check_cross_fidelity_options
 from mf_agents.model_free.cross_fidelity import CrossFidelityQFunction, CrossFidelityQFunctions
 from mf_agents.model_free.qmodel import QFunctionGP
 
@@ -45,9 +47,7 @@ def default_kernel(observation_space: spaces.Space[Any], n_actions: int) -> SEKe
     assert isinstance(observation_space, spaces.Box)
     d = int(np.prod(observation_space.shape))
     if d == 7 and n_actions == 19:
-        return SEKernel(
-            np.array(LASERNAV_KERNEL._ls), LASERNAV_KERNEL.outputscale, LASERNAV_KERNEL.noise
-        )
+        return LASERNAV_KERNEL.copy()
     low = np.asarray(observation_space.low, dtype=np.float64).reshape(-1)
     high = np.asarray(observation_space.high, dtype=np.float64).reshape(-1)
     width = np.where(np.isfinite(high - low), high - low, 1.0)
@@ -99,8 +99,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
             hyperparameters (paper: 10).
         hyperparameters: ``"fixed"`` (the kernel as given), ``"batch"`` (fitted once, before
             learning, on ``fit_samples`` random-policy transitions at level ``fit_fidelity``,
-            with Monte Carlo returns as targets; these samples are not counted in
-            ``num_timesteps``) or ``"online"`` (refitted on a level's data every ``fit_every``
+            with Monte Carlo returns as targets; these are real samples, counted by the chain
+            and in ``num_timesteps``, and reported as ``train/fit_samples``) or ``"online"``
+            (refitted on a level's data every ``fit_every``
             samples there).
         fit_samples: Size of the batch for ``"batch"`` (paper: 2000).
         fit_fidelity: Level the batch is collected at (default 0, the cheapest).
@@ -111,6 +112,10 @@ class GPQMFRL(MultiFidelityAlgorithm):
         delta_kernel: Cross-fidelity: kernel of each discrepancy ``δ_k`` (default ``kernel``'s
             length scales and noise with a tenth of its output scale).
         rho: Cross-fidelity: ``ρ_k``, one float or one per level above the lowest (default 1).
+        q_function: ``q_function(level, obs_dim, n_actions)`` returns an empty
+            [`QFunction`][mf_agents.common.protocols.QFunction] for a level: your own Q
+            function in place of the GP (``kernel``, ``q_init`` and the GP options then unused;
+            ``hyperparameters`` must stay ``"fixed"``).
         **kwargs: SB3 options of
             [`MultiFidelityAlgorithm`][mf_agents.common.base.MultiFidelityAlgorithm] (``top_only``,
             ``seed``, ``verbose``, ``tensorboard_log``, ...).
@@ -151,9 +156,16 @@ class GPQMFRL(MultiFidelityAlgorithm):
         cross_fidelity: bool = False,
         delta_kernel: SEKernel | None = None,
         rho: float | Sequence[float] = 1.0,
+        q_function: QFunctionFactory | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
+        self.q_function = q_function
+        if q_function is not None and (cross_fidelity or hyperparameters != "fixed"):
+            raise ValueError(
+                "q_function replaces the GP: it takes neither cross_fidelity nor fitted "
+                "hyperparameters"
+            )
         self.cross_fidelity = bool(cross_fidelity)
         if not self.cross_fidelity and (delta_kernel is not None or np.any(np.asarray(rho) != 1)):
             raise ValueError("delta_kernel and rho need cross_fidelity=True")
@@ -163,21 +175,21 @@ class GPQMFRL(MultiFidelityAlgorithm):
         self.rho = rho
         self.beta_arg = beta
         self.kernel = kernel
-        self.q_init = float(q_init)
-        self.action_scale = float(action_scale)
-        eps_args = (("epsilon", epsilon), ("exploration_initial_eps", exploration_initial_eps))
-        for name, eps in eps_args:
-            if not 0.0 <= eps <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {eps}")
-        if not 0.0 <= exploration_fraction <= 1.0:
-            raise ValueError(f"exploration_fraction must be in [0, 1], got {exploration_fraction}")
-        self.epsilon = float(epsilon)
-        self.exploration_fraction = float(exploration_fraction)
-        self.exploration_initial_eps = float(exploration_initial_eps)
-        if inducing_fraction is not None and not 0.0 < inducing_fraction <= 1.0:
-            raise ValueError(f"inducing_fraction must be in (0, 1], got {inducing_fraction}")
+        self.q_init = check_finite("q_init", q_init)
+        self.action_scale = check_finite("action_scale", action_scale, minimum=0.0, strict=True)
+        self.epsilon = check_finite("epsilon", epsilon, minimum=0.0, maximum=1.0)
+        self.exploration_fraction = check_finite(
+            "exploration_fraction", exploration_fraction, minimum=0.0, maximum=1.0
+        )
+        self.exploration_initial_eps = check_finite(
+            "exploration_initial_eps", exploration_initial_eps, minimum=0.0, maximum=1.0
+        )
+        if inducing_fraction is not None:
+            inducing_fraction = check_finite(
+                "inducing_fraction", inducing_fraction, minimum=0.0, maximum=1.0, strict=True
+            )
         self.inducing_fraction = inducing_fraction
-        self.refresh_every = int(refresh_every)
+        self.refresh_every = check_integer("refresh_every", refresh_every, minimum=1)
         if hyperparameters not in ("fixed", "batch", "online"):
             raise ValueError(
                 f"hyperparameters must be 'fixed', 'batch' or 'online', got {hyperparameters!r}"
@@ -185,8 +197,11 @@ class GPQMFRL(MultiFidelityAlgorithm):
         if hyperparameters == "online" and not fit_every:
             fit_every = 100
         self.hyperparameters = hyperparameters
-        self.fit_samples = int(fit_samples)
-        self.fit_fidelity = int(fit_fidelity)
+        self.fit_samples = check_integer("fit_samples", fit_samples, minimum=1)
+        self.fit_fidelity = check_integer("fit_fidelity", fit_fidelity, minimum=0)
+        if fit_every is not None:
+            fit_every = check_integer("fit_every", fit_every, minimum=1)
+        self.fit_samples_taken = 0
         self.fit_every = fit_every if hyperparameters == "online" else None
         self._batch_fitted = hyperparameters != "batch"
         kwargs.setdefault("gamma", gamma)
@@ -202,6 +217,11 @@ class GPQMFRL(MultiFidelityAlgorithm):
             if not isinstance(self.observation_space, spaces.Box):
                 raise ValueError(f"GPQ-MFRL needs Box observations, got {self.observation_space}")
             self.beta = self._beta_array(beta)
+            if self.fit_fidelity >= self.n_fidelities:
+                raise ValueError(
+                    f"fit_fidelity must be a level of the chain (0 … {self.n_fidelities - 1}), "
+                    f"got {self.fit_fidelity}"
+                )
             if self.cross_fidelity:
                 n = 1 if self.top_only else self.n_fidelities
                 check_cross_fidelity_options(n, rho, self.fit_every)
@@ -236,7 +256,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
                 obs_dim,
                 self.n_actions,
                 self.n_fidelities,
-                SEKernel(np.array(self.kernel._ls), self.kernel.outputscale, self.kernel.noise),
+                self.kernel.copy(),
                 q_init=self.q_init,
                 gamma=self.gamma,
                 action_scale=self.action_scale,
@@ -246,11 +266,14 @@ class GPQMFRL(MultiFidelityAlgorithm):
             )
             self.models = {k: self._joint.view(k) for k in self.levels}
             return
+        if self.q_function is not None:
+            self.models = {k: self._make_q_function(k, obs_dim) for k in self.levels}
+            return
         self.models = {
             k: QFunctionGP(
                 obs_dim,
                 self.n_actions,
-                SEKernel(np.array(self.kernel._ls), self.kernel.outputscale, self.kernel.noise),
+                self.kernel.copy(),
                 q_init=self.q_init,
                 gamma=self.gamma,
                 action_scale=self.action_scale,
@@ -260,6 +283,16 @@ class GPQMFRL(MultiFidelityAlgorithm):
             )
             for k in self.levels
         }
+
+    def _make_q_function(self, level: int, obs_dim: int) -> Any:
+        assert self.q_function is not None
+        model = self.q_function(level, obs_dim, self.n_actions)
+        if not isinstance(model, QFunction):
+            raise TypeError(
+                f"q_function({level}, ...) returned a {type(model).__name__}, which lacks the "
+                "methods of QFunction (predict_all, add, state_dict, ...)"
+            )
+        return model
 
     def model_for(self, level: int) -> QFunctionGP | CrossFidelityQFunction:
         """The Q function used at ``level`` (GPQ has one, used wherever it acts)."""
@@ -312,10 +345,11 @@ class GPQMFRL(MultiFidelityAlgorithm):
 
     @property
     def exploration_rate(self) -> float:
-        """The current ε."""
+        """The current ε (its schedule runs over the current ``learn`` call)."""
         if self.exploration_fraction <= 0.0:
             return self.epsilon
-        progress = self.num_timesteps / max(self._total_timesteps, 1)
+        start = self._num_timesteps_at_start
+        progress = (self.num_timesteps - start) / max(self._total_timesteps - start, 1)
         frac = min(progress / self.exploration_fraction, 1.0)
         return self.exploration_initial_eps + frac * (self.epsilon - self.exploration_initial_eps)
 
@@ -344,6 +378,31 @@ class GPQMFRL(MultiFidelityAlgorithm):
         """``max_a`` of `q_estimate` at a level (default the top), e.g. ``V(s0)``."""
         return float(self.q_estimate(obs, self.top if level is None else level).max())
 
+    def level_stats(self, probe_obs: Any = None) -> dict[str, list[float]]:
+        """Σ over the probe observations of ``max_a Q̂_k`` and the mean std of ``Q̂_k``, per
+        level in ``levels``.
+
+        Args:
+            probe_obs: The observations to average over, shape ``(k, obs_dim)``.
+
+        Raises:
+            ValueError: Without probe observations (a model-free learner has no state set).
+        """
+        if probe_obs is None or len(probe_obs) == 0:
+            raise ValueError("GPQ-MFRL's level_stats needs probe observations, shape (k, obs_dim)")
+        sum_v, mean_std = [], []
+        for k in self.levels:
+            stats = [self.models[k].predict_all(o) for o in np.asarray(probe_obs)]
+            sum_v.append(float(sum(float(m.max()) for m, _ in stats)))
+            mean_std.append(float(np.mean([sd for _, sd in stats])))
+        return {"sum_v": sum_v, "mean_std": mean_std}
+
+    def _train_stats(self) -> dict[str, float]:
+        stats = {f"data_{k}": float(self.models[k].n) for k in self.levels}
+        if self.fit_samples_taken:
+            stats["fit_samples"] = float(self.fit_samples_taken)
+        return stats
+
     # ------------------------------------------------------------------ hyperparameters
     def learn(
         self: SelfGPQ,
@@ -356,7 +415,10 @@ class GPQMFRL(MultiFidelityAlgorithm):
     ) -> SelfGPQ:
         """Learn for ``total_timesteps`` samples over all levels (see the base class).
 
-        With ``hyperparameters="batch"`` the first call fits the kernel first (see the class).
+        With ``hyperparameters="batch"`` the first call fits the kernel first (see the class):
+        its samples are real samples, counted by the chain at the level they were taken (and in
+        ``num_timesteps``), then ``total_timesteps`` learning samples follow; the logger reports
+        them as ``train/fit_samples``.
         """
         if not self._batch_fitted:
             self.fit_batch()
@@ -387,6 +449,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
             rewards.append(float(r))
             ends.append(bool(terminated or truncated))
             obs = next_obs
+            self.fit_samples_taken += 1
             if terminated or truncated:
                 obs, _ = env.reset(options={"fidelity": chain.fidelity})
         y = np.zeros(len(rewards))
@@ -407,10 +470,11 @@ class GPQMFRL(MultiFidelityAlgorithm):
             kernel = self.kernel
         self.kernel = kernel
         for m in self.models.values():
-            m.set_kernel(SEKernel(np.array(kernel._ls), kernel.outputscale, kernel.noise))
+            m.set_kernel(kernel.copy())
         self._cache.clear()
         self._batch_fitted = True
         self._obs = None
+        self.num_timesteps = chain.total_samples
         return kernel
 
     # ------------------------------------------------------------------ save / load
