@@ -24,7 +24,7 @@ from stable_baselines3.common.utils import safe_mean
 from mf_agents.baselines.pinned import PinnedFidelity, chain_of
 from mf_agents.baselines.wrapped import WrappedLearner
 from mf_agents.common.base import MultiFidelityAlgorithm
-from mf_agents.common.callbacks import merge_callbacks
+from mf_agents.common.callbacks import FidelityLogger, merge_callbacks
 from mf_agents.common.validation import check_integer
 
 __all__ = ["Direct", "Frozen", "SingleFidelityBaseline", "Transferred"]
@@ -49,7 +49,7 @@ class _LevelBudget(BaseCallback):
 
 
 def _with_budget(view: PinnedFidelity, budget: int, callback: MaybeCallback) -> CallbackList:
-    return merge_callbacks(_LevelBudget(view, budget), callback)
+    return merge_callbacks(_LevelBudget(view, budget), FidelityLogger(view.chain), callback)
 
 
 class SingleFidelityBaseline(WrappedLearner):

@@ -75,6 +75,10 @@ class WrappedLearner(ABC):
         """The inner learner's SB3 logger."""
         return self.model.logger
 
+    def set_logger(self, logger: Logger) -> None:
+        """Log through ``logger`` (SB3's ``set_logger`` on the inner learner)."""
+        self.model.set_logger(logger)
+
     def get_env(self) -> Any:
         """The inner learner's (vectorised) environment."""
         return self.model.get_env()

@@ -8,7 +8,36 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-__all__ = ["LearningCurveCallback", "merge_callbacks"]
+__all__ = ["FidelityLogger", "LearningCurveCallback", "merge_callbacks"]
+
+
+class FidelityLogger(BaseCallback):
+    """Puts the chain's counts in the inner learner's logger (``fidelity/samples_k``,
+    ``fidelity/cost``, ``fidelity/level``), so an SB3 algorithm wrapped by a baseline logs what
+    the multi-fidelity learners log. Records at each rollout's end; SB3 dumps them with its own.
+
+    Args:
+        chain: The [`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] whose counts are logged.
+    """
+
+    def __init__(self, chain: Any) -> None:
+        super().__init__()
+        self.chain = chain
+
+    def _record(self) -> None:
+        for k, n in enumerate(self.chain.samples_per_fidelity):
+            self.logger.record(f"fidelity/samples_{k}", int(n))
+        self.logger.record("fidelity/cost", float(self.chain.total_cost))
+        self.logger.record("fidelity/level", int(self.chain.fidelity))
+
+    def _on_training_start(self) -> None:
+        self._record()
+
+    def _on_rollout_end(self) -> None:
+        self._record()
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def merge_callbacks(*callbacks: MaybeCallback) -> CallbackList:

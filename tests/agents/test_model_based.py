@@ -210,8 +210,11 @@ def test_logger_records_fidelity_keys(tmp_path: Path) -> None:
         assert key in header
 
 
-def test_progress_bar() -> None:
-    GPVIMFRL(chainwalk(), seed=0).learn(30, progress_bar=True)
+def test_progress_bar(capsys: pytest.CaptureFixture[str]) -> None:
+    model = GPVIMFRL(chainwalk(), seed=0).learn(30, progress_bar=True)
+    assert model.num_timesteps == 30
+    err = capsys.readouterr()
+    assert "30/30" in err.out + err.err, "SB3's progress bar shows the samples taken"
 
 
 @pytest.mark.parametrize(

@@ -27,10 +27,7 @@ def _one_blas_thread() -> Iterator[None]:
 
 
 def _make(chain: str) -> gym.Env:
-    try:
-        return gym.make(chain)
-    except Exception as exc:  # a simulator not installed or a chain not yet built
-        pytest.skip(f"{chain} is not available: {exc}")
+    return gym.make(chain)
 
 
 def _kwargs(chain: str) -> dict[str, Any]:

@@ -1,0 +1,168 @@
+"""Every learner the contract suite covers, built the same way in the test process and in the
+fresh processes it starts (``python tests/agents/contract_learners.py ...``).
+
+A learner is named ``"<learner>@<chain id>"``; `build` makes it with small, fast settings and a
+seed, `probe_observations` gives the fixed observations whose actions are compared.
+
+Run as a script it answers for the fresh-process tests, one JSON line on stdout:
+
+* ``load ARCHIVE_DIR NAME...``: loads ``ARCHIVE_DIR/<i>.zip`` onto a new chain for each name and
+  prints the greedy actions on the probe observations and the chain's counts;
+* ``learn STEPS NAME...``: builds each learner with seed 0, learns ``STEPS`` samples and prints
+  the same.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import mf_gym  # noqa: F401  (registers the chains)
+
+DQN_KWARGS: dict[str, Any] = {
+    "learning_starts": 20,
+    "buffer_size": 2000,
+    "train_freq": 4,
+    "target_update_interval": 50,
+}
+
+
+def _learners() -> dict[str, tuple[Callable[..., Any], Any]]:
+    """``name -> (build(env, seed), class with load)``."""
+    from stable_baselines3 import DQN, PPO
+
+    from mf_agents import GPQ, GPQMFRL, GPVI, GPVIMFRL, RMax, RMaxMFRL
+    from mf_agents.baselines import AgentSwitching, Direct, Frozen, Transferred
+
+    return {
+        "gpvi-mfrl": (lambda env, seed: GPVIMFRL(env, seed=seed), GPVIMFRL),
+        "gpvi": (lambda env, seed: GPVI(env, seed=seed), GPVI),
+        "rmax-mfrl": (lambda env, seed: RMaxMFRL(env, seed=seed), RMaxMFRL),
+        "rmax": (lambda env, seed: RMax(env, seed=seed), RMax),
+        "gpq-mfrl": (lambda env, seed: GPQMFRL(env, seed=seed, q_init=100.0), GPQMFRL),
+        "gpq": (lambda env, seed: GPQ(env, seed=seed, q_init=100.0), GPQ),
+        "direct-dqn": (lambda env, seed: Direct(DQN, env, seed=seed, **DQN_KWARGS), Direct),
+        "frozen-ppo": (
+            lambda env, seed: Frozen(
+                PPO, env, sim_samples=40, seed=seed, n_steps=32, batch_size=16, n_epochs=2
+            ),
+            Frozen,
+        ),
+        "transferred-gpq": (
+            lambda env, seed: Transferred(GPQ, env, sim_samples=40, seed=seed, q_init=100.0),
+            Transferred,
+        ),
+        "agent-switching-dqn": (
+            lambda env, seed: AgentSwitching(
+                DQN, env, cost_penalty=0.01, switch_penalty=0.1, seed=seed, **DQN_KWARGS
+            ),
+            AgentSwitching,
+        ),
+    }
+
+
+#: learner × chain: the two analytic chains for all, one physics chain where the learner applies
+#: (the grid learners need the chain's planning grid: GridNav; the others LaserNav).
+MODEL_BASED = ("gpvi-mfrl", "gpvi", "rmax-mfrl", "rmax")
+CASES: tuple[str, ...] = tuple(
+    f"{name}@{chain}"
+    for name in (
+        *MODEL_BASED,
+        "gpq-mfrl",
+        "gpq",
+        "direct-dqn",
+        "frozen-ppo",
+        "transferred-gpq",
+        "agent-switching-dqn",
+    )
+    for chain in (
+        "mf_gym/ChainWalk-v0",
+        "mf_gym/ChainWalk3-v0",
+        "mf_gym/GridNav-v0" if name in MODEL_BASED else "mf_gym/LaserNav-v0",
+    )
+)
+
+
+def split(case: str) -> tuple[str, str]:
+    name, _, chain = case.partition("@")
+    return name, chain
+
+
+def build(case: str, seed: int = 0) -> Any:
+    """The learner of ``case`` on a new chain."""
+    name, chain = split(case)
+    make, _ = _learners()[name]
+    return make(gym.make(chain), seed)
+
+
+def learner_class(case: str) -> Any:
+    return _learners()[split(case)[0]][1]
+
+
+def chain_of(model: Any) -> Any:
+    """The learner's chain (a baseline's through its ``chain``)."""
+    chain = getattr(model, "chain", None)
+    return chain if chain is not None else model.get_env().envs[0].unwrapped
+
+
+def probe_observations(case: str) -> np.ndarray:
+    """Fixed observations of the chain's observation space (the learner's view of it)."""
+    _, chain = split(case)
+    env = gym.make(chain)
+    obs = [env.reset(seed=s)[0] for s in range(3)]
+    space = env.observation_space
+    space.seed(123)
+    obs += [space.sample() for _ in range(3)]
+    return np.asarray(obs, dtype=space.dtype)
+
+
+def learner_observations(case: str, model: Any) -> np.ndarray:
+    """The probe observations as the learner sees them (agent switching appends the level)."""
+    obs = probe_observations(case)
+    space = getattr(model.policy, "observation_space", None)
+    if space is not None and space.shape and obs.shape[1:] != space.shape:
+        extra = space.shape[0] - obs.shape[1]
+        onehot = np.zeros((len(obs), extra), dtype=obs.dtype)
+        onehot[:, -1] = 1  # at the top level
+        obs = np.concatenate([obs, onehot], axis=1)
+    return obs
+
+
+def actions(case: str, model: Any) -> list[int | list[float]]:
+    acts, _ = model.predict(learner_observations(case, model), deterministic=True)
+    return np.asarray(acts).tolist()
+
+
+def counts(model: Any) -> list[int]:
+    return [int(n) for n in chain_of(model).samples_per_fidelity]
+
+
+def _main(argv: list[str]) -> None:
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        out: list[dict[str, Any]] = []
+        if argv[0] == "load":
+            folder, names = Path(argv[1]), argv[2:]
+            for i, case in enumerate(names):
+                env = gym.make(split(case)[1])
+                model = learner_class(case).load(folder / f"{i}.zip", env=env)
+                out.append({"actions": actions(case, model), "counts": counts(model)})
+        elif argv[0] == "learn":
+            steps, names = int(argv[1]), argv[2:]
+            for case in names:
+                model = build(case, seed=0).learn(steps)
+                out.append({"actions": actions(case, model), "counts": counts(model)})
+        else:
+            raise SystemExit(f"unknown command {argv[0]!r}")
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    _main(sys.argv[1:])
