@@ -17,22 +17,23 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import contract_learners as cl
 import gymnasium as gym
 import numpy as np
 import pytest
+from contract_learners import CASES, build, chain_of, counts, split
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from threadpoolctl import threadpool_limits
-
-import contract_learners as cl
-from contract_learners import CASES, build, chain_of, counts, split
 
 STEPS = 120
 HERE = Path(__file__).parent
 ROOT = HERE.parent.parent
 #: The analytic chains run in the default suite; the physics chains in the slow one.
-FAST = [c for c in CASES if "ChainWalk" in c]
-PHYSICS = [pytest.param(c, marks=pytest.mark.slow) for c in CASES if "ChainWalk" not in c]
+FAST: list[Any] = [c for c in CASES if "ChainWalk" in c]
+PHYSICS: list[Any] = [
+    pytest.param(c, marks=pytest.mark.slow) for c in CASES if "ChainWalk" not in c
+]
 
 
 @pytest.fixture(autouse=True)
