@@ -16,6 +16,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
+  - Architecture: architecture.md
   - Chains: chains.md
   - Learners:
       - learners/index.md
