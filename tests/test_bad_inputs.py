@@ -66,7 +66,7 @@ def test_a_switching_rule_without_the_methods_is_refused() -> None:
 
 # ---------------------------------------------------------------------- planning inputs
 def test_a_reward_fn_returning_none_is_refused_at_construction() -> None:
-    with pytest.raises(ValueError, match="reward_fn.*must return a number"):
+    with pytest.raises(ValueError, match=r"reward_fn.*must return a number"):
         GPVIMFRL(chain(), reward_fn=lambda s, a, s2: None)
 
 
@@ -157,7 +157,7 @@ def test_a_baseline_load_of_a_learner_archive_says_so(tmp_path: Path) -> None:
 def test_set_env_onto_a_chain_of_other_levels_keeps_the_model_usable() -> None:
     model = GPQMFRL(chain(), seed=0).learn(30)
     before = model.samples_per_fidelity.tolist()
-    with pytest.raises(ValueError, match="2 levels.*has 3"):
+    with pytest.raises(ValueError, match=r"2 levels.*has 3"):
         model.set_env(gym.make("mf_gym/ChainWalk3-v0"))
     assert model.samples_per_fidelity.tolist() == before
     model.learn(10)
