@@ -1,5 +1,6 @@
-"""Every registered chain and level, in both switching modes: the Gymnasium and SB3 checkers,
-seeded determinism and pickling (as Gymnasium's own suite does for its environments)."""
+"""Every registered chain and level, in both switching modes (the bare chain, and the chain in
+an ``AgentSwitchingWrapper`` as ``gym.make(id, switching="agent")`` builds it): the Gymnasium
+and SB3 checkers, seeded determinism and pickling (as Gymnasium's own suite does)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import mf_gym
 from mf_gym.registration import ENV_SPECS
+from mf_gym.wrappers import AgentSwitchingWrapper, find_wrapper
 
 
 def _available(entry_point: str) -> bool:
@@ -79,10 +81,18 @@ def test_check_env(env_id: str, switching: str) -> None:
     if switching == "agent" and not spec.is_chain:
         pytest.skip("agent switching is a chain option")
     env = _make(env_id, switching)
+    # the layer under make's own wrappers: the chain, or the switching wrapper right on it
+    checked = (
+        env.unwrapped if switching == "algorithm" else find_wrapper(env, AgentSwitchingWrapper)
+    )
+    assert checked is not None
+    if switching == "agent":
+        assert checked.env is env.unwrapped
+        assert checked.action_space != env.unwrapped.action_space
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        gym_check_env(env.unwrapped, skip_render_check=True)
-        sb3_check_env(env.unwrapped, warn=False)
+        gym_check_env(checked, skip_render_check=True)
+        sb3_check_env(checked, warn=False)
     env.close()
 
 
@@ -99,17 +109,33 @@ def test_seeded_determinism(env_id: str, switching: str) -> None:
     b.close()
 
 
+@pytest.mark.parametrize("switching", ["algorithm", "agent"])
 @pytest.mark.parametrize("env_id", _params())
-def test_pickle_round_trip(env_id: str) -> None:
-    env = _make(env_id)
+def test_pickle_round_trip(env_id: str, switching: str) -> None:
+    spec = next(s for s in ENV_SPECS if s.id == env_id)
+    if switching == "agent" and not spec.is_chain:
+        pytest.skip("agent switching is a chain option")
+    env = _make(env_id, switching)
     env.reset(seed=3)
-    clone = pickle.loads(pickle.dumps(env.unwrapped))
-    assert clone.observation_space == env.unwrapped.observation_space
-    assert clone.action_space == env.unwrapped.action_space
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.observation_space == env.observation_space
+    assert clone.action_space == env.action_space
     obs, _ = clone.reset(seed=3)
     assert clone.observation_space.contains(obs)
     env.close()
     clone.close()
+
+
+@pytest.mark.parametrize("env_id", _params(chains_only=True))
+def test_make_from_the_spec_rebuilds_the_wrappers(env_id: str) -> None:
+    env = _make(env_id, "agent")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        again = gym.make(env.spec)
+    assert str(again) == str(env)
+    assert again.action_space == env.action_space
+    env.close()
+    again.close()
 
 
 @pytest.mark.parametrize("env_id", _params(chains_only=True))

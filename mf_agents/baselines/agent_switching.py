@@ -11,36 +11,24 @@ function does.
 
 from __future__ import annotations
 
-import math
 import warnings
 from typing import Any, TypeVar
 
 import gymnasium as gym
-import numpy as np
-from numpy.typing import NDArray
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from mf_agents.baselines.pinned import chain_of
 from mf_agents.baselines.wrapped import WrappedLearner
-from mf_agents.common.callbacks import merge_callbacks
+from mf_agents.common.callbacks import FidelityLogger, merge_callbacks
+from mf_agents.common.validation import check_finite, check_integer
 from mf_gym import MultiFidelityEnv
 from mf_gym.wrappers import AgentSwitchingWrapper, CostPenalty, find_wrapper
 
 __all__ = ["AgentSwitching", "agent_switching_env"]
 
 SelfAS = TypeVar("SelfAS", bound="AgentSwitching")
-
-
-def _penalty(value: Any, name: str) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}") from None
-    if not math.isfinite(number) or number < 0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return number
 
 
 def agent_switching_env(
@@ -67,8 +55,8 @@ def agent_switching_env(
         ValueError: Naming it, when a penalty is negative, infinite or NaN, or ``env`` is
             already wrapped with other penalties than those asked for.
     """
-    cost_penalty = _penalty(cost_penalty, "cost_penalty")
-    switch_penalty = _penalty(switch_penalty, "switch_penalty")
+    cost_penalty = check_finite("cost_penalty", cost_penalty, minimum=0.0)
+    switch_penalty = check_finite("switch_penalty", switch_penalty, minimum=0.0)
     if isinstance(env, str):
         return gym.make(
             env,
@@ -139,8 +127,8 @@ class AgentSwitching(WrappedLearner):
 
     Switching takes no sample, so an agent could switch forever (free switches and a
     ``cost_penalty`` make every sample look worse than a switch). Two bounds keep `learn`
-    finite: the wrapper truncates an episode after ``K = max_consecutive_switches`` switches in
-    a row (default ``2 * (d - 1)``, see
+    finite: the wrapper lets at most ``K = max_consecutive_switches`` switches follow each
+    other without a sample and truncates the episode at the next (default ``2 * (d - 1)``, see
     [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]), and `learn` stops after
     ``total_timesteps * (K + 1)`` agent steps, the most an agent needs to take
     ``total_timesteps`` samples with at most K switches before each.
@@ -169,7 +157,6 @@ class AgentSwitching(WrappedLearner):
     """
 
     env: gym.Env | None
-    chain: MultiFidelityEnv | None
 
     def __init__(
         self,
@@ -182,8 +169,8 @@ class AgentSwitching(WrappedLearner):
         **learner_kwargs: Any,
     ) -> None:
         self.learner_class = learner_class
-        self.cost_penalty = _penalty(cost_penalty, "cost_penalty")
-        self.switch_penalty = _penalty(switch_penalty, "switch_penalty")
+        self.cost_penalty = check_finite("cost_penalty", cost_penalty, minimum=0.0)
+        self.switch_penalty = check_finite("switch_penalty", switch_penalty, minimum=0.0)
         self.env = agent_switching_env(
             env, self.cost_penalty, self.switch_penalty, max_consecutive_switches
         )
@@ -201,28 +188,16 @@ class AgentSwitching(WrappedLearner):
     def _counting_chain(self) -> MultiFidelityEnv:
         if self.chain is None:
             raise RuntimeError(
-                "this AgentSwitching was loaded without an env, so it has no chain to count "
-                "samples in: load(path, env=...) to learn or count"
+                "this AgentSwitching was loaded without an env, so it has no chain to learn "
+                "in: load(path, env=...)"
             )
         return self.chain
 
     @property
-    def samples_per_fidelity(self) -> NDArray[np.int64]:
-        """Samples taken per level (a copy of the chain's counts).
-
-        Raises:
-            RuntimeError: When loaded without an env.
-        """
-        return self._counting_chain().samples_per_fidelity.copy()
-
-    @property
-    def num_timesteps(self) -> int:  # type: ignore[override]
-        """Samples taken at all levels together: the chain's ``total_samples`` (read-only).
-
-        Raises:
-            RuntimeError: When loaded without an env.
-        """
-        return self._counting_chain().total_samples
+    def num_timesteps(self) -> int:
+        """Samples taken at all levels together: the chain's ``total_samples`` (read-only; the
+        archive's count when loaded without an env)."""
+        return int(self.samples_per_fidelity.sum())
 
     def learn(
         self: SelfAS,
@@ -243,16 +218,21 @@ class AgentSwitching(WrappedLearner):
         Returns:
             The baseline itself.
 
+        Raises:
+            ValueError: When ``total_timesteps`` is not a whole number ``>= 0``.
+            RuntimeError: When loaded without an env.
+
         Warns:
             UserWarning: When stopped by the step cap before ``total_timesteps`` samples, naming
                 how many were taken (the agent mostly switched).
         """
+        total_timesteps = check_integer("total_timesteps", total_timesteps, minimum=0)
         chain = self._counting_chain()
-        cap = int(total_timesteps) * (self.max_consecutive_switches + 1)
+        cap = total_timesteps * (self.max_consecutive_switches + 1)
         budget = _SampleBudget(chain, total_timesteps, cap)
         self.model.learn(
             cap,
-            callback=merge_callbacks(budget, callback),
+            callback=merge_callbacks(budget, FidelityLogger(chain), callback),
             log_interval=log_interval,
             tb_log_name=tb_log_name,
             reset_num_timesteps=reset_num_timesteps,
@@ -283,7 +263,7 @@ class AgentSwitching(WrappedLearner):
         # An archive from before the bound was saved leaves it to the env's wrapper (0: unknown).
         self.max_consecutive_switches = 0 if bound is None else int(bound)
         if env is None:
-            self.env, self.chain = None, None
+            self.env = None
             return None
         self.env = agent_switching_env(env, self.cost_penalty, self.switch_penalty, bound)
         self.chain = chain_of(self.env)

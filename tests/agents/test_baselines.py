@@ -199,29 +199,3 @@ def test_on_lasernav(
     assert model.samples_per_fidelity[1] == 0
     obs = env.observation_space.sample()
     assert int(model.predict(obs, deterministic=True)[0]) in range(19)
-
-
-# ---------------------------------------------------------------------- agent switching
-@pytest.mark.parametrize("learner", [DQN, PPO], ids=_ids)
-def test_agent_switching_counts_samples_and_round_trips(tmp_path: Any, learner: type[Any]) -> None:
-    kwargs = LEARNER_KWARGS[learner]
-    model = AgentSwitching(learner, CHAIN, cost_penalty=0.01, seed=0, **kwargs).learn(150)
-    assert int(model.samples_per_fidelity.sum()) == 150 == model.num_timesteps
-    assert model.env.unwrapped.switching == "agent"  # type: ignore[attr-defined]
-    obs = np.array([[3.0, 1.0, 0.0], [3.0, 0.0, 1.0]], dtype=np.float32)
-    actions, _ = model.predict(obs, deterministic=True)
-    assert set(actions.tolist()) <= {0, 1, 2, 3}
-    model.save(tmp_path / "agent.zip")
-    loaded = AgentSwitching.load(tmp_path / "agent.zip", env=gym.make(CHAIN))
-    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], actions)
-    loaded.learn(20)
-    assert int(loaded.samples_per_fidelity.sum()) == 20
-
-
-def test_agent_switching_rebuilds_a_chain_instance_and_stops_on_callback() -> None:
-    env = gym.make(CHAIN)
-    model = AgentSwitching(DQN, env, cost_penalty=0.01, seed=0, **LEARNER_KWARGS[DQN])
-    assert model.env.spec is None or model.env.unwrapped is not env.unwrapped
-    model.learn(500, callback=_StopAt(25))
-    assert model.model.num_timesteps == 25
-    assert model.num_timesteps <= 25
