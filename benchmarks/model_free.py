@@ -27,12 +27,13 @@ import csv
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, SupportsFloat
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 import mf_gym  # noqa: F401  (registers the chains)
+from mf_agents.experiments.trials import TopRewards
 from mf_agents.model_free import GPQ, GPQMFRL, LASERNAV_KERNEL, QFunctionGP
 
 LASERNAV = "mf_gym/LaserNav-v0"
@@ -87,21 +88,6 @@ def step_time(sizes: list[int], fractions: list[float | None], steps: int) -> li
 
 
 # ---------------------------------------------------------------------- reward
-class TopRewards(gym.Wrapper[Any, Any, Any, Any]):
-    """Records the reward of every top-level sample (the real world)."""
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.top = env.unwrapped.n_fidelities - 1  # type: ignore[attr-defined]
-        self.rewards: list[float] = []
-
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, r, term, trunc, info = self.env.step(action)
-        if info.get("fidelity") == self.top:
-            self.rewards.append(float(r))
-        return obs, r, term, trunc, info
-
-
 def _gpq_mfrl(env: TopRewards, top: int, sim: int, seed: int) -> None:
     from stable_baselines3.common.callbacks import BaseCallback
 

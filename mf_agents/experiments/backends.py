@@ -2,24 +2,29 @@
 
 Each finished trial's result is pickled to ``<out>/trials/<trial.key>.pkl``, written to a
 temporary file first and moved into place, so an interrupted ``reproduce`` leaves only whole
-files and a rerun skips the trials that finished.
+files and a rerun skips the trials that finished. A cached file that cannot be read (empty,
+truncated by a full disk, overwritten) is named in a :class:`CorruptResultWarning` and its trial
+runs again.
 """
 
 from __future__ import annotations
 
 import os
 import pickle
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from mf_agents.experiments.trials import Trial, run_trial
+from mf_agents.experiments.trials import Result, Trial, run_trial
 
-__all__ = ["BACKENDS", "load_result", "result_path", "run_trials"]
+__all__ = ["BACKENDS", "CorruptResultWarning", "load_result", "result_path", "run_trials"]
 
 BACKENDS = ("local", "ray")
 
-Result = dict[str, Any]
+
+class CorruptResultWarning(UserWarning):
+    """A cached trial result could not be read; the trial runs again."""
 
 
 def result_path(out_dir: Path, trial: Trial) -> Path:
@@ -31,6 +36,25 @@ def load_result(path: Path) -> Result:
     """Read a result written by :func:`run_trials`."""
     with path.open("rb") as f:
         result: Result = pickle.load(f)
+    return result
+
+
+def _read_cached(path: Path) -> Result | None:
+    """The cached result at ``path``; ``None`` when there is none or it cannot be read (warned)."""
+    if not path.exists():
+        return None
+    try:
+        result = load_result(path)
+        if not isinstance(result, dict) or "curve" not in result:
+            raise ValueError(f"not a trial result: {type(result).__name__}")
+    except Exception as exc:  # any unreadable file: the trial is simply run again
+        reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        warnings.warn(
+            f"cannot read the cached trial {path} ({reason}); running that trial again",
+            CorruptResultWarning,
+            stacklevel=3,
+        )
+        return None
     return result
 
 
@@ -73,12 +97,16 @@ def run_trials(
     Returns:
         One result per trial, as :func:`~mf_agents.experiments.trials.run_trial` returns it.
 
+    Warns:
+        CorruptResultWarning: For each cached result that cannot be read (its trial runs again).
+
     Raises:
         ValueError: For an unknown backend.
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose from: {', '.join(BACKENDS)}")
-    todo = [t for t in trials if not result_path(out_dir, t).exists()]
+    cached = {t.key: r for t in trials if (r := _read_cached(result_path(out_dir, t))) is not None}
+    todo = [t for t in trials if t.key not in cached]
     from tqdm.auto import tqdm
 
     bar = tqdm(
@@ -101,7 +129,7 @@ def run_trials(
             _run_pool(todo, out_dir, jobs, bar, on_run)
     finally:
         bar.close()
-    return [load_result(result_path(out_dir, t)) for t in trials]
+    return [cached.get(t.key) or load_result(result_path(out_dir, t)) for t in trials]
 
 
 def _run_pool(

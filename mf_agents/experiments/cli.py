@@ -6,30 +6,75 @@ Commands:
     run         one learner on one chain; saves the model, SB3 logs and the switch history.
     list        the chains, learners and experiments.
     demo        step a chain with random actions and print the accounting.
+
+A mistake in the arguments (an unknown name, a bad value, a learner rejecting a parameter, an
+output folder that is a file) ends the command with status 2 and one line saying what it was.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from mf_agents.experiments.registry import (
     CHAINS,
     DEFAULT_CHAIN,
-    EXPERIMENTS,
     LEARNERS,
     VALUE_TOP,
     VALUE_TOTAL,
-    UnknownNameError,
+    UsageError,
+    experiments,
 )
 
 __all__ = ["build_parser", "main"]
 
 _BACKENDS = ("local", "ray")
+
+
+def _at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer no smaller than ``minimum``."""
+
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if n < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {n}")
+        return n
+
+    return parse
+
+
+_POSITIVE, _NON_NEGATIVE = _at_least(1), _at_least(0)
+
+
+def _out_dir(path: Path) -> Path:
+    """``path`` as an output folder, created if need be.
+
+    Raises:
+        UsageError: When it is a file, cannot be created or is not writable.
+    """
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"--out {path} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {path}: cannot create the folder ({exc.strerror or exc})") from exc
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {path}: the folder is not writable")
+    return path
+
+
+def _check_backend(args: argparse.Namespace) -> None:
+    if args.backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise UsageError("--backend ray needs ray: pip install 'mfrl[ray]'")
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -43,8 +88,7 @@ def _demo(args: argparse.Namespace) -> int:
     env = gym.make(args.env)
     chain = env.unwrapped
     if not isinstance(chain, mf_gym.MultiFidelityEnv):
-        print(f"mfrl: {args.env} is not a multi-fidelity chain", file=sys.stderr)
-        return 2
+        raise UsageError(f"{args.env} is not a multi-fidelity chain")
     env.reset(seed=args.seed)
     env.action_space.seed(args.seed)
     per_level = max(1, args.steps // chain.n_fidelities)
@@ -71,8 +115,8 @@ def _list(args: argparse.Namespace) -> int:
     for spec in LEARNERS.values():
         print(f"  {spec.name:<12} {spec.description}")
     print("experiments:")
-    for name, text in EXPERIMENTS.items():
-        print(f"  {name:<14} {text}")
+    for exp in experiments().values():
+        print(f"  {exp.name:<14} {exp.description}")
     return 0
 
 
@@ -83,10 +127,10 @@ def _run(args: argparse.Namespace) -> int:
     spec = learner_spec(args.learner)
     check_chain(args.env)
     params = parse_params(args.param, spec)
+    out = _out_dir(Path(args.out))
     trial = Trial(
         "run", spec.name, args.env, args.steps, args.seed, params=params, eval_every=args.eval_every
     )
-    out = Path(args.out)
     result = run_trial(trial, out_dir=str(out))
     spf = result["samples_per_fidelity"].tolist()
     print(
@@ -123,6 +167,7 @@ def reproduce(
 
     Raises:
         UnknownNameError: For an unknown experiment.
+        LearnerParameterError: When a learner rejects a parameter of the experiment.
     """
     from mf_agents.experiments.backends import run_trials
     from mf_agents.experiments.registry import experiment
@@ -139,7 +184,12 @@ def reproduce(
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    out = Path(args.out) / args.experiment if args.out is None or args.nest else Path(args.out)
+    from mf_agents.experiments.registry import experiment
+
+    experiment(args.experiment)  # an unknown name is a mistake before any folder is made
+    _check_backend(args)
+    out = Path(args.out) / args.experiment if args.nest else Path(args.out)
+    _out_dir(out)
     files = reproduce(
         args.experiment, out, args.seeds, args.jobs, args.smoke, args.backend, args.address
     )
@@ -152,8 +202,8 @@ def _compare(args: argparse.Namespace) -> int:
     from mf_agents.experiments.backends import run_trials
     from mf_agents.experiments.model_based import value_analyse, value_trials
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    _check_backend(args)
+    out = _out_dir(Path(args.out))
     trials = value_trials(
         list(range(args.seeds)), args.smoke, top=args.top_steps, total=args.steps, name="compare"
     )
@@ -165,15 +215,16 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> Any:
-        self.print_usage(sys.stderr)
+    """Reports a mistake in one line (``PROG: error: ...``) and exits with status 2."""
+
+    def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _add_backend(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--jobs",
-        type=int,
+        type=_POSITIVE,
         default=max(1, min(2, os.cpu_count() or 1)),
         help="parallel processes (local backend)",
     )
@@ -190,56 +241,94 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("compare", help="the model-based learners on GridNav: figure + table")
-    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--seeds", type=_POSITIVE, default=3)
     p.add_argument(
-        "--steps", type=int, default=VALUE_TOTAL, help="budget of the MFRL learners (all levels)"
+        "--steps",
+        type=_POSITIVE,
+        default=VALUE_TOTAL,
+        help="budget of the MFRL learners (all levels)",
     )
     p.add_argument(
-        "--top-steps", type=int, default=VALUE_TOP, help="top-level samples per learner (at most)"
+        "--top-steps",
+        type=_POSITIVE,
+        default=VALUE_TOP,
+        help="top-level samples per learner (at most)",
     )
     p.add_argument("--out", default="results/compare")
     _add_backend(p)
-    p.set_defaults(func=_compare)
+    p.set_defaults(func=_compare, parser=p)
 
     p = sub.add_parser("reproduce", help="one experiment of DESIGN.md §4, over seeds")
-    p.add_argument("experiment", help=f"one of: {', '.join(EXPERIMENTS)}")
-    p.add_argument("--seeds", type=int, default=None, help="number of seeds (default: per exp.)")
+    p.add_argument("experiment", help=f"one of: {', '.join(experiments())}")
+    p.add_argument(
+        "--seeds", type=_POSITIVE, default=None, help="number of seeds (default: per exp.)"
+    )
     p.add_argument("--out", default=None, help="output folder (default results/EXPERIMENT)")
     p.add_argument("--nest", action="store_true", help="write to OUT/EXPERIMENT")
     _add_backend(p)
-    p.set_defaults(func=_reproduce)
+    p.set_defaults(func=_reproduce, parser=p)
 
     p = sub.add_parser("run", help="one learner on one chain")
     p.add_argument("learner", help=f"one of: {', '.join(LEARNERS)}")
     p.add_argument("--env", default=DEFAULT_CHAIN, help=f"one of: {', '.join(CHAINS)}")
-    p.add_argument("--steps", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=_POSITIVE, default=1000)
+    p.add_argument("--seed", type=_NON_NEGATIVE, default=0)
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--eval-every", type=int, default=100)
+    p.add_argument("--eval-every", type=_POSITIVE, default=100)
     p.add_argument("--out", default="results/run")
-    p.set_defaults(func=_run)
+    p.set_defaults(func=_run, parser=p)
 
     p = sub.add_parser("list", help="chains, learners, experiments")
-    p.set_defaults(func=_list)
+    p.set_defaults(func=_list, parser=p)
 
     p = sub.add_parser("demo", help="step a chain with random actions, print the accounting")
     p.add_argument("--env", default="mf_gym/ChainWalk-v0", choices=CHAINS)
-    p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(func=_demo)
+    p.add_argument("--steps", type=_POSITIVE, default=200)
+    p.add_argument("--seed", type=_NON_NEGATIVE, default=0)
+    p.set_defaults(func=_demo, parser=p)
     return parser
 
 
+def _one_line_warnings(shown: Callable[..., None]) -> Callable[..., None]:
+    """A ``warnings.showwarning`` printing ours (an unreadable cached trial) as ``mfrl: warning:
+    ...``, one line, and passing the others to ``shown``."""
+    from mf_agents.experiments.backends import CorruptResultWarning
+
+    def show(message: Warning | str, category: type[Warning], *args: Any, **kw: Any) -> None:
+        if issubclass(category, CorruptResultWarning):
+            print(f"mfrl: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, *args, **kw)
+
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``mfrl`` console script."""
+    """Entry point of the ``mfrl`` console script.
+
+    Returns:
+        The exit status: 0, or 1 when a run's ``model.zip`` could not be written (its logs
+        were).
+
+    Raises:
+        SystemExit: With status 2 for a mistake in the arguments, after one line on stderr
+            naming it (argparse's ``error``).
+    """
+    from mf_agents.experiments.trials import ModelNotSavedError
+
     args = build_parser().parse_args(argv)
     if args.command == "reproduce" and args.out is None:
         args.out, args.nest = "results", True
-    try:
-        return int(args.func(args))
-    except UnknownNameError as exc:
-        print(f"mfrl: error: {exc}", file=sys.stderr)
-        return 2
+    command: argparse.ArgumentParser = args.parser
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warnings(warnings.showwarning)
+        try:
+            return int(args.func(args))
+        except UsageError as exc:
+            command.error(str(exc))
+        except ModelNotSavedError as exc:
+            print(f"{command.prog}: error: {exc}", file=sys.stderr)
+            return 1
 
 
 if __name__ == "__main__":

@@ -24,21 +24,20 @@ from typing import Any
 import numpy as np
 
 from mf_agents.experiments.convergence import convergence_index, trial_convergence
-from mf_agents.experiments.model_based import _censored, by_label, top_samples_to_best
-from mf_agents.experiments.plotting import (
+from mf_agents.experiments.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mf_agents.experiments.tables import (
+    Result,
+    by_label,
+    censored_note,
+    convergence_note,
     fmt,
-    on_grid,
-    save,
-    shaded,
-    subplots,
-    write_csv,
-    write_summary,
+    markdown_table,
+    mean_std,
+    top_samples_to_best,
 )
 from mf_agents.experiments.trials import Experiment, Trial
 
 __all__ = ["CROSS_CHAINS", "EXPERIMENTS", "VARIANTS", "cross_fidelity_trials"]
-
-Result = dict[str, Any]
 
 #: Variant name → learner parameters over the defaults.
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -145,11 +144,6 @@ def run_stats(result: Result, costs: Any) -> dict[str, Any]:
     }
 
 
-def _ms(values: Sequence[float], digits: int = 0) -> str:
-    v = np.asarray(values, dtype=np.float64)
-    return f"{fmt(float(np.mean(v)), digits)} ± {fmt(float(np.std(v)), digits)}"
-
-
 def _pct_fewer(value: float, base: float) -> str:
     return fmt(100.0 * (1.0 - value / base), 0) if base > 0 else "nan"
 
@@ -176,14 +170,16 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
                 "chain": _short(st[0]["env"]),
                 "variant": st[0]["variant"],
                 "seeds": str(len(st)),
-                "top samples to convergence": _ms([s["top_to_conv"] for s in st]),
-                "top samples to the chain's best return": _ms([n for n, _ in to_best[label]])
-                + _censored(to_best[label]),
-                "cost to convergence": _ms([s["cost_to_conv"] for s in st]),
-                "total cost": _ms([s["total_cost"] for s in st]),
-                "final greedy return": _ms([s["final_return"] for s in st], 1),
+                "top samples to convergence": mean_std([s["top_to_conv"] for s in st], 0),
+                "top samples to the chain's best return": mean_std(
+                    [n for n, _ in to_best[label]], 0
+                )
+                + censored_note(to_best[label]),
+                "cost to convergence": mean_std([s["cost_to_conv"] for s in st], 0),
+                "total cost": mean_std([s["total_cost"] for s in st], 0),
+                "final greedy return": mean_std([s["final_return"] for s in st], 1),
                 "first top-level sample (runs)": (
-                    f"{_ms(firsts)} ({reached})" if firsts else f"never ({reached})"
+                    f"{mean_std(firsts, 0)} ({reached})" if firsts else f"never ({reached})"
                 ),
                 "ms / sample": fmt(float(np.mean([s["ms_per_sample"] for s in st])), 1),
             }
@@ -249,9 +245,6 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
     write_csv(out / "cross_fidelity.csv", csv_rows)
     write_csv(out / "runs.csv", runs_rows)
     write_csv(out / "ratios.csv", ratio_rows)
-    from mf_agents.experiments.model_based import _table
-    from mf_agents.experiments.model_free import _conv_doc
-
     notes = [
         "Mean ± std over seeds. GP-VI-MFRL on the GridNav chains, GPQ-MFRL on LaserNav, learner "
         "defaults otherwise. Cost: Σ_k samples_k · c_k with the chain's costs per sample. "
@@ -259,25 +252,26 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
         "top, over the runs that did (how many in brackets). ms / sample includes the greedy "
         "evaluations.",
         "Against the `paper` variant of the same chain (of the means):",
-        _table(ratio_rows),
-        _conv_doc(),
+        markdown_table(ratio_rows),
+        convergence_note(),
     ]
-    write_summary(
+    return write_summary(
         out,
         "cross-fidelity: cross-fidelity GPs and cost-aware switching",
         rows,
         notes,
         ["cross_fidelity.png"],
+        ["cross_fidelity.csv", "runs.csv", "ratios.csv"],
     )
-    return ["cross_fidelity.png", "cross_fidelity.csv", "runs.csv", "ratios.csv", "summary.md"]
 
 
-EXPERIMENTS: dict[str, Experiment] = {
-    "cross-fidelity": Experiment(
+#: The experiments of this module, in ``mfrl list`` order.
+EXPERIMENTS: tuple[Experiment, ...] = (
+    Experiment(
         "cross-fidelity",
-        "cross-fidelity GPs and cost-aware switching",
+        "cross-fidelity GPs, cost-aware switching (GridNav, GridNav3, LaserNav)",
         cross_fidelity_trials,
         _analyse,
         3,
-    )
-}
+    ),
+)

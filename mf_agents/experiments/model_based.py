@@ -13,146 +13,29 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.convergence import (
-    CONVERGENCE_TOL,
-    samples_to_target,
-    trial_convergence,
-)
-from mf_agents.experiments.plotting import (
-    fmt,
-    on_grid,
-    save,
-    shaded,
-    subplots,
-    write_csv,
-    write_summary,
-)
+from mf_agents.experiments.convergence import trial_convergence
+from mf_agents.experiments.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
 from mf_agents.experiments.registry import VALUE_TOP, VALUE_TOTAL
+from mf_agents.experiments.tables import (
+    Result,
+    by_label,
+    convergence_note,
+    convergence_rows,
+    fmt,
+    markdown_table,
+    mean_samples_to_best,
+    mean_std,
+    ratio_rows,
+    top_samples_to_best,
+)
 from mf_agents.experiments.trials import Experiment, Trial
 
-__all__ = [
-    "EXPERIMENTS",
-    "by_label",
-    "convergence_rows",
-    "mean_samples_to_best",
-    "ratio_rows",
-    "top_samples_to_best",
-]
+__all__ = ["EXPERIMENTS", "GRIDNAV", "value_analyse", "value_trials"]
 
 GRIDNAV = "mf_gym/GridNav-v0"
-Result = dict[str, Any]
 
 #: The paper's headline for the model-based learner (Suryan et al., abstract).
 PAPER_MODEL_BASED = "up to 40% fewer real samples than the baselines"
-
-
-def by_label(results: Sequence[Result]) -> dict[str, list[Result]]:
-    """Results grouped by their trial's label, in first-seen order."""
-    out: dict[str, list[Result]] = {}
-    for r in results:
-        out.setdefault(r["trial"]["label"] or r["trial"]["learner"], []).append(r)
-    return out
-
-
-def _ms(values: Sequence[float], digits: int = 1) -> str:
-    v = np.asarray(values, dtype=np.float64)
-    return f"{fmt(float(np.mean(v)), digits)} ± {fmt(float(np.std(v)), digits)}"
-
-
-def top_samples_to_best(groups: dict[str, list[Result]]) -> dict[str, list[tuple[float, bool]]]:
-    """Per label and run: top-level samples to the best final return of the table, and reached.
-
-    The target is the best final greedy return (the mean of the last evaluations) of any run in
-    ``groups``; see [`samples_to_target`][mf_agents.experiments.convergence.samples_to_target]. A
-    run that never reaches it counts its whole top-level budget.
-    """
-    finals = [trial_convergence(r)["final_return"] for rs in groups.values() for r in rs]
-    best = max(finals, default=float("nan"))
-    return {
-        label: [samples_to_target(r["curve"]["top"], r["curve"]["greedy_return"], best) for r in rs]
-        for label, rs in groups.items()
-    }
-
-
-def mean_samples_to_best(groups: dict[str, list[Result]]) -> dict[str, float]:
-    """Per label, the mean of `top_samples_to_best` (a run that never reaches the best return
-    counts the top-level samples it took)."""
-    return {
-        label: float(np.mean([n for n, _ in runs]))
-        for label, runs in top_samples_to_best(groups).items()
-    }
-
-
-def convergence_rows(
-    groups: dict[str, list[Result]],
-) -> tuple[list[dict[str, str]], dict[str, float]]:
-    """One table row per learner: samples to convergence (top, total), final return and value.
-
-    A learner can "converge" to a poor policy, so each row also counts the runs whose final
-    greedy return is within the convergence tolerance (5%) of the best final return of any run in
-    the table (on GridNav: the runs that reach the goal).
-
-    Returns:
-        The rows (formatted strings) and each label's mean top-level samples to convergence.
-    """
-    conv_of = {label: [trial_convergence(r) for r in rs] for label, rs in groups.items()}
-    to_best = top_samples_to_best(groups)
-    finals = [c["final_return"] for conv in conv_of.values() for c in conv]
-    best = max(finals, default=float("nan"))
-    band = CONVERGENCE_TOL * abs(best)
-    rows, means = [], {}
-    for label, conv in conv_of.items():
-        top = [c["top"] for c in conv]
-        means[label] = float(np.mean(top))
-        good = sum(c["final_return"] >= best - band - 1e-12 for c in conv)
-        rows.append(
-            {
-                "learner": label,
-                "seeds": str(len(conv)),
-                "top samples to convergence": _ms(top, 0),
-                "all samples to convergence": _ms([c["total"] for c in conv], 0),
-                "top samples to the best return": _ms([n for n, _ in to_best[label]], 0)
-                + _censored(to_best[label]),
-                "final greedy return": _ms([c["final_return"] for c in conv]),
-                f"runs within {CONVERGENCE_TOL:.0%} of the best return": f"{good}/{len(conv)}",
-                "final V(s0)": _ms([c["final_value"] for c in conv]),
-            }
-        )
-    return rows, means
-
-
-def _censored(runs: Sequence[tuple[float, bool]]) -> str:
-    missed = sum(not reached for _, reached in runs)
-    return f" ({missed} never: a lower bound)" if missed else ""
-
-
-def ratio_rows(
-    means: dict[str, float], pairs: Sequence[tuple[str, str]], paper: str
-) -> list[dict[str, str]]:
-    """``learner / baseline`` of the mean top-level samples to convergence, with the paper's."""
-    rows = []
-    for learner, baseline in pairs:
-        if learner not in means or baseline not in means:
-            continue
-        ratio = means[learner] / means[baseline] if means[baseline] > 0 else float("nan")
-        rows.append(
-            {
-                "learner": learner,
-                "baseline": baseline,
-                "ratio of top samples": fmt(ratio, 2),
-                "fewer real samples (%)": fmt(100.0 * (1.0 - ratio), 0),
-                "paper": paper,
-            }
-        )
-    return rows
-
-
-def _table(rows: list[dict[str, str]]) -> str:
-    if not rows:
-        return ""
-    keys = list(rows[0])
-    head = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    return "\n".join(head + ["| " + " | ".join(r[k] for k in keys) + " |" for r in rows])
 
 
 # ---------------------------------------------------------------------- switching
@@ -206,8 +89,14 @@ def _switching_analyse(results: Sequence[Result], out: Path) -> list[str]:
         f"One run, seed {r['trial']['seed']}, {int(final.sum())} samples: {ups} switches up, "
         f"{len(events) - ups} down. Paper setting: GP-VI-MFRL, 21×21 grid → physics simulator."
     ]
-    write_summary(out, "switching: samples per level over time", rows, notes, ["switching.png"])
-    return ["switching.png", "switching.csv", "switches.csv", "summary.md"]
+    return write_summary(
+        out,
+        "switching: samples per level over time",
+        rows,
+        notes,
+        ["switching.png"],
+        ["switching.csv", "switches.csv"],
+    )
 
 
 # ---------------------------------------------------------------------- heatmap
@@ -275,8 +164,9 @@ def _heatmap_analyse(results: Sequence[Result], out: Path) -> list[str]:
         "Start: the first evaluation after the learner reached the top level; converged: the "
         f"end of the run. Cells known: mean std over actions ≤ σ_th = {sigma_th}."
     ]
-    write_summary(out, "heatmap: top-level posterior std", rows, notes, ["heatmap.png"])
-    return ["heatmap.png", "heatmap.csv", "summary.md"]
+    return write_summary(
+        out, "heatmap: top-level posterior std", rows, notes, ["heatmap.png"], ["heatmap.csv"]
+    )
 
 
 # ---------------------------------------------------------------------- fidelity
@@ -302,20 +192,27 @@ def _fidelity_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     ]
 
 
-def _sweep_plot(
-    out: Path,
-    name: str,
+def _sweep_figure(
+    path: Path,
+    title: str,
     x_label: str,
-    series: dict[str, tuple[list[float], list[list[float]]]],
-    y_label: str,
-    ax: Any,
+    panels: dict[str, dict[str, tuple[list[float], list[list[float]]]]],
+    width: float,
+    legend: bool = False,
 ) -> None:
-    for label, (xs, per_x) in series.items():
-        mean = [float(np.mean(v)) for v in per_x]
-        std = [float(np.std(v)) for v in per_x]
-        ax.errorbar(xs, mean, yerr=std, marker="o", capsize=3, label=label)
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(y_label)
+    """One panel per y label: each series' mean ± std over seeds at every swept value."""
+    fig, axes = subplots(len(panels), width=width)
+    for ax, (y_label, series) in zip(axes[0], panels.items(), strict=True):
+        for label, (xs, per_x) in series.items():
+            mean = [float(np.mean(v)) for v in per_x]
+            std = [float(np.std(v)) for v in per_x]
+            ax.errorbar(xs, mean, yerr=std, marker="o", capsize=3, label=label)
+        ax.set_xlabel(x_label)
+        ax.set_ylabel(y_label)
+        if legend:
+            ax.legend()
+    fig.suptitle(title)
+    save(fig, path)
 
 
 def _fidelity_analyse(results: Sequence[Result], out: Path) -> list[str]:
@@ -333,37 +230,29 @@ def _fidelity_analyse(results: Sequence[Result], out: Path) -> list[str]:
             {
                 "noise (cells)": fmt(x, 2),
                 "seeds": str(len(rs)),
-                "samples to convergence": _ms(total[-1], 0),
-                "top-level share (%)": _ms(share[-1], 1),
+                "samples to convergence": mean_std(total[-1], 0),
+                "top-level share (%)": mean_std(share[-1], 1),
             }
         )
-    fig, axes = subplots(2, width=3.8)
-    _sweep_plot(
-        out,
-        "fidelity",
+    _sweep_figure(
+        out / "fidelity.png",
+        "GP-VI-MFRL on GridNav: samples against the noise in Σ1",
         "noise added to Σ1 (cells)",
-        {"all levels": (noises, total)},
-        "samples to convergence",
-        axes[0, 0],
+        {
+            "samples to convergence": {"all levels": (noises, total)},
+            "top-level share (%)": {"top level": (noises, share)},
+        },
+        width=3.8,
     )
-    _sweep_plot(
-        out,
-        "fidelity",
-        "noise added to Σ1 (cells)",
-        {"top level": (noises, share)},
-        "top-level share (%)",
-        axes[0, 1],
-    )
-    fig.suptitle("GP-VI-MFRL on GridNav: samples against the noise in Σ1")
-    save(fig, out / "fidelity.png")
     write_csv(out / "fidelity.csv", csv_rows)
     notes = [
         "Samples to convergence (all levels) and the top-level share of them, against the "
         "standard deviation of the displacement noise added to the grid level "
         "(`gym.make('mf_gym/GridNav-v0', noise=x)`). Mean ± std over seeds."
     ]
-    write_summary(out, "fidelity: samples vs simulator noise", rows, notes, ["fidelity.png"])
-    return ["fidelity.png", "fidelity.csv", "summary.md"]
+    return write_summary(
+        out, "fidelity: samples vs simulator noise", rows, notes, ["fidelity.png"], ["fidelity.csv"]
+    )
 
 
 # ---------------------------------------------------------------------- thresholds
@@ -411,18 +300,27 @@ def _thresholds_analyse(results: Sequence[Result], out: Path) -> list[str]:
                 "sigma_sum_th": fmt(p["sigma_sum_th"], 1),
                 "sigma_th": fmt(p["sigma_th"], 2),
                 "seeds": str(len(rs)),
-                "top-level share (%)": _ms(shares, 1),
+                "top-level share (%)": mean_std(shares, 1),
             }
         )
-    fig, axes = subplots(1, width=4.6)
-    _sweep_plot(out, "thresholds", "σ_th (cells)", series, "top-level share (%)", axes[0, 0])
-    axes[0, 0].legend()
-    fig.suptitle("GP-VI-MFRL on GridNav: share of samples at the top")
-    save(fig, out / "thresholds.png")
+    _sweep_figure(
+        out / "thresholds.png",
+        "GP-VI-MFRL on GridNav: share of samples at the top",
+        "σ_th (cells)",
+        {"top-level share (%)": series},
+        width=4.6,
+        legend=True,
+    )
     write_csv(out / "thresholds.csv", csv_rows)
     notes = ["Top-level share of all samples over the whole budget, mean ± std over seeds."]
-    write_summary(out, "thresholds: top-level share vs σ_th", rows, notes, ["thresholds.png"])
-    return ["thresholds.png", "thresholds.csv", "summary.md"]
+    return write_summary(
+        out,
+        "thresholds: top-level share vs σ_th",
+        rows,
+        notes,
+        ["thresholds.png"],
+        ["thresholds.csv"],
+    )
 
 
 # ---------------------------------------------------------------------- value
@@ -508,19 +406,23 @@ def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> 
         [{"metric": "to convergence", **r} for r in ratios]
         + [{"metric": "to the best return", **r} for r in to_best],
     )
-    from mf_agents.experiments.convergence import __doc__ as conv_doc
-
     notes = [
         "Top-level samples to convergence: see the definition below. Ratios are of the mean "
         "top-level samples to convergence (learner / baseline).",
-        _table(ratios),
+        markdown_table(ratios),
         "Ratios of the mean top-level samples to the best return (runs that never reach it count "
         "their whole top-level budget):",
-        _table(to_best),
-        "Convergence: " + " ".join((conv_doc or "").split("**Definition.**")[-1].split()),
+        markdown_table(to_best),
+        convergence_note(),
     ]
-    write_summary(out, f"{name}: V(s0) vs top-level samples", rows, notes, [f"{name}.png"])
-    return [f"{name}.png", f"{name}.csv", "ratios.csv", "summary.md"]
+    return write_summary(
+        out,
+        f"{name}: V(s0) vs top-level samples",
+        rows,
+        notes,
+        [f"{name}.png"],
+        [f"{name}.csv", "ratios.csv"],
+    )
 
 
 # ---------------------------------------------------------------------- kernel
@@ -573,17 +475,13 @@ def _kernel_analyse(results: Sequence[Result], out: Path) -> list[str]:
                     "all_samples_to_convergence": conv["total"],
                 }
             )
-    fig, axes = subplots(1, width=4.6)
-    _sweep_plot(
-        out,
-        "kernel",
+    _sweep_figure(
+        out / "kernel.png",
+        "GP-VI-MFRL on GridNav: how far one sample reaches",
         "length scale of the transition kernel (cells)",
-        {"GP-VI-MFRL": (lengths, top_runs)},
-        "top-level samples to the best return",
-        axes[0, 0],
+        {"top-level samples to the best return": {"GP-VI-MFRL": (lengths, top_runs)}},
+        width=4.6,
     )
-    fig.suptitle("GP-VI-MFRL on GridNav: how far one sample reaches")
-    save(fig, out / "kernel.png")
     write_csv(out / "kernel.csv", csv_rows)
     notes = [
         "Top-level samples until the greedy policy reaches the best return of the table (the "
@@ -592,22 +490,53 @@ def _kernel_analyse(results: Sequence[Result], out: Path) -> list[str]:
         "comes with the thresholds it was used with (σ_th = 0.3, σ_th^sum = 1), the others with "
         "σ_th = 0.5, σ_th^sum = 1.5. Mean ± std over seeds."
     ]
-    write_summary(out, "kernel: samples vs the GP's length scale", rows, notes, ["kernel.png"])
-    return ["kernel.png", "kernel.csv", "summary.md"]
-
-
-EXPERIMENTS: dict[str, Experiment] = {
-    e.name: e
-    for e in (
-        Experiment(
-            "switching", "samples per level over time", _switching_trials, _switching_analyse, 1
-        ),
-        Experiment("heatmap", "top-level posterior std", _heatmap_trials, _heatmap_analyse, 1),
-        Experiment("fidelity", "samples vs noise in Σ1", _fidelity_trials, _fidelity_analyse, 2),
-        Experiment(
-            "thresholds", "top share vs thresholds", _thresholds_trials, _thresholds_analyse, 1
-        ),
-        Experiment("value", "V(s0) vs top samples", value_trials, value_analyse, 3),
-        Experiment("kernel", "samples vs kernel length scale", _kernel_trials, _kernel_analyse, 3),
+    return write_summary(
+        out, "kernel: samples vs the GP's length scale", rows, notes, ["kernel.png"], ["kernel.csv"]
     )
-}
+
+
+#: The experiments of this module, in ``mfrl list`` order.
+EXPERIMENTS: tuple[Experiment, ...] = (
+    Experiment(
+        "switching",
+        "samples per level over time, one GP-VI-MFRL run on GridNav",
+        _switching_trials,
+        _switching_analyse,
+        1,
+    ),
+    Experiment(
+        "heatmap",
+        "posterior std of the top-level transition model, start vs converged (GP-VI-MFRL)",
+        _heatmap_trials,
+        _heatmap_analyse,
+        1,
+    ),
+    Experiment(
+        "fidelity",
+        "samples to convergence and top-level share vs noise added to GridNav's grid",
+        _fidelity_trials,
+        _fidelity_analyse,
+        2,
+    ),
+    Experiment(
+        "thresholds",
+        "top-level share vs sigma_th for four sigma_sum_th values (GP-VI-MFRL)",
+        _thresholds_trials,
+        _thresholds_analyse,
+        1,
+    ),
+    Experiment(
+        "value",
+        "V(s0) vs top-level samples: GP-VI-MFRL, RMax-MFRL, RMax, GP-VI on GridNav",
+        value_trials,
+        value_analyse,
+        3,
+    ),
+    Experiment(
+        "kernel",
+        "top-level samples to the goal vs the GP's length scale (GP-VI-MFRL, GridNav)",
+        _kernel_trials,
+        _kernel_analyse,
+        3,
+    ),
+)

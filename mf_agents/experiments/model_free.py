@@ -15,20 +15,17 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.model_based import (
+from mf_agents.experiments.model_based import GRIDNAV
+from mf_agents.experiments.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mf_agents.experiments.tables import (
+    Result,
     by_label,
+    convergence_note,
     convergence_rows,
+    markdown_table,
     mean_samples_to_best,
+    mean_std,
     ratio_rows,
-)
-from mf_agents.experiments.plotting import (
-    fmt,
-    on_grid,
-    save,
-    shaded,
-    subplots,
-    write_csv,
-    write_summary,
 )
 from mf_agents.experiments.trials import Experiment, Trial
 
@@ -36,24 +33,9 @@ __all__ = ["EXPERIMENTS"]
 
 LASERNAV = "mf_gym/LaserNav-v0"
 LASERNAV180 = "mf_gym/LaserNav180-v0"
-GRIDNAV = "mf_gym/GridNav-v0"
-Result = dict[str, Any]
 
 #: The paper's headline for the model-free learner (Suryan et al., abstract).
 PAPER_MODEL_FREE = "up to 60% fewer real samples than the baselines"
-
-
-def _ms(values: Sequence[float], digits: int = 1) -> str:
-    v = np.asarray(values, dtype=np.float64)
-    return f"{fmt(float(np.mean(v)), digits)} ± {fmt(float(np.std(v)), digits)}"
-
-
-def _table(rows: list[dict[str, str]]) -> str:
-    if not rows:
-        return ""
-    keys = list(rows[0])
-    head = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    return "\n".join(head + ["| " + " | ".join(r[k] for k in keys) + " |" for r in rows])
 
 
 def _reward_figure(
@@ -106,19 +88,13 @@ def _cum_rows(groups: dict[str, list[Result]], at: int) -> list[dict[str, str]]:
         rows.append(
             {
                 "learner": label,
-                "real samples": _ms(n, 0),
-                f"cumulative reward, first {at} real samples": _ms(cum, 0),
-                "mean reward per real sample": _ms(per, 1) if per else "nan",
-                "wall-clock (s)": _ms([r["wall_time"] for r in rs], 1),
+                "real samples": mean_std(n, 0),
+                f"cumulative reward, first {at} real samples": mean_std(cum, 0),
+                "mean reward per real sample": mean_std(per, 1) if per else "nan",
+                "wall-clock (s)": mean_std([r["wall_time"] for r in rs], 1),
             }
         )
     return rows
-
-
-def _conv_doc() -> str:
-    from mf_agents.experiments.convergence import __doc__ as doc
-
-    return "Convergence: " + " ".join((doc or "").split("**Definition.**")[-1].split())
 
 
 # ---------------------------------------------------------------------- reward
@@ -161,14 +137,18 @@ def _reward_analyse(results: Sequence[Result], out: Path) -> list[str]:
     notes = [
         "Baselines hold GPQ (one GP Q function); Frozen and Transferred first learn in the "
         "kinematic level (not counted as real samples).",
-        _table(_cum_rows(groups, top)),
-        _table(ratios),
-        _conv_doc(),
+        markdown_table(_cum_rows(groups, top)),
+        markdown_table(ratios),
+        convergence_note(),
     ]
-    write_summary(
-        out, "reward: GPQ-MFRL vs Direct, Frozen, Transferred", rows, notes, ["reward.png"]
+    return write_summary(
+        out,
+        "reward: GPQ-MFRL vs Direct, Frozen, Transferred",
+        rows,
+        notes,
+        ["reward.png"],
+        ["reward.csv", "ratios.csv", "cumulative.csv"],
     )
-    return ["reward.png", "reward.csv", "ratios.csv", "cumulative.csv", "summary.md"]
 
 
 # ---------------------------------------------------------------------- value-change
@@ -224,9 +204,9 @@ def _value_change_analyse(results: Sequence[Result], out: Path) -> list[str]:
             {
                 "level": str(k),
                 "seeds": str(len(results)),
-                "last % change of ΣV": _ms(last, 2),
-                "final mean std": _ms([float(s[-1, k]) for s in std], 2),
-                "initial mean std": _ms([float(s[0, k]) for s in std], 2),
+                "last % change of ΣV": mean_std(last, 2),
+                "final mean std": mean_std([float(s[-1, k]) for s in std], 2),
+                "initial mean std": mean_std([float(s[0, k]) for s in std], 2),
             }
         )
     axes[0, 0].set_ylabel("% change of ΣV between evaluations")
@@ -242,8 +222,14 @@ def _value_change_analyse(results: Sequence[Result], out: Path) -> list[str]:
         "ΣV and the mean std are over 32 fixed probe observations (a seeded random walk at the "
         "lowest level), evaluated for every level's GP at each evaluation."
     ]
-    write_summary(out, "value-change: GPQ-MFRL per level", rows, notes, ["value_change.png"])
-    return ["value_change.png", "value_change.csv", "summary.md"]
+    return write_summary(
+        out,
+        "value-change: GPQ-MFRL per level",
+        rows,
+        notes,
+        ["value_change.png"],
+        ["value_change.csv"],
+    )
 
 
 # ---------------------------------------------------------------------- sparse
@@ -281,11 +267,17 @@ def _sparse_analyse(results: Sequence[Result], out: Path) -> list[str]:
         "GPQ-MFRL with inducing points a fraction of each level's data (refreshed every 10 "
         "samples) against the exact GP. The cumulative reward is over the real samples that "
         "every run which reached the top level took; a run that never went up has none.",
-        _table(conv),
-        _conv_doc(),
+        markdown_table(conv),
+        convergence_note(),
     ]
-    write_summary(out, "sparse: inducing points vs the full GP", cum, notes, ["sparse.png"])
-    return ["sparse.png", "sparse.csv", "cumulative.csv", "summary.md"]
+    return write_summary(
+        out,
+        "sparse: inducing points vs the full GP",
+        cum,
+        notes,
+        ["sparse.png"],
+        ["sparse.csv", "cumulative.csv"],
+    )
 
 
 # ---------------------------------------------------------------------- vi-vs-q
@@ -315,24 +307,50 @@ def _vi_vs_q_analyse(results: Sequence[Result], out: Path) -> list[str]:
         "takes the observation as the state, but LaserNav's observation is seven laser "
         "readings, not the pose its grid covers, so GP-VI-MFRL cannot run there. GridNav is "
         "the chain both learners can run.",
-        _table(conv),
+        markdown_table(conv),
         "Ratio of the mean top-level samples to the best return (a run that never reaches it "
         "counts its whole top-level budget, so a lower bound for that learner):",
-        _table(ratios),
-        _conv_doc(),
+        markdown_table(ratios),
+        convergence_note(),
     ]
-    write_summary(out, "vi-vs-q: GP-VI-MFRL vs GPQ-MFRL", rows, notes, ["vi_vs_q.png"])
-    return ["vi_vs_q.png", "vi_vs_q.csv", "convergence.csv", "summary.md"]
-
-
-EXPERIMENTS: dict[str, Experiment] = {
-    e.name: e
-    for e in (
-        Experiment("reward", "reward vs real samples", _reward_trials, _reward_analyse, 5),
-        Experiment(
-            "value-change", "per-level ΣV and std", _value_change_trials, _value_change_analyse, 3
-        ),
-        Experiment("sparse", "sparse vs full GP", _sparse_trials, _sparse_analyse, 2),
-        Experiment("vi-vs-q", "GP-VI-MFRL vs GPQ-MFRL", _vi_vs_q_trials, _vi_vs_q_analyse, 5),
+    return write_summary(
+        out,
+        "vi-vs-q: GP-VI-MFRL vs GPQ-MFRL",
+        rows,
+        notes,
+        ["vi_vs_q.png"],
+        ["vi_vs_q.csv", "convergence.csv"],
     )
-}
+
+
+#: The experiments of this module, in ``mfrl list`` order.
+EXPERIMENTS: tuple[Experiment, ...] = (
+    Experiment(
+        "reward",
+        "cumulative reward vs real samples: GPQ-MFRL, Direct, Frozen, Transferred, LaserNav",
+        _reward_trials,
+        _reward_analyse,
+        5,
+    ),
+    Experiment(
+        "value-change",
+        "% change of sum V and mean std over time, per level (GPQ-MFRL, LaserNav)",
+        _value_change_trials,
+        _value_change_analyse,
+        3,
+    ),
+    Experiment(
+        "sparse",
+        "reward and wall-clock for 5/15/25% inducing points and the full GP (LaserNav180)",
+        _sparse_trials,
+        _sparse_analyse,
+        2,
+    ),
+    Experiment(
+        "vi-vs-q",
+        "GP-VI-MFRL vs GPQ-MFRL cumulative reward (GridNav: GP-VI needs pose observations)",
+        _vi_vs_q_trials,
+        _vi_vs_q_analyse,
+        5,
+    ),
+)

@@ -14,9 +14,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from mf_agents.experiments.tables import markdown_table
+
 __all__ = [
-    "fmt",
     "on_grid",
+    "save",
     "shaded",
     "subplots",
     "write_csv",
@@ -95,31 +97,35 @@ def write_csv(
         writer.writerows(rows)
 
 
-def fmt(value: float, digits: int = 1) -> str:
-    """A number as the tables print it (``"nan"`` for a missing one, ``1.2e+30`` for a huge one)."""
-    if value is None or not np.isfinite(value):
-        return "nan"
-    return f"{value:.2e}" if abs(value) >= 1e6 else f"{value:.{digits}f}"
-
-
 def write_summary(
     out_dir: Path,
     title: str,
     rows: list[dict[str, str]],
     notes: Sequence[str] = (),
     figures: Sequence[str] = (),
-) -> None:
+    files: Sequence[str] = (),
+) -> list[str]:
     """Write ``summary.csv`` and ``summary.md`` (a title, a table of ``rows``, notes, figures).
 
-    ``rows`` hold strings already formatted with :func:`fmt`: both files show exactly them.
+    ``rows`` hold strings already formatted with :func:`~mf_agents.experiments.tables.fmt`: both
+    files show exactly them.
+
+    Args:
+        out_dir: The experiment's folder.
+        title: The summary's heading.
+        rows: The table.
+        notes: Paragraphs after the table (markdown).
+        figures: PNGs in ``out_dir`` to show, in order.
+        files: The other files the analysis wrote in ``out_dir`` (CSVs).
+
+    Returns:
+        What an experiment's analysis returns: ``figures``, ``files``, then ``"summary.md"``.
     """
     write_csv(out_dir / "summary.csv", rows)
     lines = [f"# {title}", ""]
     if rows:
-        keys = list(rows[0])
-        lines += ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-        lines += ["| " + " | ".join(r[k] for k in keys) + " |" for r in rows]
-        lines.append("")
+        lines += [markdown_table(rows), ""]
     lines += [f"{n}\n" for n in notes]
     lines += [f"![{Path(f).stem}]({f})\n" for f in figures]
     (out_dir / "summary.md").write_text("\n".join(lines))
+    return [*figures, *files, "summary.md"]

@@ -3,28 +3,36 @@
 Learners are named as on the command line (``gpvi-mfrl``, ``gpq``, ``transferred``, ...). Each
 has a class, a kind (a multi-fidelity learner whose budget counts every level, or a
 single-fidelity baseline whose budget counts top-level samples) and default parameters per
-chain. Nothing heavy is imported here: classes load when a trial builds one.
+chain. Experiments are defined in their modules and collected by :func:`experiments`. Nothing
+heavy is imported here: learner classes load when a trial builds one, experiment modules when
+the experiments are first asked for.
 """
 
 from __future__ import annotations
 
 import ast
+import functools
 import importlib
 import inspect
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mf_agents.experiments.trials import Experiment
 
 __all__ = [
     "CHAINS",
     "DEFAULT_CHAIN",
-    "EXPERIMENTS",
+    "EXPERIMENT_MODULES",
     "LEARNERS",
     "VALUE_TOP",
     "VALUE_TOTAL",
     "LearnerSpec",
     "UnknownNameError",
+    "UsageError",
     "check_chain",
     "experiment",
+    "experiments",
     "inner_learner",
     "learner_spec",
     "parse_params",
@@ -48,27 +56,47 @@ CHAINS: tuple[str, ...] = (
 #: about 2100 real samples to reach the goal, RMax-MFRL with m = 2 about 4600 samples in all.
 VALUE_TOP, VALUE_TOTAL = 4000, 6000
 
-#: Experiment ids (DESIGN.md §4, and cross-fidelity beyond the paper) → one-line description.
-EXPERIMENTS: dict[str, str] = {
-    "switching": "samples per level over time, one GP-VI-MFRL run on GridNav",
-    "heatmap": "posterior std of the top-level transition model, start vs converged (GP-VI-MFRL)",
-    "fidelity": "samples to convergence and top-level share vs noise added to GridNav's grid",
-    "thresholds": "top-level share vs sigma_th for four sigma_sum_th values (GP-VI-MFRL)",
-    "value": "V(s0) vs top-level samples: GP-VI-MFRL, RMax-MFRL, RMax, GP-VI on GridNav",
-    "kernel": "top-level samples to the goal vs the GP's length scale (GP-VI-MFRL, GridNav)",
-    "reward": "cumulative reward vs real samples: GPQ-MFRL, Direct, Frozen, Transferred, LaserNav",
-    "value-change": "% change of sum V and mean std over time, per level (GPQ-MFRL, LaserNav)",
-    "sparse": "reward and wall-clock for 5/15/25% inducing points and the full GP (LaserNav180)",
-    "vi-vs-q": "GP-VI-MFRL vs GPQ-MFRL cumulative reward (GridNav: GP-VI needs pose observations)",
-    "cross-fidelity": "cross-fidelity GPs, cost-aware switching (GridNav, GridNav3, LaserNav)",
-}
+
+class UsageError(ValueError):
+    """A mistake in what the user asked for: ``mfrl`` prints the message in one line, exits 2."""
 
 
-class UnknownNameError(ValueError):
+class UnknownNameError(UsageError):
     """A name the command does not know; the message lists the valid ones."""
 
     def __init__(self, what: str, name: str, choices: list[str] | tuple[str, ...]) -> None:
         super().__init__(f"unknown {what} {name!r}; choose from: {', '.join(choices)}")
+        self._init_args = (what, name, tuple(choices))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # raised in worker processes too: pickle with the constructor's arguments
+        return (type(self), self._init_args)
+
+
+#: Constructor arguments the command sets itself, or that take objects a command line cannot
+#: write (a kernel, a function, a class, a collaborator such as a planner).
+_NOT_PARAMS = frozenset(
+    {"self", "env", "learner_class", "policy", "_init_setup_model", "device", "seed"}
+    | {"tensorboard_log", "kernel", "delta_kernel", "reward_fn", "terminal_fn", "grid"}
+    | {"replay_buffer_class", "planner", "switching_rule", "transition_model", "q_function"}
+)
+
+
+def _own_params(cls: type[Any], follow: bool = True) -> set[str]:
+    """Named parameters of ``cls.__init__`` and, while that passes ``**kwargs`` on (``follow``),
+    of the parents' in ``mf_agents`` (not SB3's: a learner sets those itself)."""
+    names: set[str] = set()
+    for klass in cls.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        if klass is not cls and not klass.__module__.startswith("mf_agents."):
+            break
+        params = inspect.signature(init).parameters.values()
+        names |= {p.name for p in params if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
+        if not follow or not any(p.kind is p.VAR_KEYWORD for p in params):
+            break
+    return names - _NOT_PARAMS
 
 
 @dataclass(frozen=True)
@@ -99,25 +127,21 @@ class LearnerSpec:
         """Default parameters on ``chain``."""
         return {**self.defaults.get("*", {}), **self.defaults.get(chain, {})}
 
-    def valid_params(self) -> list[str]:
-        """Keyword arguments the learner (and, for a baseline, the learner inside) accepts."""
-        names: set[str] = set()
-        classes = [self.load()]
-        if self.baseline:
-            classes += [_INNER[k].load() for k in _INNER]
-            names.add("learner")
-        for cls in classes:
-            for klass in cls.__mro__:
-                init = klass.__dict__.get("__init__")
-                if init is None or klass is object:
-                    continue
-                for p in inspect.signature(init).parameters.values():
-                    if p.kind in (p.VAR_KEYWORD, p.VAR_POSITIONAL):
-                        continue
-                    names.add(p.name)
-        drop = {"self", "env", "learner_class", "policy", "_init_setup_model", "device", "seed"}
-        drop |= {"kernel", "reward_fn", "terminal_fn", "grid", "tensorboard_log"}
-        return sorted(names - drop)
+    def valid_params(self, inner: str | None = None) -> list[str]:
+        """The learner's own constructor parameters that ``--param`` may set.
+
+        Args:
+            inner: For a baseline, the learner inside (``gpq`` or ``dqn``; default: this
+                baseline's default): its parameters count too, with ``learner``.
+
+        Raises:
+            UnknownNameError: For an unknown inner learner.
+        """
+        if not self.baseline:
+            return sorted(_own_params(self.load()))
+        inner = inner or str(self.params_for("*").get("learner", "gpq"))
+        names = _own_params(self.load(), follow=False) | {"learner"}
+        return sorted(names | _own_params(inner_learner(inner).load()))
 
 
 _BASELINE_DEFAULTS = {"*": {"learner": "gpq", "sim_samples": 500}}
@@ -229,39 +253,64 @@ def parse_value(text: str) -> Any:
 def parse_params(items: list[str] | None, spec: LearnerSpec) -> dict[str, Any]:
     """``["k=v", ...]`` → ``{k: v}``, checked against what the learner accepts.
 
+    For a baseline, ``learner=...`` picks the inner learner whose parameters are accepted.
+
     Raises:
-        ValueError: For an item without ``=``.
-        UnknownNameError: For a parameter the learner does not take (lists the valid ones).
+        UsageError: For an item without ``=`` or without a key.
+        UnknownNameError: For a parameter the learner does not take (lists the valid ones), or
+            an unknown inner learner.
+
+    Example:
+        >>> parse_params(["sigma_th=0.3", "window=4"], learner_spec("gpvi-mfrl"))
+        {'sigma_th': 0.3, 'window': 4}
     """
     out: dict[str, Any] = {}
-    valid = spec.valid_params()
     for item in items or []:
         key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--param takes key=value, got {item!r}")
-        if key not in valid:
-            raise UnknownNameError(f"parameter of {spec.name}", key, valid)
+        if not sep or not key:
+            raise UsageError(f"--param takes KEY=VALUE, got {item!r}")
         out[key] = parse_value(value)
+    inner = str(out.get("learner", spec.params_for("*").get("learner", "gpq")))
+    valid = spec.valid_params(inner if spec.baseline else None)
+    for key in out:
+        if key not in valid:
+            what = f"parameter of {spec.name}" + (f" (learner={inner})" if spec.baseline else "")
+            raise UnknownNameError(what, key, valid)
     return out
 
 
-#: The module under ``mf_agents.experiments`` that defines each experiment.
-_FAMILY: dict[str, str] = {
-    **dict.fromkeys(
-        ("switching", "heatmap", "fidelity", "thresholds", "value", "kernel"), "model_based"
-    ),
-    **dict.fromkeys(("reward", "value-change", "sparse", "vi-vs-q"), "model_free"),
-    "cross-fidelity": "cross_fidelity",
-}
+#: The modules under ``mf_agents.experiments`` whose ``EXPERIMENTS`` tuple is collected, in
+#: ``mfrl list`` order.
+EXPERIMENT_MODULES: tuple[str, ...] = ("model_based", "model_free", "cross_fidelity")
 
 
-def experiment(name: str) -> Any:
-    """The :class:`~mf_agents.experiments.trials.Experiment` called ``name``.
+@functools.cache
+def experiments() -> dict[str, Experiment]:
+    """Every experiment (DESIGN.md §4, and cross-fidelity beyond the paper), by id.
+
+    Collected from the ``EXPERIMENTS`` tuple of each module in :data:`EXPERIMENT_MODULES`; the
+    modules load on the first call.
+
+    Raises:
+        RuntimeError: When two modules define the same id.
+    """
+    out: dict[str, Experiment] = {}
+    for name in EXPERIMENT_MODULES:
+        module = importlib.import_module(f"mf_agents.experiments.{name}")
+        for exp in module.EXPERIMENTS:
+            if exp.name in out:
+                raise RuntimeError(f"experiment {exp.name!r} is defined twice (in {name})")
+            out[exp.name] = exp
+    return out
+
+
+def experiment(name: str) -> Experiment:
+    """The experiment called ``name``.
 
     Raises:
         UnknownNameError: For an unknown id (the message lists them).
     """
-    if name not in EXPERIMENTS:
-        raise UnknownNameError("experiment", name, list(EXPERIMENTS))
-    module = importlib.import_module(f"mf_agents.experiments.{_FAMILY[name]}")
-    return module.EXPERIMENTS[name]
+    known = experiments()
+    if name not in known:
+        raise UnknownNameError("experiment", name, list(known))
+    return known[name]

@@ -2,22 +2,40 @@
 
 :func:`run_trial` is what every backend executes: picklable input, plain arrays and records out,
 the same output for the same trial (wall-clock times aside). While the learner learns, a
-:class:`GreedyEvaluation` callback runs its greedy policy on a separate copy of the chain pinned at
-the top level every ``eval_every`` samples (those samples are not counted) and records the return,
-``V(s0)``, the samples per level and, when asked, per-level statistics of the models.
+:class:`~mf_agents.experiments.callbacks.GreedyEvaluation` callback runs its greedy policy on a
+separate copy of the chain pinned at the top level every ``eval_every`` samples (those samples
+are not counted) and records the return, ``V(s0)``, the samples per level and, when asked,
+per-level statistics of the models; :class:`TopRewards` records the reward of every real sample.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import re
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any, SupportsFloat
 
+import gymnasium as gym
 import numpy as np
 
-__all__ = ["Experiment", "Trial", "build_learner", "run_trial"]
+from mf_agents.experiments.registry import UsageError
+
+__all__ = [
+    "Experiment",
+    "LearnerParameterError",
+    "ModelNotSavedError",
+    "Result",
+    "TopRewards",
+    "Trial",
+    "build_learner",
+    "run_trial",
+]
+
+#: One trial's result, as :func:`run_trial` returns it.
+Result = dict[str, Any]
 
 #: Extras a trial can ask to record at every evaluation.
 EXTRAS = ("std_map", "levels")
@@ -83,152 +101,124 @@ def _limit_threads() -> None:
         pass
 
 
+class LearnerParameterError(UsageError):
+    """The learner's constructor rejected a parameter (with a ``ValueError`` or ``TypeError``).
+
+    Args:
+        message: What was rejected, and why.
+        learner: The learner's command-line name.
+        parameters: The parameters the constructor's message names.
+
+    Attributes:
+        learner: As given.
+        parameters: As given.
+    """
+
+    def __init__(
+        self, message: str, learner: str = "", parameters: dict[str, Any] | None = None
+    ) -> None:
+        super().__init__(message)
+        self.learner = learner
+        self.parameters = dict(parameters or {})
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # raised in worker processes too: keep the attributes through pickling
+        return (type(self), (str(self), self.learner, self.parameters))
+
+    @classmethod
+    def rejected(
+        cls, learner: str, env_id: str, params: dict[str, Any], exc: Exception
+    ) -> LearnerParameterError:
+        """The error for ``exc``, naming the parameters its message mentions (all the given
+        ones when it mentions none; the chain when none were given).
+
+        Example:
+            >>> err = ValueError("sigma_th must be >= 0, got -1.0")
+            >>> print(LearnerParameterError.rejected("gpvi", "c", {"sigma_th": -1.0}, err))
+            gpvi rejected sigma_th=-1.0: sigma_th must be >= 0, got -1.0
+        """
+        text = str(exc)
+        named = {k: v for k, v in params.items() if re.search(rf"\b{re.escape(k)}\b", text)}
+        named = named or dict(params)
+        if not named:
+            return cls(f"{learner} cannot run on {env_id}: {text}", learner)
+        given = ", ".join(f"{k}={v!r}" for k, v in named.items())
+        return cls(f"{learner} rejected {given}: {text}", learner, named)
+
+
+class ModelNotSavedError(OSError):
+    """A run's ``model.zip`` could not be written (its ``progress.csv`` and ``switches.csv``
+    were written as it went)."""
+
+
+class TopRewards(gym.Wrapper[Any, Any, Any, Any]):
+    """Records the reward of every top-level sample (the real world) of a chain.
+
+    Args:
+        env: The chain, possibly wrapped.
+
+    Attributes:
+        top: The top level's index.
+        rewards: The reward of each top-level sample, in order.
+
+    Example:
+        >>> import mf_gym
+        >>> env = TopRewards(gym.make("mf_gym/ChainWalk-v0"))
+        >>> _ = env.reset(seed=0, options={"fidelity": env.top})
+        >>> _ = env.step(1)
+        >>> len(env.rewards)
+        1
+    """
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        super().__init__(env)
+        self.top = int(env.get_wrapper_attr("n_fidelities")) - 1
+        self.rewards: list[float] = []
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, r, term, trunc, info = self.env.step(action)
+        if info.get("fidelity") == self.top:
+            self.rewards.append(float(r))
+        return obs, r, term, trunc, info
+
+
 def build_learner(trial: Trial, env: Any, tensorboard_log: str | None = None) -> Any:
     """Construct the trial's learner on ``env`` with the chain's defaults and the trial's params.
 
     Raises:
         UnknownNameError: For an unknown learner or inner learner.
+        LearnerParameterError: When the constructor rejects a value (``ValueError`` or
+            ``TypeError``); the message names the parameter.
     """
     from mf_agents.experiments.registry import DQN_DEFAULTS, inner_learner, learner_spec
 
     spec = learner_spec(trial.learner)
     params = {**spec.params_for(trial.env_id), **trial.params}
     cls = spec.load()
+    args: tuple[Any, ...] = (env,)
     if spec.baseline:
         inner_name = str(params.pop("learner", "gpq"))
-        inner = inner_learner(inner_name).load()
+        args = (inner_learner(inner_name).load(), env)
         if inner_name == "dqn":
             params = {**DQN_DEFAULTS, **params}
-        return cls(inner, env, seed=trial.seed, tensorboard_log=tensorboard_log, **params)
-    return cls(env, seed=trial.seed, tensorboard_log=tensorboard_log, **params)
-
-
-def _top_rewards_wrapper(env: Any) -> Any:
-    import gymnasium as gym
-
-    class TopRewards(gym.Wrapper):
-        """Records the reward of every top-level sample (the real world)."""
-
-        def __init__(self, inner: gym.Env) -> None:
-            super().__init__(inner)
-            self.top = inner.unwrapped.n_fidelities - 1  # type: ignore[attr-defined]
-            self.rewards: list[float] = []
-
-        def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-            obs, r, term, trunc, info = self.env.step(action)
-            if info.get("fidelity") == self.top:
-                self.rewards.append(float(r))
-            return obs, r, term, trunc, info
-
-    return TopRewards(env)
-
-
-def _make_callback(trial: Trial, chain_samples: Any, top: int) -> Any:
-    """The :class:`GreedyEvaluation` callback (defined here so SB3 loads only in workers)."""
-    import gymnasium as gym
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    from mf_agents.baselines import PinnedFidelity
-
-    class GreedyEvaluation(BaseCallback):
-        """Every ``eval_every`` samples: the greedy top-level return and what the plots need."""
-
-        def __init__(self) -> None:
-            super().__init__()
-            eval_env = gym.make(trial.env_id, **trial.env_kwargs)
-            self.eval_env = PinnedFidelity(eval_env, top)
-            self.s0 = self.eval_env.reset(seed=trial.seed + 10_000)[0]
-            self.records: list[dict[str, Any]] = []
-            self.probes = self._probe_states(eval_env) if "levels" in trial.extras else None
-            self.start = time.perf_counter()
-            self._last = -1
-
-        def _probe_states(self, env: Any) -> Any:
-            rng = np.random.default_rng(trial.seed)
-            obs, _ = env.reset(seed=trial.seed + 20_000, options={"fidelity": 0})
-            out = []
-            for _ in range(32):
-                out.append(np.asarray(obs, dtype=np.float64))
-                obs, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
-                if term or trunc:
-                    obs, _ = env.reset(options={"fidelity": 0})
-            return np.stack(out)
-
-        def _greedy_return(self) -> float:
-            total = 0.0
-            for ep in range(trial.eval_episodes):
-                obs, _ = self.eval_env.reset(seed=trial.seed + 10_000 + ep)
-                t = 0
-                while True:
-                    action, _ = self.model.predict(obs, deterministic=True)
-                    obs, r, term, trunc, _ = self.eval_env.step(int(np.asarray(action)))
-                    total += float(r)
-                    t += 1
-                    cap = trial.eval_max_steps is not None and t >= trial.eval_max_steps
-                    if term or trunc or cap:
-                        break
-            return total / trial.eval_episodes
-
-        def _level_stats(self, model: Any) -> dict[str, Any]:
-            levels = getattr(model, "levels", [top])
-            sum_v, mean_std = [], []
-            for k in levels:
-                if hasattr(model, "planner"):  # grid learners: over every cell
-                    sum_v.append(float(model.planner.values(model._plan_index(k)).sum()))
-                    mean_std.append(float(model.models[k].std().mean()))
-                else:
-                    assert self.probes is not None
-                    stats = [model.models[k].predict_all(o) for o in self.probes]
-                    sum_v.append(float(sum(float(m.max()) for m, _ in stats)))
-                    mean_std.append(float(np.mean([s for _, s in stats])))
-            return {"sum_v": sum_v, "mean_std": mean_std}
-
-        def record(self) -> None:
-            samples = np.asarray(chain_samples(), dtype=np.int64)
-            if int(samples.sum()) == self._last:
-                return
-            self._last = int(samples.sum())
-            model: Any = self.model
-            rec: dict[str, Any] = {
-                "step": int(samples.sum()),
-                "top": int(samples[top]),
-                "samples": samples.tolist(),
-                "greedy_return": self._greedy_return(),
-                "value": float(model.value(self.s0)) if hasattr(model, "value") else np.nan,
-                "wall": time.perf_counter() - self.start,
-            }
-            if "std_map" in trial.extras and hasattr(model, "models"):
-                rec["std_map"] = np.asarray(model.models[top].std()).mean(axis=1)
-            if "levels" in trial.extras and hasattr(model, "models"):
-                rec.update(self._level_stats(model))
-            self.records.append(rec)
-
-        def _on_training_start(self) -> None:
-            if not self.records:
-                self.record()
-
-        def _on_step(self) -> bool:
-            samples = np.asarray(chain_samples())
-            if int(samples.sum()) % trial.eval_every == 0:
-                self.record()
-            if trial.top_steps is not None and samples[top] >= trial.top_steps:
-                return False
-            return True
-
-    return GreedyEvaluation()
+    try:
+        return cls(*args, seed=trial.seed, tensorboard_log=tensorboard_log, **params)
+    except (ValueError, TypeError) as exc:
+        raise LearnerParameterError.rejected(spec.name, trial.env_id, trial.params, exc) from exc
 
 
 def _stack(records: list[dict[str, Any]], key: str) -> Any:
     return np.asarray([r[key] for r in records])
 
 
-def run_trial(trial: Trial, out_dir: str | None = None) -> dict[str, Any]:
+def run_trial(trial: Trial, out_dir: str | None = None) -> Result:
     """Run one trial and return what the analyses need.
 
     Args:
         trial: The trial.
-        out_dir: When given, the run also saves the model (``model.zip``), SB3's logs (CSV,
-            and tensorboard when installed) and the switch history (``switches.csv``) there.
+        out_dir: When given, the run also writes there SB3's logs (``progress.csv``, and
+            tensorboard when installed) and the switch history (``switches.csv``) as it goes,
+            so an interrupted run keeps them, and the model (``model.zip``) at the end.
 
     Returns:
         ``trial`` (its settings as a dict), ``curve`` (arrays over evaluations: ``step``,
@@ -236,6 +226,11 @@ def run_trial(trial: Trial, out_dir: str | None = None) -> dict[str, Any]:
         ``top_rewards`` (reward of every top-level sample, in order), ``switches`` (records of
         ``step``, ``from_level``, ``to_level``, ``reason``), ``samples_per_fidelity`` and
         ``wall_time`` (seconds).
+
+    Raises:
+        UnknownNameError: For an unknown chain, learner or inner learner.
+        LearnerParameterError: When the learner's constructor rejects a parameter.
+        ModelNotSavedError: When ``model.zip`` cannot be written (the logs were).
     """
     _limit_threads()
     try:
@@ -246,53 +241,60 @@ def run_trial(trial: Trial, out_dir: str | None = None) -> dict[str, Any]:
         return _run(trial, out_dir)
 
 
-def _run(trial: Trial, out_dir: str | None) -> dict[str, Any]:
-    import gymnasium as gym
+def _switch_history(model: Any) -> list[Any]:
+    """The switch events of a multi-fidelity learner (none for a baseline)."""
+    from mf_agents.common import MultiFidelityAlgorithm
 
-    import mf_gym  # noqa: F401  (registers the chains)
-    from mf_agents.experiments.registry import check_chain, learner_spec
+    return list(model.switch_history) if isinstance(model, MultiFidelityAlgorithm) else []
+
+
+def _run(trial: Trial, out_dir: str | None) -> Result:
+    import mf_gym  # registers the chains
+    from mf_agents.experiments.callbacks import GreedyEvaluation, SwitchLog, switch_record
+    from mf_agents.experiments.registry import check_chain
 
     check_chain(trial.env_id)
-    spec = learner_spec(trial.learner)
-    env = _top_rewards_wrapper(gym.make(trial.env_id, **trial.env_kwargs))
+    env = TopRewards(gym.make(trial.env_id, **trial.env_kwargs))
     chain = env.unwrapped
-    top = chain.n_fidelities - 1
+    assert isinstance(chain, mf_gym.MultiFidelityEnv)
+    out = None if out_dir is None else Path(out_dir)
     tb = None
-    if out_dir is not None:
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
         try:
             import tensorboard  # noqa: F401
 
-            tb = out_dir
+            tb = str(out)
         except ImportError:
             tb = None
     model = build_learner(trial, env, tensorboard_log=tb)
-    if out_dir is not None:
+    evaluation = GreedyEvaluation(trial, chain)
+    callbacks: list[Any] = [evaluation]
+    switch_log = None
+    if out is not None:
+        from stable_baselines3.common.base_class import BaseAlgorithm
         from stable_baselines3.common.logger import configure
 
-        formats = ["csv", "tensorboard"] if tb else ["csv"]
-        logger = configure(out_dir, formats)
-        inner = getattr(model, "model", model)
-        inner.set_logger(logger)
-    callback = _make_callback(trial, lambda: chain.samples_per_fidelity, top)
+        # SB3's CSV logger flushes at every dump: progress.csv grows as the run goes
+        logger = configure(str(out), ["csv", "tensorboard"] if tb else ["csv"])
+        (model if isinstance(model, BaseAlgorithm) else model.model).set_logger(logger)
+        switch_log = SwitchLog(out / "switches.csv", lambda: _switch_history(model))
+        callbacks.append(switch_log)
     start = time.perf_counter()
-    model.learn(trial.steps, callback=callback)
-    callback.record()  # the final state, whatever the budget's remainder
+    model.learn(trial.steps, callback=callbacks)
+    evaluation.record()  # the final state, whatever the budget's remainder
     wall = time.perf_counter() - start
-    inner = getattr(model, "model", model)
-    history = getattr(inner, "switch_history", []) if not spec.baseline else []
-    switches = [
-        {"step": e.step, "from_level": e.from_level, "to_level": e.to_level, "reason": e.reason}
-        for e in history
-    ]
-    records = callback.records
+    switches = [switch_record(e) for e in _switch_history(model)]
+    records = evaluation.records
     curve: dict[str, Any] = {
         k: _stack(records, k) for k in ("step", "top", "samples", "greedy_return", "value", "wall")
     }
     for extra in ("std_map", "sum_v", "mean_std"):
         if records and extra in records[0]:
             curve[extra] = _stack(records, extra)
-    if out_dir is not None:
-        _save_run(model, switches, out_dir)
+    if out is not None and switch_log is not None:
+        switch_log.flush()
+        _save_model(model, out)
     return {
         "trial": asdict(trial),
         "curve": curve,
@@ -303,17 +305,14 @@ def _run(trial: Trial, out_dir: str | None) -> dict[str, Any]:
     }
 
 
-def _save_run(model: Any, switches: list[dict[str, Any]], out_dir: str) -> None:
-    import csv
-    from pathlib import Path
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "model.zip")
-    with (out / "switches.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=["step", "from_level", "to_level", "reason"])
-        writer.writeheader()
-        writer.writerows(switches)
+def _save_model(model: Any, out: Path) -> None:
+    """``model.zip``, written last: the logs and switches are on disk already."""
+    path = out / "model.zip"
+    try:
+        model.save(path)
+    except OSError as exc:
+        kept = f"{out / 'progress.csv'} and {out / 'switches.csv'} hold what the run measured"
+        raise ModelNotSavedError(f"could not write {path}: {exc}; {kept}") from exc
 
 
 @dataclass(frozen=True)

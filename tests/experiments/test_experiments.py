@@ -16,9 +16,11 @@ from mf_agents.experiments.convergence import (
     samples_to_convergence,
     samples_to_target,
 )
-from mf_agents.experiments.model_based import convergence_rows, top_samples_to_best
-from mf_agents.experiments.registry import EXPERIMENTS, experiment
+from mf_agents.experiments.registry import experiment, experiments
+from mf_agents.experiments.tables import convergence_rows, top_samples_to_best
 from mf_agents.experiments.trials import Trial, run_trial
+
+EXPERIMENTS = list(experiments())
 
 
 @pytest.fixture(scope="module")
@@ -103,18 +105,20 @@ def test_parallel_processes_resume(tmp_path: Path) -> None:
         (["reproduce", "nope"], "switching"),
     ],
 )
-def test_bad_arguments_exit_nonzero_listing_choices(
+def test_bad_arguments_exit_2_listing_choices(
     argv: list[str], valid: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    assert main([*argv, "--out", str(tmp_path)]) != 0
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--out", str(tmp_path)])
+    assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "choose from" in err and valid in err
 
 
-def test_bad_backend_exits_nonzero(capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_backend_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["compare", "--backend", "nope"])
-    assert exc.value.code != 0
+    assert exc.value.code == 2
     assert "local" in capsys.readouterr().err
 
 
@@ -138,7 +142,36 @@ def test_list_and_demo(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["list"]) == 0
     out = capsys.readouterr().out
     assert "gpq-mfrl" in out and "vi-vs-q" in out and "mf_gym/LaserNav-v0" in out
+    for exp in experiments().values():
+        assert f"  {exp.name:<14} {exp.description}" in out
     assert main(["demo", "--steps", "20"]) == 0
+
+
+def test_registry_collects_each_module_experiments_once() -> None:
+    import importlib
+
+    from mf_agents.experiments.registry import EXPERIMENT_MODULES
+
+    defined = [
+        e.name
+        for m in EXPERIMENT_MODULES
+        for e in importlib.import_module(f"mf_agents.experiments.{m}").EXPERIMENTS
+    ]
+    assert defined == EXPERIMENTS  # in module order, none lost, none twice
+    assert EXPERIMENTS == [
+        "switching",
+        "heatmap",
+        "fidelity",
+        "thresholds",
+        "value",
+        "kernel",
+        "reward",
+        "value-change",
+        "sparse",
+        "vi-vs-q",
+        "cross-fidelity",
+    ]
+    assert all(experiment(n).name == n and experiment(n).description for n in EXPERIMENTS)
 
 
 def test_convergence_definition() -> None:

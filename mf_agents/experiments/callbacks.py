@@ -1,0 +1,178 @@
+"""The callbacks a trial learns with: greedy evaluations, and the switch history as it happens.
+
+Loaded only where a trial runs (they import Stable-Baselines3). Both read the learner through its
+public API (:class:`~mf_agents.common.MultiFidelityAlgorithm`: ``value``, ``level_stats``,
+``std_table``, ``switch_history``) and the sample counts from the chain only.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from mf_agents.baselines import PinnedFidelity
+from mf_agents.common import MultiFidelityAlgorithm, SwitchEvent
+from mf_agents.model_based.base import ModelBasedAlgorithm
+
+if TYPE_CHECKING:
+    from mf_agents.experiments.trials import Trial
+    from mf_gym import MultiFidelityEnv
+
+__all__ = ["SWITCH_FIELDS", "GreedyEvaluation", "SwitchLog", "switch_record"]
+
+#: The columns of ``switches.csv`` (and the keys of a result's ``switches`` records).
+SWITCH_FIELDS = ("step", "from_level", "to_level", "reason")
+
+#: Random-walk observations that the ``levels`` extra evaluates every level's model on.
+N_PROBES = 32
+
+
+def switch_record(event: SwitchEvent) -> dict[str, Any]:
+    """A switch event as a plain record (``switches.csv`` row, result entry).
+
+    Example:
+        >>> switch_record(SwitchEvent(12, 0, 1, "up: window known"))
+        {'step': 12, 'from_level': 0, 'to_level': 1, 'reason': 'up: window known'}
+    """
+    return {k: getattr(event, k) for k in SWITCH_FIELDS}
+
+
+class GreedyEvaluation(BaseCallback):
+    """Every ``trial.eval_every`` samples: the greedy top-level return and what the plots need.
+
+    The greedy policy runs on a separate copy of the chain pinned at the top level (those samples
+    are not counted). Learning stops once ``trial.top_steps`` top-level samples were taken.
+
+    Args:
+        trial: The trial being run (its evaluation settings and extras).
+        chain: The chain the learner acts in: the only source of sample counts.
+
+    Attributes:
+        records: One dict per evaluation: ``step`` (samples, all levels), ``top``, ``samples``
+            (per level), ``greedy_return``, ``value`` (``V(s0)``, NaN for a learner without
+            one), ``wall`` and the trial's extras (``std_map``; ``sum_v`` and ``mean_std``).
+    """
+
+    def __init__(self, trial: Trial, chain: MultiFidelityEnv) -> None:
+        super().__init__()
+        self.trial = trial
+        self.chain = chain
+        self.top = chain.n_fidelities - 1
+        eval_env = gym.make(trial.env_id, **trial.env_kwargs)
+        self.eval_env = PinnedFidelity(eval_env, self.top)
+        self.s0 = self.eval_env.reset(seed=trial.seed + 10_000)[0]
+        self.records: list[dict[str, Any]] = []
+        self.probes = self._probe_states(eval_env) if "levels" in trial.extras else None
+        self.start = time.perf_counter()
+        self._last = -1
+
+    def _probe_states(self, env: gym.Env) -> Any:
+        """Observations of a seeded random walk at the lowest level, shape ``(N_PROBES, d)``."""
+        seed = self.trial.seed
+        rng = np.random.default_rng(seed)
+        obs, _ = env.reset(seed=seed + 20_000, options={"fidelity": 0})
+        n_actions = int(env.action_space.n)  # type: ignore[attr-defined]
+        out = []
+        for _ in range(N_PROBES):
+            out.append(np.asarray(obs, dtype=np.float64))
+            obs, _, term, trunc, _ = env.step(int(rng.integers(n_actions)))
+            if term or trunc:
+                obs, _ = env.reset(options={"fidelity": 0})
+        return np.stack(out)
+
+    def _greedy_return(self) -> float:
+        trial = self.trial
+        total = 0.0
+        for ep in range(trial.eval_episodes):
+            obs, _ = self.eval_env.reset(seed=trial.seed + 10_000 + ep)
+            t = 0
+            while True:
+                action, _ = self.model.predict(obs, deterministic=True)
+                obs, r, term, trunc, _ = self.eval_env.step(int(np.asarray(action)))
+                total += float(r)
+                t += 1
+                cap = trial.eval_max_steps is not None and t >= trial.eval_max_steps
+                if term or trunc or cap:
+                    break
+        return total / trial.eval_episodes
+
+    def record(self) -> None:
+        """Evaluate now, unless nothing was sampled since the last evaluation."""
+        samples = np.asarray(self.chain.samples_per_fidelity, dtype=np.int64)
+        if int(samples.sum()) == self._last:
+            return
+        self._last = int(samples.sum())
+        # the learner that calls back: a baseline's inner learner (GPQ, DQN) for a baseline
+        model = self.model
+        learner = model if isinstance(model, MultiFidelityAlgorithm) else None
+        rec: dict[str, Any] = {
+            "step": int(samples.sum()),
+            "top": int(samples[self.top]),
+            "samples": samples.tolist(),
+            "greedy_return": self._greedy_return(),
+            "value": float(learner.value(self.s0)) if learner is not None else np.nan,
+            "wall": time.perf_counter() - self.start,
+        }
+        extras = self.trial.extras
+        if "std_map" in extras and isinstance(model, ModelBasedAlgorithm):
+            rec["std_map"] = np.asarray(model.std_table()).mean(axis=1)
+        if "levels" in extras and learner is not None:
+            stats = learner.level_stats(self.probes)
+            rec["sum_v"] = [float(x) for x in stats["sum_v"]]
+            rec["mean_std"] = [float(x) for x in stats["mean_std"]]
+        self.records.append(rec)
+
+    def _on_training_start(self) -> None:
+        if not self.records:
+            self.record()
+
+    def _on_step(self) -> bool:
+        samples = np.asarray(self.chain.samples_per_fidelity)
+        if int(samples.sum()) % self.trial.eval_every == 0:
+            self.record()
+        top_steps = self.trial.top_steps
+        return not (top_steps is not None and samples[self.top] >= top_steps)
+
+
+class SwitchLog(BaseCallback):
+    """Appends the learner's switch events to ``switches.csv`` as they happen.
+
+    An interrupted or failing run thus keeps the switches it made. The file gets its header
+    (:data:`SWITCH_FIELDS`) when the callback is made.
+
+    Args:
+        path: The CSV file (created, or emptied).
+        history: Returns the learner's switch history so far (in order, growing).
+    """
+
+    def __init__(self, path: Path, history: Callable[[], Sequence[SwitchEvent]]) -> None:
+        super().__init__()
+        self.path = Path(path)
+        self.history = history
+        self.written = 0
+        with self.path.open("w", newline="") as f:
+            csv.DictWriter(f, fieldnames=SWITCH_FIELDS).writeheader()
+
+    def flush(self) -> None:
+        """Append the events not written yet."""
+        events = self.history()
+        if len(events) <= self.written:
+            return
+        with self.path.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=SWITCH_FIELDS)
+            writer.writerows(switch_record(e) for e in events[self.written :])
+        self.written = len(events)
+
+    def _on_step(self) -> bool:
+        self.flush()
+        return True
+
+    def _on_training_end(self) -> None:
+        self.flush()

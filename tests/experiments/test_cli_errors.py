@@ -1,0 +1,199 @@
+"""``mfrl`` on a user's mistake: status 2 and one line naming it, never a traceback.
+
+Also what a run keeps when it cannot finish writing (its logs and switches), and a trial cache
+file that cannot be read (named, warned, the trial run again).
+"""
+
+from __future__ import annotations
+
+import csv
+import pickle
+from pathlib import Path
+
+import pytest
+
+from mf_agents.common import SwitchEvent
+from mf_agents.experiments.backends import CorruptResultWarning, result_path, run_trials
+from mf_agents.experiments.callbacks import SwitchLog
+from mf_agents.experiments.cli import main, reproduce
+from mf_agents.experiments.registry import learner_spec, parse_params
+from mf_agents.experiments.trials import LearnerParameterError, Trial
+
+CHAIN = ["--env", "mf_gym/ChainWalk-v0"]
+RUN = ["run", "gpvi-mfrl", *CHAIN, "--steps", "20"]
+
+
+def _usage_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    """Run ``mfrl argv``; assert status 2 and a single line on stderr; return that line."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and ": error: " in lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    ("extra", "named"),
+    [
+        (["--param", "sigma_th=-1"], "sigma_th=-1"),  # the constructor's ValueError
+        (["--param", "sigma_th=abc"], "sigma_th='abc'"),  # float('abc') fails inside
+        (["--param", "gamma=2"], "gamma=2"),
+        (["--param", "sigma_th"], "KEY=VALUE"),
+        (["--param", "=3"], "KEY=VALUE"),
+        (["--eval-every", "0"], "--eval-every"),
+        (["--seed", "-1"], "--seed"),
+        (["--steps", "0"], "--steps"),
+        (["--steps", "ten"], "--steps"),
+        (["--param", "use_sde=True"], "'use_sde'"),
+    ],
+)
+def test_run_mistakes(
+    extra: list[str], named: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    line = _usage_error([*RUN, *extra, "--out", str(tmp_path / "run")], capsys)
+    assert named in line
+    assert not (tmp_path / "run" / "model.zip").exists()
+
+
+def test_unknown_parameter_lists_only_the_learners_own() -> None:
+    valid = learner_spec("gpvi-mfrl").valid_params()
+    assert {"sigma_th", "sigma_sum_th", "window", "gamma", "beta"} <= set(valid)
+    sb3_internals = {"use_sde", "sde_sample_freq", "policy_kwargs", "learning_rate"}
+    assert not sb3_internals & set(valid)
+    assert "supported_action_spaces" not in valid and "support_multi_env" not in valid
+    # a baseline: its own, `learner`, and the chosen inner learner's
+    gpq_inside = set(learner_spec("frozen").valid_params())
+    assert {"learner", "sim_samples", "q_init"} <= gpq_inside and "buffer_size" not in gpq_inside
+    assert "sim_samples" not in learner_spec("direct").valid_params()
+    dqn = learner_spec("direct")
+    assert parse_params(["learner=dqn", "buffer_size=100"], dqn)["buffer_size"] == 100
+    with pytest.raises(ValueError, match="learner=gpq"):
+        parse_params(["learner=gpq", "buffer_size=100"], dqn)
+
+
+def test_out_that_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "taken"
+    f.write_text("x")
+    assert "is a file" in _usage_error([*RUN, "--out", str(f)], capsys)
+    assert "cannot create" in _usage_error([*RUN, "--out", str(f / "below")], capsys)
+    argv = ["reproduce", "value-change", "--smoke", "--out", str(f)]
+    assert "is a file" in _usage_error(argv, capsys)
+    assert "is a file" in _usage_error(["compare", "--smoke", "--out", str(f)], capsys)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["reproduce", "value-change", "--smoke", "--seeds", "0"],
+        ["reproduce", "value-change", "--smoke", "--jobs", "0"],
+        ["compare", "--smoke", "--seeds", "0"],
+        ["compare", "--smoke", "--steps", "0"],
+        ["compare", "--smoke", "--top-steps", "-5"],
+        ["demo", "--steps", "0"],
+        ["demo", "--seed", "-2"],
+    ],
+)
+def test_counts_must_be_positive(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = [] if argv[0] == "demo" else ["--out", str(tmp_path / "o")]
+    assert "must be at least" in _usage_error([*argv, *out], capsys)
+    assert not (tmp_path / "o").exists()
+
+
+def test_ray_backend_without_ray(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "ray" else find_spec(name, *a)
+    )
+    argv = ["reproduce", "value-change", "--smoke", "--backend", "ray", "--out", str(tmp_path)]
+    assert "pip install" in _usage_error(argv, capsys)
+
+
+def test_learner_parameter_error_names_the_parameter_and_pickles() -> None:
+    err = LearnerParameterError.rejected(
+        "gpq", "mf_gym/ChainWalk-v0", {"window": 0, "gamma": 0.9}, ValueError("window >= 1")
+    )
+    assert str(err) == "gpq rejected window=0: window >= 1" and err.parameters == {"window": 0}
+    back = pickle.loads(pickle.dumps(err))  # raised in worker processes too
+    assert str(back) == str(err) and back.parameters == err.parameters
+    none = LearnerParameterError.rejected("gpq", "mf_gym/X-v0", {}, ValueError("no grid"))
+    assert str(none) == "gpq cannot run on mf_gym/X-v0: no grid"
+
+
+def test_unwritable_model_keeps_logs_and_switches(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mf_agents.model_based import GPVIMFRL
+
+    argv = [*RUN[:-1], "200", "--param", "sigma_th=0.3"]
+    good, bad = tmp_path / "good", tmp_path / "bad"
+    assert main([*argv, "--out", str(good)]) == 0
+
+    def full_disk(self: object, path: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(GPVIMFRL, "save", full_disk)
+    capsys.readouterr()
+    assert main([*argv, "--out", str(bad)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "model.zip" in err[0] and "progress.csv" in err[0]
+    assert not (bad / "model.zip").exists()
+    assert (bad / "switches.csv").read_text() == (good / "switches.csv").read_text()
+    with (bad / "progress.csv").open() as f:
+        assert len(list(csv.DictReader(f))) > 0
+
+
+def test_switch_log_appends_as_the_run_goes(tmp_path: Path) -> None:
+    history: list[SwitchEvent] = []
+    log = SwitchLog(tmp_path / "switches.csv", lambda: history)
+
+    def rows() -> list[dict[str, str]]:
+        with (tmp_path / "switches.csv").open() as f:
+            return list(csv.DictReader(f))
+
+    assert rows() == []
+    history.append(SwitchEvent(5, 0, 1, "up"))
+    log.flush()
+    assert rows() == [{"step": "5", "from_level": "0", "to_level": "1", "reason": "up"}]
+    history.append(SwitchEvent(9, 1, 0, "down"))
+    log.flush()
+    log.flush()  # nothing new: nothing written twice
+    assert [r["step"] for r in rows()] == ["5", "9"]
+
+
+@pytest.mark.parametrize("content", [b"", b"not a pickle", pickle.dumps([1, 2])])
+def test_unreadable_trial_cache_is_named_and_rerun(tmp_path: Path, content: bytes) -> None:
+    trial = Trial("t", "gpq-mfrl", "mf_gym/ChainWalk-v0", 30, 0, eval_every=10)
+    path = result_path(tmp_path, trial)
+    path.parent.mkdir(parents=True)
+    path.write_bytes(content)
+    ran: list[Trial] = []
+    with pytest.warns(CorruptResultWarning, match=str(path)):
+        (result,) = run_trials([trial], tmp_path, progress=False, on_run=ran.append)
+    assert ran == [trial] and result["trial"]["learner"] == "gpq-mfrl"
+    ran.clear()
+    run_trials([trial], tmp_path, progress=False, on_run=ran.append)  # now cached, whole
+    assert ran == []
+
+
+def test_reproduce_warns_in_one_line_on_an_empty_cache_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ran: list[Trial] = []
+    reproduce("value-change", tmp_path, seeds=1, smoke=True, progress=False, on_run=ran.append)
+    path = result_path(tmp_path, ran[0])
+    path.write_bytes(b"")  # as a full disk or a killed copy leaves it
+    capsys.readouterr()
+    argv = ["reproduce", "value-change", "--smoke", "--seeds", "1", "--jobs", "1"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "mfrl: warning" in ln]
+    assert len(err) == 1 and str(path) in err[0] and "EOFError" in err[0]
+    assert path.stat().st_size > 0
