@@ -169,7 +169,9 @@ def test_switch_log_appends_as_the_run_goes(tmp_path: Path) -> None:
     assert [r["step"] for r in rows()] == ["5", "9"]
 
 
-@pytest.mark.parametrize("content", [b"", b"not a pickle", pickle.dumps([1, 2])])
+@pytest.mark.parametrize(
+    "content", [b"", b"not a pickle", pickle.dumps([1, 2])], ids=["empty", "garbage", "a-list"]
+)
 def test_unreadable_trial_cache_is_named_and_rerun(tmp_path: Path, content: bytes) -> None:
     trial = Trial("t", "gpq-mfrl", "mf_gym/ChainWalk-v0", 30, 0, eval_every=10)
     path = result_path(tmp_path, trial)
