@@ -136,7 +136,8 @@ def make_corridor_chain(**kwargs: Any) -> MultiFidelityEnv:
     """The two-level corridor chain, costs 1 and 20 per sample.
 
     Args:
-        **kwargs: Passed to :class:`~mf_gym.MultiFidelityEnv` (e.g. ``switching="agent"``).
+        **kwargs: Passed to :class:`~mf_gym.MultiFidelityEnv` (e.g. ``initial_fidelity=1``);
+            wrap the result with :func:`~mf_gym.wrappers.wrap_chain` for agent switching.
     """
     grid = Grid(low=[0.0], high=[LENGTH], shape=(10,))
     return MultiFidelityEnv(

@@ -35,7 +35,7 @@ class PinnedFidelity(gym.Wrapper[Any, Any, Any, Any]):
     next reset on (Frozen and Transferred move from the simulator to the top this way).
 
     Args:
-        env: The chain in ``switching="algorithm"`` mode, possibly wrapped (as
+        env: The chain without agent switching, possibly wrapped (as
             ``gymnasium.make`` returns it).
         level: The level to act in.
 
@@ -51,7 +51,7 @@ class PinnedFidelity(gym.Wrapper[Any, Any, Any, Any]):
         chain = chain_of(env)
         if env.action_space != chain.action_space:
             raise ValueError(
-                "PinnedFidelity needs the chain without agent switching (switching='algorithm')"
+                "PinnedFidelity needs the chain without agent switching (no AgentSwitchingWrapper)"
             )
         self.chain = chain
         self.n_fidelities = chain.n_fidelities

@@ -62,7 +62,7 @@ class SingleFidelityBaseline(WrappedLearner):
         learner_class: An SB3 algorithm class (``DQN``, ``PPO``, ...) or a
             [`MultiFidelityAlgorithm`][mf_agents.common.base.MultiFidelityAlgorithm] subclass such
             as ``GPQ``.
-        env: The chain (``switching="algorithm"``) or its registered id.
+        env: The chain (without agent switching) or its registered id.
         sim_samples: Samples learned in the simulator before the top (0: none).
         sim_fidelity: Level of the simulator phase.
         policy: The SB3 policy (ignored for multi-fidelity learners, which have their own).

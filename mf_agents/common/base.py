@@ -208,7 +208,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         ):
             raise ValueError(
                 "these learners switch levels themselves: give them the chain without agent "
-                f"switching (switching='algorithm'); the env's actions are {env.action_space}, "
+                f"switching (no AgentSwitchingWrapper); the env's actions are {env.action_space}, "
                 f"the chain's {chain.action_space}"
             )
 

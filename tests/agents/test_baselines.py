@@ -1,4 +1,4 @@
-"""Direct, Frozen, Transferred and AgentSwitching around SB3 learners and GPQ."""
+"""Direct, Frozen and Transferred around SB3 learners and GPQ (AgentSwitching: its own file)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,6 @@ from stable_baselines3.common.callbacks import BaseCallback
 from threadpoolctl import threadpool_limits
 
 from mf_agents.baselines import (
-    AgentSwitching,
     Direct,
     Frozen,
     PinnedFidelity,
@@ -189,10 +188,7 @@ def test_callback_returning_false_stops(
 def test_on_lasernav(
     learner: type[Any], baseline: type[SingleFidelityBaseline], extra: Any
 ) -> None:
-    try:
-        env = gym.make("mf_gym/LaserNav-v0")
-    except Exception as exc:
-        pytest.skip(f"LaserNav is not available: {exc}")
+    env = gym.make("mf_gym/LaserNav-v0")
     kwargs = {} if learner is GPQ else LEARNER_KWARGS[learner]
     model = baseline(learner, env, seed=0, **kwargs, **extra).learn(150)
     assert model.samples_per_fidelity[2] == 150

@@ -83,7 +83,7 @@ def test_learn_predict_and_one_counter(case: str, tmp_path: Path) -> None:
     model = build(case, seed=0).learn(STEPS)
     _check_counts(model)
     first = counts(model)
-    assert sum(first) >= STEPS if _is_mf(model) else first[-1] == STEPS
+    assert _own_count(model) == STEPS
 
     obs = cl.learner_observations(case, model)
     batch, _ = model.predict(obs, deterministic=True)
