@@ -21,8 +21,11 @@ class EnvSpec(NamedTuple):
     is_chain: bool
 
 
-def _chain(name: str, entry: str, steps: int | None, **kwargs: Any) -> EnvSpec:
-    return EnvSpec(f"mf_gym/{name}-v0", entry, steps, kwargs, True)
+def _chain(name: str, factory: str, steps: int | None, **kwargs: Any) -> EnvSpec:
+    # one entry point for every chain: it builds the bare chain with the factory, then applies
+    # the switching / cost-penalty wrappers that gym.make's keyword arguments ask for
+    entry = "mf_gym.wrappers.make:make_chain"
+    return EnvSpec(f"mf_gym/{name}-v0", entry, steps, {"factory": factory, **kwargs}, True)
 
 
 def _level(name: str, entry: str, steps: int | None, **kwargs: Any) -> EnvSpec:

@@ -21,7 +21,7 @@ from mf_gym import (
     MultiFidelityEnv,
 )
 from mf_gym.envs.testing import ChainWalkLevel, make_chainwalk, make_chainwalk3
-from mf_gym.wrappers import AgentSwitchingWrapper
+from mf_gym.wrappers import AgentSwitchingWrapper, wrap_chain
 
 
 class PointLevel(gym.Env):
@@ -332,7 +332,7 @@ def test_agent_mode_box_actions() -> None:
 
 
 def test_cost_penalty_is_subtracted() -> None:
-    env = make_chainwalk(switching="agent", cost_penalty=0.1)
+    env = wrap_chain(make_chainwalk(), "agent", cost_penalty=0.1)
     env.reset(seed=0)
     _, r0, *_ = env.step(1)
     env.step(3)
@@ -382,7 +382,7 @@ def test_ppo_trains_with_box_actions_in_agent_mode() -> None:
 def test_random_sequences_keep_accounting_and_spaces(
     ops: list[tuple[str, int]], agent: bool
 ) -> None:
-    env = make_chainwalk3(switching="agent" if agent else "algorithm")
+    env = wrap_chain(make_chainwalk3(), "agent" if agent else "algorithm")
     chain = env.unwrapped
     assert isinstance(chain, MultiFidelityEnv)
     bound = 2 * (chain.n_fidelities - 1)

@@ -8,7 +8,7 @@ find the chain through ``env.unwrapped``; the chain keeps counting every sample 
 
 from mf_gym.wrappers.agent_switching import AgentSwitchingWrapper
 from mf_gym.wrappers.cost_penalty import CostPenalty
-from mf_gym.wrappers.make import wrap_chain
+from mf_gym.wrappers.make import make_chain, wrap_chain
 from mf_gym.wrappers.utils import find_wrapper
 
-__all__ = ["AgentSwitchingWrapper", "CostPenalty", "find_wrapper", "wrap_chain"]
+__all__ = ["AgentSwitchingWrapper", "CostPenalty", "find_wrapper", "make_chain", "wrap_chain"]

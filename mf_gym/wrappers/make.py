@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -11,7 +12,42 @@ from mf_gym.wrappers.agent_switching import AgentSwitchingWrapper
 from mf_gym.wrappers.cost_penalty import CostPenalty
 from mf_gym.wrappers.utils import check_penalty
 
-__all__ = ["wrap_chain"]
+__all__ = ["make_chain", "wrap_chain"]
+
+
+def make_chain(
+    factory: str,
+    *,
+    switching: Literal["algorithm", "agent"] = "algorithm",
+    cost_penalty: float = 0.0,
+    switch_penalty: float = 0.0,
+    max_consecutive_switches: int | None = None,
+    **kwargs: Any,
+) -> gym.Env[Any, Any]:
+    """The entry point of every registered chain: build it, then wrap it as asked.
+
+    ``gym.make("mf_gym/GridNav-v0", switching="agent", cost_penalty=0.01)`` calls this with the
+    chain's factory (``"module:function"``, from the registry); the factory builds the bare
+    `MultiFidelityEnv` from the other keyword arguments and `wrap_chain` adds the wrappers, so
+    no chain factory repeats the switching options.
+
+    Args:
+        factory: ``"module:function"`` returning the bare chain.
+        switching: ``"algorithm"`` or ``"agent"`` (see `wrap_chain`).
+        cost_penalty: See `wrap_chain`.
+        switch_penalty: See `wrap_chain`.
+        max_consecutive_switches: See `wrap_chain`.
+        **kwargs: Passed to the factory (e.g. ``noise``, ``n_beams``, ``costs``).
+
+    Raises:
+        ValueError: See `wrap_chain`.
+        TypeError: When the factory does not return a `MultiFidelityEnv`.
+    """
+    module, _, name = factory.partition(":")
+    chain = getattr(importlib.import_module(module), name)(**kwargs)
+    if not isinstance(chain, MultiFidelityEnv):
+        raise TypeError(f"{factory} returned a {type(chain).__name__}, not a MultiFidelityEnv")
+    return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
 
 
 def wrap_chain(

@@ -39,9 +39,7 @@ Example:
 
 from __future__ import annotations
 
-from typing import Any, Literal
-
-import gymnasium as gym
+from typing import Any
 
 from mf_gym.core import MultiFidelityEnv
 from mf_gym.envs.gridnav.bullet import GridNavBullet
@@ -55,7 +53,6 @@ from mf_gym.envs.gridnav.layout import (
 )
 from mf_gym.envs.gridnav.physics import GridNavPhysics
 from mf_gym.spaces import CellCenterMap, IdentityMap
-from mf_gym.wrappers import wrap_chain
 
 __all__ = [
     "ALL_WALLS",
@@ -79,32 +76,21 @@ def make_gridnav(
     noise: float = 0.0,
     diagonals: bool = False,
     render_mode: str | None = None,
-    *,
-    switching: Literal["algorithm", "agent"] = "algorithm",
-    cost_penalty: float = 0.0,
-    switch_penalty: float = 0.0,
-    max_consecutive_switches: int | None = None,
     **chain_kwargs: Any,
-) -> gym.Env[Any, Any]:
+) -> MultiFidelityEnv:
     """The paper's grid chain: a 21 × 21 grid world with two walls, then pymunk with four.
 
     Args:
         noise: Displacement noise of the grid level, in cells (the fidelity experiment's knob).
         diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
         render_mode: ``None`` or ``"rgb_array"``, for every level.
-        switching: ``"algorithm"`` (the bare chain) or ``"agent"`` (wrapped in
-            [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]; see
-            [`wrap_chain`][mf_gym.wrappers.wrap_chain]).
-        cost_penalty: Reward reduction per unit of sample cost
-            ([`CostPenalty`][mf_gym.wrappers.CostPenalty]), in either mode.
-        switch_penalty: Reward of a switch is ``-switch_penalty`` (agent mode).
-        max_consecutive_switches: Switches allowed in a row before the episode is truncated
-            (agent mode; default ``2 * (d - 1)``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
             defaults to ``(1, 10)``).
 
     Returns:
-        The `MultiFidelityEnv`, wrapped as ``switching`` and ``cost_penalty`` ask.
+        The bare `MultiFidelityEnv`; ``gym.make`` of its id takes ``switching``, ``cost_penalty``,
+        ``switch_penalty`` and ``max_consecutive_switches`` too (see
+        [`make_chain`][mf_gym.wrappers.make_chain]).
     """
     layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
     envs = [
@@ -120,39 +106,28 @@ def make_gridnav(
         grid=layout.grid,
         **chain_kwargs,
     )
-    return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
+    return chain
 
 
 def make_gridnav3(
     noise: float = 0.0,
     diagonals: bool = False,
     render_mode: str | None = None,
-    *,
-    switching: Literal["algorithm", "agent"] = "algorithm",
-    cost_penalty: float = 0.0,
-    switch_penalty: float = 0.0,
-    max_consecutive_switches: int | None = None,
     **chain_kwargs: Any,
-) -> gym.Env[Any, Any]:
+) -> MultiFidelityEnv:
     """Three levels: the grid world, pymunk, then pybullet (ground friction, lag, sensor noise).
 
     Args:
         noise: Displacement noise of the grid level, in cells.
         diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
         render_mode: ``None`` or ``"rgb_array"``, for every level.
-        switching: ``"algorithm"`` (the bare chain) or ``"agent"`` (wrapped in
-            [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]; see
-            [`wrap_chain`][mf_gym.wrappers.wrap_chain]).
-        cost_penalty: Reward reduction per unit of sample cost
-            ([`CostPenalty`][mf_gym.wrappers.CostPenalty]), in either mode.
-        switch_penalty: Reward of a switch is ``-switch_penalty`` (agent mode).
-        max_consecutive_switches: Switches allowed in a row before the episode is truncated
-            (agent mode; default ``2 * (d - 1)``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
             defaults to ``(1, 10, 100)``).
 
     Returns:
-        The `MultiFidelityEnv`, wrapped as ``switching`` and ``cost_penalty`` ask.
+        The bare `MultiFidelityEnv`; ``gym.make`` of its id takes ``switching``, ``cost_penalty``,
+        ``switch_penalty`` and ``max_consecutive_switches`` too (see
+        [`make_chain`][mf_gym.wrappers.make_chain]).
     """
     layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
     envs = [
@@ -169,4 +144,4 @@ def make_gridnav3(
         grid=layout.grid,
         **chain_kwargs,
     )
-    return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
+    return chain

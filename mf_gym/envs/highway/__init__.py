@@ -10,13 +10,10 @@ Importing this module imports highway-env (which registers its own environments)
 
 from __future__ import annotations
 
-from typing import Any, Literal
-
-import gymnasium as gym
+from typing import Any
 
 from mf_gym.core import MultiFidelityEnv
 from mf_gym.envs.highway.levels import SHARED_CONFIG, HighwayFast, HighwayFull
-from mf_gym.wrappers import wrap_chain
 
 __all__ = ["HIGHWAY_COSTS", "SHARED_CONFIG", "HighwayFast", "HighwayFull", "make_highway"]
 
@@ -27,30 +24,19 @@ HIGHWAY_COSTS = (1.0, 10.0)
 def make_highway(
     config: dict[str, Any] | None = None,
     render_mode: str | None = None,
-    *,
-    switching: Literal["algorithm", "agent"] = "algorithm",
-    cost_penalty: float = 0.0,
-    switch_penalty: float = 0.0,
-    max_consecutive_switches: int | None = None,
     **chain_kwargs: Any,
-) -> gym.Env[Any, Any]:
+) -> MultiFidelityEnv:
     """The two-level Highway chain: `HighwayFast` (cost 1) → `HighwayFull` (10).
 
     Args:
         config: highway-env configuration overrides applied to both levels.
         render_mode: ``None`` or ``"rgb_array"``.
-        switching: ``"algorithm"`` (the bare chain) or ``"agent"`` (wrapped in
-            [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]; see
-            [`wrap_chain`][mf_gym.wrappers.wrap_chain]).
-        cost_penalty: Reward reduction per unit of sample cost
-            ([`CostPenalty`][mf_gym.wrappers.CostPenalty]), in either mode.
-        switch_penalty: Reward of a switch is ``-switch_penalty`` (agent mode).
-        max_consecutive_switches: Switches allowed in a row before the episode is truncated
-            (agent mode; default ``2 * (d - 1)``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv].
 
     Returns:
-        The `MultiFidelityEnv`, wrapped as ``switching`` and ``cost_penalty`` ask.
+        The bare `MultiFidelityEnv`; ``gym.make`` of its id takes ``switching``, ``cost_penalty``,
+        ``switch_penalty`` and ``max_consecutive_switches`` too (see
+        [`make_chain`][mf_gym.wrappers.make_chain]).
 
     Example:
         >>> import gymnasium as gym
@@ -66,4 +52,4 @@ def make_highway(
     ]
     chain_kwargs.setdefault("costs", HIGHWAY_COSTS)
     chain = MultiFidelityEnv(envs, **chain_kwargs)
-    return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
+    return chain

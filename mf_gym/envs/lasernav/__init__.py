@@ -15,9 +15,8 @@ the readings, −50 on a collision, which ends the episode. State: the pose ``(x
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
@@ -35,7 +34,6 @@ from mf_gym.envs.lasernav.bullet import LaserNavBullet
 from mf_gym.envs.lasernav.kinematic import LaserNavKinematic
 from mf_gym.envs.lasernav.physics import LaserNavPhysics
 from mf_gym.spaces import Grid, IdentityMap
-from mf_gym.wrappers import wrap_chain
 
 __all__ = [
     "LASERNAV_COSTS",
@@ -89,13 +87,8 @@ def make_lasernav(
     render_mode: str | None = None,
     level_kwargs: dict[str, Any] | None = None,
     bullet_kwargs: dict[str, Any] | None = None,
-    *,
-    switching: Literal["algorithm", "agent"] = "algorithm",
-    cost_penalty: float = 0.0,
-    switch_penalty: float = 0.0,
-    max_consecutive_switches: int | None = None,
     **chain_kwargs: Any,
-) -> gym.Env[Any, Any]:
+) -> MultiFidelityEnv:
     """The three-level LaserNav chain: kinematic → pymunk → pybullet, identity state maps.
 
     Args:
@@ -104,19 +97,13 @@ def make_lasernav(
         render_mode: ``None`` or ``"rgb_array"``.
         level_kwargs: Extra keyword arguments for every level (e.g. ``start_noise``).
         bullet_kwargs: Extra keyword arguments for the pybullet level (e.g. ``range_noise``).
-        switching: ``"algorithm"`` (the bare chain) or ``"agent"`` (wrapped in
-            [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]; see
-            [`wrap_chain`][mf_gym.wrappers.wrap_chain]).
-        cost_penalty: Reward reduction per unit of sample cost
-            ([`CostPenalty`][mf_gym.wrappers.CostPenalty]), in either mode.
-        switch_penalty: Reward of a switch is ``-switch_penalty`` (agent mode).
-        max_consecutive_switches: Switches allowed in a row before the episode is truncated
-            (agent mode; default ``2 * (d - 1)``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (default costs
             ``(1, 10, 100)``).
 
     Returns:
-        The `MultiFidelityEnv`, wrapped as ``switching`` and ``cost_penalty`` ask.
+        The bare `MultiFidelityEnv`; ``gym.make`` of its id takes ``switching``, ``cost_penalty``,
+        ``switch_penalty`` and ``max_consecutive_switches`` too (see
+        [`make_chain`][mf_gym.wrappers.make_chain]).
 
     Example:
         >>> import gymnasium as gym
@@ -138,4 +125,4 @@ def make_lasernav(
     chain_kwargs.setdefault("terminal_fn", lasernav_terminal)
     chain_kwargs.setdefault("grid", lasernav_grid())
     chain = MultiFidelityEnv(envs, **chain_kwargs)
-    return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
+    return chain

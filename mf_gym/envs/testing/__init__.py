@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 from functools import partial
-from typing import Any, Literal
-
-import gymnasium as gym
+from typing import Any
 
 from mf_gym.core import MultiFidelityEnv
 from mf_gym.envs.testing.chainwalk import (
@@ -14,7 +12,6 @@ from mf_gym.envs.testing.chainwalk import (
     chainwalk_reward,
     chainwalk_terminal,
 )
-from mf_gym.wrappers import wrap_chain
 
 __all__ = ["ChainWalkLevel", "make_chainwalk", "make_chainwalk3"]
 
@@ -27,13 +24,8 @@ def make_chainwalk(
     start: int = 3,
     obstacle: int = 5,
     render_mode: str | None = None,
-    *,
-    switching: Literal["algorithm", "agent"] = "algorithm",
-    cost_penalty: float = 0.0,
-    switch_penalty: float = 0.0,
-    max_consecutive_switches: int | None = None,
     **chain_kwargs: Any,
-) -> gym.Env[Any, Any]:
+) -> MultiFidelityEnv:
     """ChainWalk with two levels: no obstacle (cost 1), then an obstacle (cost 10).
 
     Optimal policy (γ = 0.95): right everywhere at level 0; at level 1 left below the obstacle
@@ -44,19 +36,13 @@ def make_chainwalk(
         start: Start cell.
         obstacle: Cell of the obstacle at level 1.
         render_mode: ``None`` or ``"rgb_array"``, for every level.
-        switching: ``"algorithm"`` (the bare chain) or ``"agent"`` (wrapped in
-            [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]; see
-            [`wrap_chain`][mf_gym.wrappers.wrap_chain]).
-        cost_penalty: Reward reduction per unit of sample cost
-            ([`CostPenalty`][mf_gym.wrappers.CostPenalty]), in either mode.
-        switch_penalty: Reward of a switch is ``-switch_penalty`` (agent mode).
-        max_consecutive_switches: Switches allowed in a row before the episode is truncated
-            (agent mode; default ``2 * (d - 1)``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
             defaults to ``(1, 10)``).
 
     Returns:
-        The `MultiFidelityEnv`, wrapped as ``switching`` and ``cost_penalty`` ask.
+        The bare `MultiFidelityEnv`; ``gym.make`` of its id takes ``switching``, ``cost_penalty``,
+        ``switch_penalty`` and ``max_consecutive_switches`` too (see
+        [`make_chain`][mf_gym.wrappers.make_chain]).
     """
     envs = [
         ChainWalkLevel(n, start, None, render_mode=render_mode),
@@ -70,7 +56,7 @@ def make_chainwalk(
         grid=chainwalk_grid(n),
         **chain_kwargs,
     )
-    return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
+    return chain
 
 
 def make_chainwalk3(
@@ -79,13 +65,8 @@ def make_chainwalk3(
     obstacle: int = 5,
     slip: float = 0.1,
     render_mode: str | None = None,
-    *,
-    switching: Literal["algorithm", "agent"] = "algorithm",
-    cost_penalty: float = 0.0,
-    switch_penalty: float = 0.0,
-    max_consecutive_switches: int | None = None,
     **chain_kwargs: Any,
-) -> gym.Env[Any, Any]:
+) -> MultiFidelityEnv:
     """ChainWalk with three levels: no obstacle, an obstacle, an obstacle and slipping moves.
 
     Args:
@@ -94,19 +75,13 @@ def make_chainwalk3(
         obstacle: Cell of the obstacle at levels 1 and 2.
         slip: Probability that a move at level 2 goes the other way.
         render_mode: ``None`` or ``"rgb_array"``, for every level.
-        switching: ``"algorithm"`` (the bare chain) or ``"agent"`` (wrapped in
-            [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper]; see
-            [`wrap_chain`][mf_gym.wrappers.wrap_chain]).
-        cost_penalty: Reward reduction per unit of sample cost
-            ([`CostPenalty`][mf_gym.wrappers.CostPenalty]), in either mode.
-        switch_penalty: Reward of a switch is ``-switch_penalty`` (agent mode).
-        max_consecutive_switches: Switches allowed in a row before the episode is truncated
-            (agent mode; default ``2 * (d - 1)``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
             defaults to ``(1, 10, 100)``).
 
     Returns:
-        The `MultiFidelityEnv`, wrapped as ``switching`` and ``cost_penalty`` ask.
+        The bare `MultiFidelityEnv`; ``gym.make`` of its id takes ``switching``, ``cost_penalty``,
+        ``switch_penalty`` and ``max_consecutive_switches`` too (see
+        [`make_chain`][mf_gym.wrappers.make_chain]).
     """
     envs = [
         ChainWalkLevel(n, start, None, render_mode=render_mode),
@@ -121,4 +96,4 @@ def make_chainwalk3(
         grid=chainwalk_grid(n),
         **chain_kwargs,
     )
-    return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
+    return chain
