@@ -256,7 +256,7 @@ class AgentSwitching(WrappedLearner):
             "max_consecutive_switches": self.max_consecutive_switches,
         }
 
-    def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
+    def _restore(self, settings: dict[str, Any], env: gym.Env | None) -> Any:
         self.cost_penalty = float(settings["cost_penalty"])
         self.switch_penalty = float(settings["switch_penalty"])
         bound = settings.get("max_consecutive_switches")

@@ -215,7 +215,7 @@ class SingleFidelityBaseline(WrappedLearner):
             "top": self.top,
         }
 
-    def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
+    def _restore(self, settings: dict[str, Any], env: gym.Env | None) -> Any:
         self.sim_samples = int(settings["sim_samples"])
         self.sim_fidelity = int(settings["sim_fidelity"])
         self.sim_done = bool(settings["sim_done"])
@@ -224,7 +224,7 @@ class SingleFidelityBaseline(WrappedLearner):
         view: Any = None
         self.chain = None
         if env is not None:
-            view = PinnedFidelity(gym.make(env) if isinstance(env, str) else env, self._level)
+            view = PinnedFidelity(env, self._level)
             self.chain = view.chain
         self.view = view
         return view

@@ -104,9 +104,9 @@ class WrappedLearner(ABC):
         }
 
     @abstractmethod
-    def _restore(self, settings: dict[str, Any], env: gym.Env | str | None) -> Any:
-        """Set the attributes `_settings` saved and ``chain`` (when ``env`` is given); return
-        the inner learner's env (or None)."""
+    def _restore(self, settings: dict[str, Any], env: gym.Env | None) -> Any:
+        """Set the attributes `_settings` saved and ``chain`` (when ``env``, already made by
+        `load`, is given); return the inner learner's env (or None)."""
 
     def save(self, path: str | Path | io.BufferedIOBase) -> None:
         """Save the inner learner (SB3's zip) and the baseline's settings in one zip archive."""

@@ -240,9 +240,9 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
 
     @property
     def chain(self) -> MultiFidelityEnv:
-        """The [`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] under the wrappers."""
+        """The [`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] under the wrappers (checked when
+        the env was given: constructor, ``set_env``)."""
         chain = self.gym_env.unwrapped
-        self._check_chain(chain)
         assert isinstance(chain, MultiFidelityEnv)
         return chain
 
