@@ -45,9 +45,11 @@ ENV_SPECS: tuple[EnvSpec, ...] = (
     _level("GridNav-Grid", "mf_gym.envs.gridnav:GridNavGrid", 200),
     _level("GridNav-Physics", "mf_gym.envs.gridnav:GridNavPhysics", 200),
     _level("GridNav-Bullet", "mf_gym.envs.gridnav:GridNavBullet", 200),
-    # LaserNav: the model-free experiments (kinematic -> pymunk -> pybullet).
+    # LaserNav: the model-free experiments (kinematic -> pymunk -> pybullet), in the cluttered
+    # arena; LaserNavOpen in the open four-box arena of earlier releases.
     _chain("LaserNav", "mf_gym.envs.lasernav:make_lasernav", 500),
     _chain("LaserNav180", "mf_gym.envs.lasernav:make_lasernav", 500, n_beams=180),
+    _chain("LaserNavOpen", "mf_gym.envs.lasernav:make_lasernav", 500, arena="open"),
     _level("LaserNav-Kinematic", "mf_gym.envs.lasernav:LaserNavKinematic", 500),
     _level("LaserNav-Physics", "mf_gym.envs.lasernav:LaserNavPhysics", 500),
     _level("LaserNav-Bullet", "mf_gym.envs.lasernav:LaserNavBullet", 500),

@@ -49,6 +49,7 @@ CHAINS: tuple[str, ...] = (
     "mf_gym/GridNav3-v0",
     "mf_gym/LaserNav-v0",
     "mf_gym/LaserNav180-v0",
+    "mf_gym/LaserNavOpen-v0",
     "mf_gym/Highway-v0",
 )
 

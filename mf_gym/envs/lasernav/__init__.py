@@ -1,7 +1,9 @@
 """LaserNav: the laser-navigation chain of the model-free experiments (paper §5.2).
 
-Three levels over one arena (`mf_gym.envs.lasernav.arena`, a 10 m × 10 m room with four box
-obstacles), the same coordinates at each, so poses cross the chain by identity:
+Three levels over one arena (`mf_gym.envs.lasernav.arena`, a 10 m × 10 m room with box
+obstacles: the cluttered arena by default, the open four-box arena of earlier releases with
+``arena="open"``, ``mf_gym/LaserNavOpen-v0``), the same coordinates at each, so poses cross the
+chain by identity:
 
 * `LaserNavKinematic` (cost 1): exact unicycle, numpy ray casting.
 * `LaserNavPhysics` (cost 10): pymunk rigid body with bounded traction and real contacts.
@@ -25,9 +27,11 @@ from mf_gym.envs.lasernav.arena import (
     DEFAULT_FAN,
     MAX_RANGE,
     MIN_RANGE,
+    Arena,
     beam_angles,
     cast_rays,
     collides,
+    get_arena,
 )
 from mf_gym.envs.lasernav.base import COLLISION_REWARD, LaserNavBase
 from mf_gym.envs.lasernav.bullet import LaserNavBullet
@@ -85,6 +89,7 @@ def make_lasernav(
     n_beams: int = 7,
     fan: float = DEFAULT_FAN,
     render_mode: str | None = None,
+    arena: str | Arena = "cluttered",
     level_kwargs: dict[str, Any] | None = None,
     bullet_kwargs: dict[str, Any] | None = None,
     **chain_kwargs: Any,
@@ -95,6 +100,10 @@ def make_lasernav(
         n_beams: Number of laser beams (``mf_gym/LaserNav180-v0`` uses 180).
         fan: Width of the laser fan [rad].
         render_mode: ``None`` or ``"rgb_array"``.
+        arena: The room every level simulates, an
+            [`Arena`][mf_gym.envs.lasernav.arena.Arena] or the name of a shipped one:
+            ``"cluttered"`` (the default) or ``"open"`` (the four-box arena of earlier
+            releases, ``mf_gym/LaserNavOpen-v0``).
         level_kwargs: Extra keyword arguments for every level (e.g. ``start_noise``).
         bullet_kwargs: Extra keyword arguments for the pybullet level (e.g. ``range_noise``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (default costs
@@ -113,7 +122,13 @@ def make_lasernav(
         >>> obs.shape, env.unwrapped.n_fidelities
         ((7,), 3)
     """
-    common = {"n_beams": n_beams, "fan": fan, "render_mode": render_mode, **(level_kwargs or {})}
+    common = {
+        "n_beams": n_beams,
+        "fan": fan,
+        "render_mode": render_mode,
+        "arena": get_arena(arena),
+        **(level_kwargs or {}),
+    }
     envs = [
         LaserNavKinematic(**common),
         LaserNavPhysics(**common),

@@ -23,8 +23,9 @@ import numpy as np
 import pybullet as p
 from numpy.typing import NDArray
 
-from mf_gym.envs.lasernav.arena import MAX_RANGE, OBSTACLES, ROBOT_RADIUS, ROOM_SIZE
-from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, LaserNavBase, wrap_angle
+from mf_gym.envs.lasernav.arena import MAX_RANGE, ROBOT_RADIUS, ROOM_SIZE
+from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, wrap_angle
+from mf_gym.envs.lasernav.level import ArenaLevel
 
 __all__ = ["LaserNavBullet"]
 
@@ -44,7 +45,7 @@ _ROBOT_GROUP = 0b10
 _CONTACT_DISTANCE = 1e-3
 
 
-class LaserNavBullet(LaserNavBase):
+class LaserNavBullet(ArenaLevel):
     """LaserNav in pybullet: ground friction, actuation lag and range noise.
 
     Args:
@@ -53,7 +54,8 @@ class LaserNavBullet(LaserNavBase):
             0 applies the command at once. The lag state starts at 0 after each reset.
         friction: Lateral friction coefficient of the ground and the robot.
         time_step: Physics step [s]; ``CONTROL_PERIOD`` must be a multiple of it.
-        **kwargs: Those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
+        **kwargs: Those of [`ArenaLevel`][mf_gym.envs.lasernav.level.ArenaLevel] (``arena``) and
+            [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 
     Raises:
         ValueError: When an argument is invalid.
@@ -103,7 +105,7 @@ class LaserNavBullet(LaserNavBase):
             (-t / 2, s / 2, t / 2, s / 2 + t),
             (s + t / 2, s / 2, t / 2, s / 2 + t),
         ]
-        boxes += [(*b.center, *b.half_extents) for b in OBSTACLES]
+        boxes += [(*b.center, *b.half_extents) for b in self.arena.obstacles]
         self._walls: list[int] = []
         for cx, cy, hx, hy in boxes:
             half = [hx, hy, _WALL_HEIGHT / 2]

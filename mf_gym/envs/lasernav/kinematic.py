@@ -12,16 +12,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from mf_gym.envs.lasernav.arena import cast_rays, collides
-from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, LaserNavBase, wrap_angle
+from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, wrap_angle
+from mf_gym.envs.lasernav.level import ArenaLevel
 
 __all__ = ["LaserNavKinematic"]
 
 
-class LaserNavKinematic(LaserNavBase):
+class LaserNavKinematic(ArenaLevel):
     """LaserNav on an ideal unicycle: no dynamics, no noise, exact ranges.
 
-    Args are those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
+    Args are those of [`ArenaLevel`][mf_gym.envs.lasernav.level.ArenaLevel] (the arena) and
+    [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 
     Example:
         >>> env = LaserNavKinematic()
@@ -50,10 +51,10 @@ class LaserNavKinematic(LaserNavBase):
             self._x += v / omega * (np.sin(th_next) - np.sin(th))
             self._y -= v / omega * (np.cos(th_next) - np.cos(th))
         self._theta = wrap_angle(th + omega * dt)
-        return collides(self._x, self._y)
+        return self.arena.collides(self._x, self._y)
 
     def _pose(self) -> NDArray[np.float64]:
         return np.array([self._x, self._y, self._theta])
 
     def _ranges(self) -> NDArray[np.float64]:
-        return cast_rays(self._x, self._y, self._theta, self.beam_offsets)
+        return self.arena.cast_rays(self._x, self._y, self._theta, self.beam_offsets)

@@ -4,9 +4,9 @@ The robot is a dynamic disc. As in pymunk's *tank* example, a kinematic *control
 commanded velocity and drags the robot along with a [`pymunk.PivotJoint`][pymunk.PivotJoint]
 (linear) and a [`pymunk.GearJoint`][pymunk.GearJoint] (angular) whose ``max_force`` bounds the
 traction, so the robot speeds up and turns with a short transient and is pushed back by what it
-touches. Walls and obstacle edges are static segments; a collision is a real contact reported by
-``space.on_collision``. Ranges come from ``Space.segment_query_first`` (``alpha`` × range), skipping
-the robot by shape filter.
+touches. Walls and obstacle edges (of the level's arena) are static segments; a collision is a
+real contact reported by ``space.on_collision``. Ranges come from ``Space.segment_query_first``
+(``alpha`` × range), skipping the robot by shape filter.
 
 The space (callback included: a module-level function writing to a dict) pickles with the env.
 """
@@ -19,8 +19,9 @@ import numpy as np
 import pymunk
 from numpy.typing import NDArray
 
-from mf_gym.envs.lasernav.arena import MAX_RANGE, ROBOT_RADIUS, SEGMENTS
-from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, LaserNavBase, wrap_angle
+from mf_gym.envs.lasernav.arena import MAX_RANGE, ROBOT_RADIUS
+from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, wrap_angle
+from mf_gym.envs.lasernav.level import ArenaLevel
 
 __all__ = ["LaserNavPhysics"]
 
@@ -34,7 +35,7 @@ def _on_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, data: dict[str, An
     data["contact"] = True
 
 
-class LaserNavPhysics(LaserNavBase):
+class LaserNavPhysics(ArenaLevel):
     """LaserNav on a pymunk rigid body with bounded traction and real contacts.
 
     Args:
@@ -42,7 +43,8 @@ class LaserNavPhysics(LaserNavBase):
         mass: Mass of the robot [kg].
         max_force: Traction of the linear joint [N]; bounds the robot's acceleration.
         max_torque: Traction of the angular joint [N·m].
-        **kwargs: Those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
+        **kwargs: Those of [`ArenaLevel`][mf_gym.envs.lasernav.level.ArenaLevel] (``arena``) and
+            [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
     """
 
     def __init__(
@@ -67,7 +69,7 @@ class LaserNavPhysics(LaserNavBase):
         space = pymunk.Space()
         space.gravity = (0.0, 0.0)
         space.collision_slop = 1e-3
-        for ax, ay, bx, by in SEGMENTS:
+        for ax, ay, bx, by in self.arena.segments:
             seg = pymunk.Segment(space.static_body, (ax, ay), (bx, by), 0.0)
             seg.collision_type = _WALL_TYPE
             seg.friction = 0.5
