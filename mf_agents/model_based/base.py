@@ -4,10 +4,18 @@ The planner needs the chain's known reward and terminal functions and a grid ove
 (DESIGN.md §6); when not given they come from ``env.unwrapped``. These learners treat the
 observation as the state, so the chain's observation space must be a 1-D ``Box`` of the grid's
 dimension.
+
+A planner holds, per level, the next-cell distribution of every (cell, action) pair: ``n_cells ×
+n_actions × n_cells`` numbers. Grids whose tables exceed `MAX_PLANNER_ENTRIES` are refused
+with the grid's size (a grid of 3 bins over 180 laser beams has 3^180 cells), and a reward that
+says ``next_state_only = True`` (it reads ``s_next`` only) is tabulated per next cell,
+``(n_cells,)``, instead of per transition.
 """
 
 from __future__ import annotations
 
+import functools
+import math
 from abc import abstractmethod
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -23,7 +31,25 @@ from mf_agents.common.validation import check_finite, check_integer
 from mf_agents.model_based.planner import MultiFidelityValueIteration
 from mf_gym import Grid
 
-__all__ = ["ModelBasedAlgorithm", "TransitionModel"]
+__all__ = [
+    "LARGE_GRID_PAIRS",
+    "LARGE_GRID_SPARSITY",
+    "LARGE_GRID_SWEEPS",
+    "MAX_PLANNER_ENTRIES",
+    "ModelBasedAlgorithm",
+    "TransitionModel",
+]
+
+#: Largest ``n_cells × n_actions × n_cells`` a learner plans with: one level's next-cell table is
+#: that many numbers (3 bins over 7 laser beams, 19 actions: 9.1e7, 363 MB in float32).
+MAX_PLANNER_ENTRIES = 10**8
+#: Grids with more (cell, action) pairs than this replan with `LARGE_GRID_SWEEPS` sweeps a step.
+LARGE_GRID_PAIRS = 10**4
+#: Value-iteration sweeps per level and step on a large grid (``max_sweeps``'s default there).
+LARGE_GRID_SWEEPS = 5
+#: Next-cell probabilities below this are dropped on a large grid (1e-6 on smaller ones): a
+#: known pair of the 7-beam reading grid then keeps about 130 next cells instead of 330.
+LARGE_GRID_SPARSITY = 1e-4
 
 
 class ModelBasedAlgorithm(MultiFidelityAlgorithm):
@@ -48,6 +74,13 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         planner: ``planner(grid, n_actions, reward, terminal, gamma, beta, v_max)`` returns a
             [`Planner`][mf_agents.common.protocols.Planner] (default
             [`MultiFidelityValueIteration`][mf_agents.model_based.planner.MultiFidelityValueIteration]).
+        max_sweeps: Most value-iteration sweeps per level each time the default planner
+            replans (after every sample). Default: 1000 (to convergence) on grids of at most
+            `LARGE_GRID_PAIRS` (cell, action) pairs, else `LARGE_GRID_SWEEPS`: the values are
+            warm-started from the last plan and one sample moves one action's model, so a few
+            sweeps per step keep up, where sweeping 3^7 laser cells × 19 actions to
+            convergence after every sample would take seconds. On a large grid the default
+            planner also drops next-cell probabilities below `LARGE_GRID_SPARSITY`.
         **kwargs: ``sigma_th``, ``sigma_sum_th``, ``window``, ``gamma``, ``switching_rule`` and
             the SB3 options of the base class.
 
@@ -70,6 +103,7 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         check_every: int = 50,
         transition_model: TransitionModelFactory | None = None,
         planner: PlannerFactory | None = None,
+        max_sweeps: int | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
@@ -86,6 +120,9 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         self.check_every = check_integer("check_every", check_every, minimum=1)
         self.transition_model = transition_model
         self.planner_factory = planner
+        self.max_sweeps = (
+            None if max_sweeps is None else check_integer("max_sweeps", max_sweeps, minimum=1)
+        )
         super().__init__(env, _init_setup_model=False, **kwargs)
         if self.env is not None:
             self.beta = self._beta_array(beta)
@@ -116,6 +153,7 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
 
     def _check_grid(self) -> None:
         assert self.grid is not None
+        self._check_grid_size()
         space = self.observation_space
         if not isinstance(space, spaces.Box) or space.shape != (self.grid.ndim,):
             raise ValueError(
@@ -135,6 +173,30 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
             )
         if not isinstance(self.action_space, spaces.Discrete):
             raise ValueError(f"model-based learners need Discrete actions, got {self.action_space}")
+
+    def _check_grid_size(self) -> None:
+        """Refuse a grid too large to plan on, naming its size (counted without overflow)."""
+        assert self.grid is not None
+        shape = self.grid.shape
+        cells = math.prod(shape)
+        n_actions = int(getattr(self.action_space, "n", 1))
+        entries = cells * n_actions * cells
+        if entries <= MAX_PLANNER_ENTRIES:
+            return
+
+        def count(x: int) -> str:
+            return str(x) if x < 10**12 else f"{float(x):.3g}"
+
+        if len(set(shape)) == 1 and len(shape) > 1:
+            size = f"{shape[0]}^{len(shape)} = {count(cells)} cells"
+        else:
+            size = f"{count(cells)} cells (shape {shape})"
+        raise ValueError(
+            f"{type(self).__name__} cannot plan on this grid: it has {size}, so one level's "
+            f"next-cell table (cells x {n_actions} actions x cells) would hold {count(entries)} "
+            f"numbers, above MAX_PLANNER_ENTRIES = {MAX_PLANNER_ENTRIES}; pass a coarser grid "
+            "(fewer bins or dimensions) or use a model-free learner"
+        )
 
     # ------------------------------------------------------------------ setup
     @abstractmethod
@@ -172,12 +234,17 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         if v_max is None:
             # RMax's bound R_max / (1 - γ), but a reward paid only on entering a terminal cell is
             # paid once: the bound is the larger of the two.
-            r_terminal = float(self._reward_table[:, :, self._terminal].max(initial=-np.inf))
-            r_going_on = float(self._reward_table[:, :, ~self._terminal].max(initial=-np.inf))
+            into = self._reward_table[..., self._terminal]
+            going_on = self._reward_table[..., ~self._terminal]
+            r_terminal = float(into.max(initial=-np.inf))
+            r_going_on = float(going_on.max(initial=-np.inf))
             v_max = max(r_terminal, r_going_on / (1.0 - self.gamma), 0.0)
         self.v_max = float(v_max)
         beta = self.beta[self.levels]
-        make_planner = self.planner_factory or MultiFidelityValueIteration
+        sweeps, sparsity = self._planner_options(A)
+        make_planner = self.planner_factory or functools.partial(
+            MultiFidelityValueIteration, max_iter=sweeps, sparsity=sparsity
+        )
         self.planner = make_planner(
             grid, A, self._reward_table, self._terminal, self.gamma, beta, self.v_max
         )
@@ -186,20 +253,45 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         self._converged = False
         self._replan()
 
+    def _planner_options(self, n_actions: int) -> tuple[int, float]:
+        """The default planner's sweeps per replanning and sparsity, for this grid: on a large
+        one (more than `LARGE_GRID_PAIRS` pairs) `LARGE_GRID_SWEEPS` sweeps and next-cell
+        probabilities below `LARGE_GRID_SPARSITY` dropped, else to convergence and 1e-6."""
+        assert self.grid is not None
+        large = self.grid.n_cells * n_actions > LARGE_GRID_PAIRS
+        sweeps = LARGE_GRID_SWEEPS if large else 1000
+        if self.max_sweeps is not None:
+            sweeps = self.max_sweeps
+        return sweeps, LARGE_GRID_SPARSITY if large else 1e-6
+
     def _tabulate_reward(self, centers: NDArray[np.float64], n_actions: int) -> NDArray[np.float64]:
-        """``R(c, a, c')`` on cell centres: one batched call when ``reward_fn`` takes arrays
-        (states ``(N, d)``, actions ``(N,)``), else one call per entry."""
+        """``R(c, a, c')`` on cell centres, shape ``(n_cells, n_actions, n_cells)``, or
+        ``R(c')``, shape ``(n_cells,)``, for a reward with ``next_state_only = True``: one
+        batched call when ``reward_fn`` takes arrays (states ``(N, d)``, actions ``(N,)``),
+        else one call per entry."""
         n, fn = len(centers), self.reward_fn
         assert fn is not None
+        if getattr(fn, "next_state_only", False) is True:
+            return self._tabulate(fn, centers, np.zeros(n, dtype=np.int64), centers)
         S = np.repeat(centers, n_actions * n, axis=0)
         A = np.tile(np.repeat(np.arange(n_actions), n), n)
         S2 = np.tile(centers, (n * n_actions, 1))
+        return self._tabulate(fn, S, A, S2).reshape(n, n_actions, n)
+
+    @staticmethod
+    def _tabulate(
+        fn: Callable[..., Any],
+        S: NDArray[np.float64],
+        A: NDArray[np.int64],
+        S2: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """``fn`` on every row of ``(S, A, S2)``, shape ``(N,)``: batched when it can be."""
         try:
             batch = np.asarray(fn(S, A, S2), dtype=np.float64)
         except (TypeError, ValueError, IndexError):
             batch = np.empty(0)
         if batch.shape == (len(S),) and np.all(np.isfinite(batch)):
-            return batch.reshape(n, n_actions, n)
+            return batch
         table = np.empty(len(S))
         for j, (s, a, s2) in enumerate(zip(S, A, S2, strict=True)):
             r = fn(s, a, s2)
@@ -215,7 +307,7 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
                     f"reward_fn(s, a, s_next) returned {table[j]} for s={s.tolist()}, a={a}, "
                     f"s_next={s2.tolist()}: rewards must be finite"
                 )
-        return table.reshape(n, n_actions, n)
+        return table
 
     def _replan(
         self, changed: int | Sequence[int] | None = None, action: int | None = None

@@ -171,7 +171,7 @@ class CrossFidelityTransitionModels:
         noise = self._kernels[a][level].noise
         predictive = np.sqrt(std**2 + noise)
         next_cells = self._centers + mean * self.grid.width
-        scaled_std = predictive * float(np.mean(self.grid.width))
+        scaled_std = predictive[:, None] * self.grid.width
         self._P[level, :, a, :] = gaussian_cell_probabilities(self.grid, next_cells, scaled_std)
 
     def level_state_dict(self, level: int) -> dict[str, Any]:

@@ -17,7 +17,15 @@ from mf_agents.gp import ExactGP, SEKernel
 from mf_agents.model_based.planner import gaussian_cell_probabilities
 from mf_gym import Grid
 
-__all__ = ["GPTransitionModel", "TabularTransitionModel", "default_transition_kernel"]
+__all__ = [
+    "FLOAT64_ENTRIES",
+    "GPTransitionModel",
+    "TabularTransitionModel",
+    "default_transition_kernel",
+]
+
+#: Largest next-cell table (``n_cells² × n_actions`` numbers) a GP model keeps in float64.
+FLOAT64_ENTRIES = 2**25
 
 
 def default_transition_kernel() -> SEKernel:
@@ -36,12 +44,17 @@ def default_transition_kernel() -> SEKernel:
 class GPTransitionModel:
     """One GP per action over the state, learning the displacement ``s' - s``.
 
-    Inputs and outputs are measured in cells (divided by the grid's cell width), so the default
-    kernel is unitless. The outputs (one per state dimension) share the kernel and one Cholesky
+    Inputs and outputs are measured in cells (each dimension divided by its own cell width), so
+    the kernel, ``std()`` and the thresholds compared with it are in cells whatever the grid's
+    units: GridNav's 1 m cells and a laser grid's 2.35 m bins alike. The outputs (one per state
+    dimension: one GP per beam on laser readings) share the inputs, the kernel and one Cholesky
     factor; the GP of each action keeps the cell centres as a registered query set, so an added
     sample costs O(n²) and refreshing that action's mean and std at every cell O(n·m).
     ``std()`` is the posterior standard deviation of the latent displacement; the next-cell
-    distribution uses the predictive std (latent and noise).
+    distribution uses the predictive std (latent and noise), in each dimension's own width.
+
+    The next-cell table holds ``n_cells² × n_actions`` numbers: float64 up to
+    `FLOAT64_ENTRIES`, float32 above (3 bins over 7 laser beams, 19 actions: 363 MB).
 
     Args:
         grid: The planner's grid.
@@ -59,9 +72,9 @@ class GPTransitionModel:
         self._qids = [gp.register_queries(self._query) for gp in self.gps]
         n = grid.n_cells
         self._std = np.full((n, self.n_actions), np.sqrt(self.kernel.outputscale))
-        self._P = np.zeros((n, self.n_actions, n))
-        for a in range(self.n_actions):
-            self._refresh(a)
+        dtype = np.float64 if n * self.n_actions * n <= FLOAT64_ENTRIES else np.float32
+        self._P = np.zeros((n, self.n_actions, n), dtype=dtype)
+        self._refresh_all()
 
     def _scaled(self, states: NDArray[np.float64]) -> NDArray[np.float64]:
         return (np.asarray(states, dtype=np.float64) - self.grid.low) / self.grid.width
@@ -78,11 +91,12 @@ class GPTransitionModel:
         self._std[:, a] = std
         predictive = np.sqrt(std**2 + self.kernel.noise)
         next_cells = self._centers + mean * self.grid.width
-        scaled_std = predictive * float(np.mean(self.grid.width))
+        scaled_std = predictive[:, None] * self.grid.width
         self._P[:, a, :] = gaussian_cell_probabilities(self.grid, next_cells, scaled_std)
 
     def probabilities(self) -> NDArray[np.float64]:
-        """Next-cell distribution per pair, shape ``(n_cells, n_actions, n_cells)``."""
+        """Next-cell distribution per pair, shape ``(n_cells, n_actions, n_cells)`` (float32
+        for tables above `FLOAT64_ENTRIES`)."""
         return self._P
 
     def std(self) -> NDArray[np.float64]:
@@ -106,8 +120,17 @@ class GPTransitionModel:
             if len(X):
                 self.gps[a].add(X, Y)
         self._qids = [gp.register_queries(self._query) for gp in self.gps]
+        self._refresh_all()
+
+    def _refresh_all(self) -> None:
+        """Refresh every action; the actions without data share the prior, computed once."""
+        empty = [a for a in range(self.n_actions) if self.gps[a].n == 0]
         for a in range(self.n_actions):
-            self._refresh(a)
+            if a not in empty[1:]:
+                self._refresh(a)
+        for a in empty[1:]:
+            self._std[:, a] = self._std[:, empty[0]]
+            self._P[:, a, :] = self._P[:, empty[0], :]
 
     @property
     def n(self) -> int:

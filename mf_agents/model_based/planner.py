@@ -37,17 +37,21 @@ def gaussian_cell_probabilities(
     Args:
         grid: The grid.
         mean: Means of the next states, shape ``(m, d)``.
-        std: One standard deviation per row, shape ``(m,)`` (the dimensions share it).
+        std: Standard deviations in the states' units: one per row, shape ``(m,)`` (the
+            dimensions share it), or one per row and dimension, shape ``(m, d)``.
 
     Returns:
         Shape ``(m, n_cells)``, rows summing to one.
     """
     m = mean.shape[0]
-    s = np.maximum(np.asarray(std, dtype=np.float64), 1e-9)[:, None]
+    s = np.maximum(np.asarray(std, dtype=np.float64), 1e-9)
+    if s.ndim == 1:
+        s = s[:, None]
     out = np.ones((m, 1))
     for dim, n in enumerate(grid.shape):
         edges = grid.low[dim] + grid.width[dim] * np.arange(n + 1, dtype=np.float64)
-        cdf = ndtr((edges[None, :] - mean[:, dim : dim + 1]) / s)
+        sd = s[:, dim : dim + 1] if s.shape[1] > 1 else s
+        cdf = ndtr((edges[None, :] - mean[:, dim : dim + 1]) / sd)
         cdf[:, 0], cdf[:, -1] = 0.0, 1.0
         p = np.diff(cdf, axis=1)
         out = (out[:, :, None] * p[:, None, :]).reshape(m, -1)
@@ -59,12 +63,16 @@ class MultiFidelityValueIteration:
 
     Each level's model is kept as a sparse matrix (probabilities below ``sparsity`` dropped, rows
     renormalised) with its expected immediate reward, rebuilt only for the levels whose model
-    changed; a sweep is then one sparse product per level that knows something.
+    changed; a sweep is then one sparse product per level that knows something. Only the rows of
+    the pairs a level knows are kept: a backup uses level ``k``'s model only where ``k`` knows
+    the pair, and a model's ``known`` rows for an action change only with that action's data,
+    when the action is rebuilt anyway.
 
     Args:
         grid: The discretisation shared by every level.
         n_actions: Number of discrete actions.
-        reward: ``R(c, a, c')``, shape ``(n_cells, n_actions, n_cells)``.
+        reward: ``R(c, a, c')``, shape ``(n_cells, n_actions, n_cells)``, or ``R(c')``, shape
+            ``(n_cells,)``, for a reward paid on entering a cell whatever the pair.
         terminal: ``T(c')``, shape ``(n_cells,)``, true where an episode ends.
         gamma: Discount γ.
         beta: β_i per level (``beta[0]`` unused), length ``d``.
@@ -90,8 +98,10 @@ class MultiFidelityValueIteration:
         sparsity: float = 1e-6,
     ) -> None:
         n = grid.n_cells
-        if reward.shape != (n, n_actions, n):
-            raise ValueError(f"reward must have shape {(n, n_actions, n)}, got {reward.shape}")
+        if reward.shape not in ((n, n_actions, n), (n,)):
+            raise ValueError(
+                f"reward must have shape {(n, n_actions, n)} or {(n,)}, got {reward.shape}"
+            )
         self.grid, self.n_actions = grid, n_actions
         self.reward, self.terminal = reward, np.asarray(terminal, dtype=bool)
         self.gamma, self.beta, self.v_max = gamma, np.asarray(beta, dtype=np.float64), v_max
@@ -107,13 +117,25 @@ class MultiFidelityValueIteration:
         self._R = np.zeros((self.d, n, n_actions))
         self.sweeps = 0
 
-    def _compile(self, k: int, a: int, P: NDArray[np.float64]) -> None:
-        rows = P[:, a, :]
+    def _compile(self, k: int, a: int, P: NDArray[np.float64], known: NDArray[np.bool_]) -> None:
+        n = self.grid.n_cells
+        idx = np.flatnonzero(known[:, a])
+        rows = np.asarray(P[idx, a, :])
         kept = np.where(rows >= self.sparsity, rows, 0.0)
         total = kept.sum(axis=1, keepdims=True)
         kept = np.divide(kept, total, out=np.zeros_like(kept), where=total > 0)
-        self._T[k][a] = sparse.csr_matrix(kept)
-        self._R[k, :, a] = np.einsum("mc,mc->m", kept, self.reward[:, a, :])
+        block = sparse.csr_matrix(kept)
+        # the known rows in place, the others empty
+        indptr = np.zeros(n + 1, dtype=block.indptr.dtype)
+        indptr[idx + 1] = np.diff(block.indptr)
+        self._T[k][a] = sparse.csr_matrix(
+            (block.data, block.indices, np.cumsum(indptr)), shape=(n, n)
+        )
+        self._R[k, :, a] = 0.0
+        if self.reward.ndim == 1:
+            self._R[k, idx, a] = kept @ self.reward
+        else:
+            self._R[k, idx, a] = np.einsum("mc,mc->m", kept, self.reward[idx, a, :])
 
     def plan(
         self,
@@ -136,7 +158,7 @@ class MultiFidelityValueIteration:
         todo = {k: None for k in range(self.d)} if changed is None else changed
         for k, actions in todo.items():
             for a in range(A) if actions is None else actions:
-                self._compile(k, a, P[k])
+                self._compile(k, a, P[k], known[k])
         alive = (~self.terminal).astype(np.float64)
         # sources[i][c, a]: the highest level >= i that knows (c, a); -1 where none does.
         sources: list[NDArray[np.int64]] = [np.empty(0, dtype=np.int64)] * self.d

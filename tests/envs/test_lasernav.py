@@ -19,11 +19,16 @@ from mf_gym.envs.lasernav import (
     LaserNavKinematic,
     LaserNavPhysics,
     LaserNavReward,
+    ReadingReward,
+    lasernav_grid,
     lasernav_terminal,
     make_lasernav,
+    reading_grid,
+    reading_terminal,
 )
 from mf_gym.envs.lasernav.arena import MAX_RANGE, MIN_RANGE, OBSTACLES
 from mf_gym.envs.lasernav.base import COLLISION_REWARD, N_ACTIONS, OMEGA_MAX
+from mf_gym.envs.lasernav.readings import COLLISION_DISTANCE, STEP_LENGTH
 
 LEVELS = [LaserNavKinematic, LaserNavPhysics, LaserNavBullet]
 LEVEL_IDS = ["kinematic", "physics", "bullet"]
@@ -198,12 +203,10 @@ def test_chain_carries_the_pose_up_and_down() -> None:
     chain.close()
 
 
-def test_planner_functions_match_the_kinematic_level() -> None:
-    chain = make_lasernav()
+def test_pose_planner_functions_match_the_kinematic_level() -> None:
     env = LaserNavKinematic()
     env.reset(seed=3)
-    reward_fn = chain.reward_fn
-    assert isinstance(reward_fn, LaserNavReward)
+    reward_fn = LaserNavReward()
     for _ in range(10):
         s = env.get_state()
         _, reward, terminated, _, _ = env.step(STRAIGHT)
@@ -212,8 +215,66 @@ def test_planner_functions_match_the_kinematic_level() -> None:
         assert lasernav_terminal(s_next) == terminated
         if terminated:
             break
-    assert chain.grid is not None and chain.grid.ndim == 3
+    assert lasernav_grid().ndim == 3
+
+
+@pytest.mark.parametrize("n_beams", [7, 180])
+def test_chain_offers_planning_inputs_on_the_readings(n_beams: int) -> None:
+    chain = make_lasernav(n_beams=n_beams)
+    assert isinstance(chain.reward_fn, ReadingReward)
+    assert chain.terminal_fn is reading_terminal
+    grid = chain.grid
+    assert grid is not None and grid.shape == (3,) * n_beams
+    # the grid covers the observation space, and its lowest bin is the collision region
+    assert np.all(grid.low < MIN_RANGE) and np.allclose(grid.high, MAX_RANGE)
+    np.testing.assert_allclose(grid.low + grid.width, COLLISION_DISTANCE)
     chain.close()
+
+
+def test_collision_region_is_one_step_of_the_disc() -> None:
+    assert COLLISION_DISTANCE == pytest.approx(0.2 + STEP_LENGTH) and STEP_LENGTH == 0.1
+    centers = reading_grid(2).centers()
+    terminal = reading_terminal(centers)
+    # a cell is terminal exactly when one of its beams lies in the lowest bin
+    in_lowest = (reading_grid(2).cell_of(centers) // 3 == 0) | (
+        reading_grid(2).cell_of(centers) % 3 == 0
+    )
+    np.testing.assert_array_equal(terminal, in_lowest)
+    assert reading_terminal(np.array([5.0, 0.29])) and not reading_terminal(np.array([5.0, 0.31]))
+
+
+@pytest.mark.parametrize("cls", LEVELS, ids=LEVEL_IDS)
+def test_reading_reward_is_what_the_level_pays(cls: type[LaserNavBase]) -> None:
+    """Driving straight from the start until the robot hits something: every step outside the
+    collision region pays the sum of the readings, and the collision is in the region."""
+    env = _noiseless(cls, start_noise=(0.0, 0.0))
+    obs, _ = env.reset(seed=0)
+    reward_fn = ReadingReward()
+    terminated = False
+    for _ in range(200):
+        s = obs
+        obs, reward, terminated, _, _ = env.step(STRAIGHT)
+        if terminated:
+            break
+        if not reading_terminal(obs):
+            assert reward_fn(s, STRAIGHT, obs) == pytest.approx(float(reward), rel=1e-6)
+    assert terminated, "driving straight never hit anything"
+    assert reading_terminal(obs) and reward_fn(s, STRAIGHT, obs) == COLLISION_REWARD == reward
+    env.close()
+
+
+def test_reading_functions_take_batches_and_refuse_bad_readings() -> None:
+    batch = np.array([[2.0] * 7, [2.0] * 6 + [0.1]])
+    np.testing.assert_array_equal(ReadingReward()(None, None, batch), [14.0, COLLISION_REWARD])
+    np.testing.assert_array_equal(reading_terminal(batch), [False, True])
+    with pytest.raises(ValueError, match="finite"):
+        reading_terminal(np.array([np.nan] * 7))
+    with pytest.raises(ValueError, match="shape"):
+        ReadingReward()(None, 0, np.zeros((2, 2, 7)))
+    with pytest.raises(ValueError, match="bins"):
+        reading_grid(7, bins=1)
+    with pytest.raises(ValueError, match="n_beams"):
+        reading_grid(0)
 
 
 def test_lasernav180_has_180_beams() -> None:

@@ -13,6 +13,14 @@ Constant speed 0.2 m/s; ``Discrete(19)`` angular velocities evenly spaced in [-1
 held 0.5 s; observation ``n_beams`` ranges in [1e-3, 5] m spread evenly over a 6·π/8 fan centred
 on the heading (7 beams: π/8 apart; 180 beams: 0.76° apart over the same fan); reward the sum of
 the readings, −50 on a collision, which ends the episode. State: the pose ``(x, y, θ)``.
+
+Planning inputs (DESIGN.md §6): every model-based learner treats the observation as the state,
+so the chain offers them on the readings (`mf_gym.envs.lasernav.readings`): ``reward_fn`` is
+`ReadingReward`, ``terminal_fn`` `reading_terminal` (the smallest reading within one step of
+the robot's disc) and ``grid`` `reading_grid` (3 bins per beam: 3^7 = 2187 cells for 7 beams;
+far too many for 180 beams, which a learner refuses). The same functions on poses
+(`LaserNavReward`, `lasernav_terminal`, `lasernav_grid`) stay here for planners that get the
+pose some other way.
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ from mf_gym.envs.lasernav.base import COLLISION_REWARD, LaserNavBase
 from mf_gym.envs.lasernav.bullet import LaserNavBullet
 from mf_gym.envs.lasernav.kinematic import LaserNavKinematic
 from mf_gym.envs.lasernav.physics import LaserNavPhysics
+from mf_gym.envs.lasernav.readings import ReadingReward, reading_grid, reading_terminal
 from mf_gym.spaces import Grid, IdentityMap
 
 __all__ = [
@@ -46,9 +55,12 @@ __all__ = [
     "LaserNavKinematic",
     "LaserNavPhysics",
     "LaserNavReward",
+    "ReadingReward",
     "lasernav_grid",
     "lasernav_terminal",
     "make_lasernav",
+    "reading_grid",
+    "reading_terminal",
 ]
 
 #: Default cost of one sample per level (kinematic, physics, bullet).
@@ -136,8 +148,8 @@ def make_lasernav(
     ]
     chain_kwargs.setdefault("costs", LASERNAV_COSTS)
     chain_kwargs.setdefault("state_maps", [IdentityMap(), IdentityMap()])
-    chain_kwargs.setdefault("reward_fn", LaserNavReward(n_beams, fan))
-    chain_kwargs.setdefault("terminal_fn", lasernav_terminal)
-    chain_kwargs.setdefault("grid", lasernav_grid())
+    chain_kwargs.setdefault("reward_fn", ReadingReward())
+    chain_kwargs.setdefault("terminal_fn", reading_terminal)
+    chain_kwargs.setdefault("grid", reading_grid(n_beams))
     chain = MultiFidelityEnv(envs, **chain_kwargs)
     return chain
