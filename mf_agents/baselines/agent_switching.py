@@ -15,6 +15,10 @@ import warnings
 from typing import Any, TypeVar
 
 import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from numpy.typing import NDArray
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import MaybeCallback
@@ -247,6 +251,58 @@ class AgentSwitching(WrappedLearner):
                 stacklevel=2,
             )
         return self
+
+    def predict_in_level(
+        self, observation: Any, level: int, deterministic: bool = True
+    ) -> NDArray[np.int64]:
+        """The agent's best action *without switching* for a level's observation.
+
+        What the agent does when it is kept at ``level`` (e.g. the real world, to evaluate it
+        there): the level is appended to ``observation`` as the wrapper does, and the switch
+        actions are masked out of the policy's scores (DQN's Q-values, or an actor-critic's
+        action logits).
+
+        Args:
+            observation: The level's observation, shape ``(d,)`` or a batch ``(n, d)``.
+            level: The level the agent is in.
+            deterministic: The highest-scoring action; else one sampled from the masked
+                distribution (an actor-critic) or, for Q-values, ε-greedily as ``predict``.
+
+        Returns:
+            The action(s) of the level's action space, shape ``()`` or ``(n,)``.
+
+        Raises:
+            TypeError: When the chain's actions are not ``Discrete`` or the policy exposes
+                neither Q-values nor a categorical distribution.
+            ValueError: When ``level`` is not a level of the chain.
+        """
+        switcher = find_wrapper(self.env, AgentSwitchingWrapper) if self.env else None
+        if switcher is None or not isinstance(switcher.base_action_space, spaces.Discrete):
+            raise TypeError("predict_in_level needs Discrete level actions and the env")
+        d = switcher.n_fidelities
+        level = check_integer("level", level, minimum=0)
+        if level >= d:
+            raise ValueError(f"level must be below the chain's {d} levels, got {level}")
+        obs = np.asarray(observation, dtype=np.float32)
+        batch = obs.reshape(-1, obs.shape[-1])
+        onehot = np.zeros((batch.shape[0], d), dtype=np.float32)
+        onehot[:, level] = 1.0
+        obs_t, _ = self.model.policy.obs_to_tensor(np.concatenate([batch, onehot], axis=1))
+        n = int(switcher.base_action_space.n)
+        with th.no_grad():
+            policy: Any = self.model.policy
+            if hasattr(policy, "q_net"):
+                scores = policy.q_net(obs_t)[:, :n]
+            elif hasattr(policy, "get_distribution"):
+                scores = policy.get_distribution(obs_t).distribution.logits[:, :n]
+            else:
+                raise TypeError(f"{type(policy).__name__} has neither q_net nor get_distribution")
+        if deterministic:
+            actions = scores.argmax(dim=1).cpu().numpy()
+        else:
+            actions = th.distributions.Categorical(logits=scores).sample().cpu().numpy()
+        actions = actions + int(switcher.base_action_space.start)
+        return actions.reshape(obs.shape[:-1]).astype(np.int64)
 
     def _settings(self) -> dict[str, Any]:
         return {

@@ -15,13 +15,13 @@ from __future__ import annotations
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
-import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.utils import safe_mean
 
 from mf_agents.baselines.pinned import PinnedFidelity, chain_of
+from mf_agents.baselines.scripted import act_without_learning
 from mf_agents.baselines.wrapped import WrappedLearner
 from mf_agents.common.base import MultiFidelityAlgorithm
 from mf_agents.common.callbacks import FidelityLogger, merge_callbacks
@@ -173,26 +173,16 @@ class SingleFidelityBaseline(WrappedLearner):
         progress_bar: bool,
     ) -> None:
         """Act greedily at the top for ``total_timesteps`` samples without any update."""
-        model = self.model
-        total, cb = model._setup_learn(total_timesteps, callback, False, tb_log_name, progress_bar)
-        cb.on_training_start(locals(), globals())
-        env = model.get_env()
-        assert env is not None
-        obs: Any = model._last_obs
-        episodes = 0
-        while model.num_timesteps < total:
-            actions, _ = model.predict(obs, deterministic=True)
-            obs, rewards, dones, infos = env.step(actions)
-            model.num_timesteps += env.num_envs
-            model._update_info_buffer(infos, dones)
-            cb.update_locals(locals())
-            if not cb.on_step():
-                break
-            episodes += int(np.sum(dones))
-            if log_interval and np.any(dones) and episodes % log_interval == 0:
-                self._dump_frozen_logs()
-        model._last_obs = obs
-        cb.on_training_end()
+        act_without_learning(
+            self.model,
+            total_timesteps,
+            callback,
+            False,
+            tb_log_name,
+            progress_bar,
+            log_interval,
+            self._dump_frozen_logs,
+        )
 
     def _dump_frozen_logs(self) -> None:
         buf = self.model.ep_info_buffer

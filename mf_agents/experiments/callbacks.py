@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import NDArray
 from stable_baselines3.common.callbacks import BaseCallback
 
 from mf_agents.baselines import PinnedFidelity
@@ -25,13 +26,61 @@ if TYPE_CHECKING:
     from mf_agents.experiments.trials import Trial
     from mf_gym import MultiFidelityEnv
 
-__all__ = ["SWITCH_FIELDS", "GreedyEvaluation", "SwitchLog", "switch_record"]
+__all__ = ["SWITCH_FIELDS", "GreedyEvaluation", "SwitchLog", "probe_grid", "switch_record"]
 
 #: The columns of ``switches.csv`` (and the keys of a result's ``switches`` records).
 SWITCH_FIELDS = ("step", "from_level", "to_level", "reason")
 
-#: Random-walk observations that the ``levels`` extra evaluates every level's model on.
+#: The paper's probe readings per beam sector (Suryan et al. §5.2: ``{1, 3, 5}^7``), as
+#: fractions of the observation space's upper bound (LaserNav: 5 m).
+PROBE_FRACTIONS = (0.2, 0.6, 1.0)
+#: Beam sectors of the probe grid: 7 as in the paper (3^7 = 2187 probes).
+PROBE_SECTORS = 7
+#: Random-walk observations the ``levels`` extra falls back to when the grid does not apply.
 N_PROBES = 32
+
+
+def probe_grid(space: gym.spaces.Space[Any]) -> NDArray[np.float64] | None:
+    """The paper's probe observations ``{1, 3, 5}^7`` on a laser-like observation space.
+
+    For a ``Box`` of ``d`` non-negative readings with finite upper bounds ``high``, every beam
+    sector takes each of ``PROBE_FRACTIONS · high`` (LaserNav: ``{1, 3, 5}`` m). With
+    ``d = 7`` (the paper's laser) the sectors are the beams: 3^7 = 2187 probes. With more beams
+    (LaserNav180) the fan is cut into 7 contiguous sectors of near-equal width and every beam
+    of a sector reads its sector's value: the same 2187 coarse scans, at the finer resolution.
+    An observation of fewer than 7 dimensions is no laser fan (GridNav's position, ChainWalk's
+    cell): no grid.
+
+    Args:
+        space: The chain's observation space.
+
+    Returns:
+        Shape ``(2187, d)``, or ``None`` when the space is not a flat ``Box`` of at least 7
+        non-negative, bounded readings (the caller then uses random-walk probes).
+
+    Example:
+        >>> grid = probe_grid(gym.spaces.Box(0.001, 5.0, (7,)))
+        >>> grid.shape, sorted(set(grid[:, 0].tolist()))
+        ((2187, 7), [1.0, 3.0, 5.0])
+        >>> probe_grid(gym.spaces.Box(0.0, 5.0, (180,))).shape
+        (2187, 180)
+    """
+    if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+        return None
+    low = np.asarray(space.low, dtype=np.float64)
+    high = np.asarray(space.high, dtype=np.float64)
+    if not (np.all(np.isfinite(high)) and np.all(low >= 0) and np.all(high > low)):
+        return None
+    d = int(space.shape[0])
+    if d < PROBE_SECTORS:
+        return None
+    sectors = PROBE_SECTORS
+    levels = np.asarray(PROBE_FRACTIONS)
+    codes = np.stack(np.meshgrid(*[np.arange(levels.size)] * sectors, indexing="ij"), -1)
+    codes = codes.reshape(-1, sectors)  # (3^sectors, sectors)
+    sector_of_beam = (np.arange(d) * sectors) // d
+    fractions = levels[codes[:, sector_of_beam]]  # (3^sectors, d)
+    return np.clip(fractions * high, low, high)
 
 
 def switch_record(event: SwitchEvent) -> dict[str, Any]:
@@ -53,6 +102,9 @@ class GreedyEvaluation(BaseCallback):
     Args:
         trial: The trial being run (its evaluation settings and extras).
         chain: The chain the learner acts in: the only source of sample counts.
+        act: The greedy action for a top-level observation (``None``: the calling learner's
+            ``predict(obs, deterministic=True)``); an agent that switches levels itself is
+            evaluated with its best non-switching action at the top this way.
 
     Attributes:
         records: One dict per evaluation: ``step`` (samples, all levels), ``top``, ``samples``
@@ -60,10 +112,16 @@ class GreedyEvaluation(BaseCallback):
             one), ``wall`` and the trial's extras (``std_map``; ``sum_v`` and ``mean_std``).
     """
 
-    def __init__(self, trial: Trial, chain: MultiFidelityEnv) -> None:
+    def __init__(
+        self,
+        trial: Trial,
+        chain: MultiFidelityEnv,
+        act: Callable[[Any], Any] | None = None,
+    ) -> None:
         super().__init__()
         self.trial = trial
         self.chain = chain
+        self.act = act
         self.top = chain.n_fidelities - 1
         eval_env = gym.make(trial.env_id, **trial.env_kwargs)
         self.eval_env = PinnedFidelity(eval_env, self.top)
@@ -74,7 +132,11 @@ class GreedyEvaluation(BaseCallback):
         self._last = -1
 
     def _probe_states(self, env: gym.Env) -> Any:
-        """Observations of a seeded random walk at the lowest level, shape ``(N_PROBES, d)``."""
+        """The paper's probe grid (`probe_grid`); where it does not apply, observations of a
+        seeded random walk at the lowest level, shape ``(N_PROBES, d)``."""
+        grid = probe_grid(env.observation_space)
+        if grid is not None:
+            return grid
         seed = self.trial.seed
         rng = np.random.default_rng(seed)
         obs, _ = env.reset(seed=seed + 20_000, options={"fidelity": 0})
@@ -94,7 +156,10 @@ class GreedyEvaluation(BaseCallback):
             obs, _ = self.eval_env.reset(seed=trial.seed + 10_000 + ep)
             t = 0
             while True:
-                action, _ = self.model.predict(obs, deterministic=True)
+                if self.act is not None:
+                    action = self.act(obs)
+                else:
+                    action, _ = self.model.predict(obs, deterministic=True)
                 obs, r, term, trunc, _ = self.eval_env.step(int(np.asarray(action)))
                 total += float(r)
                 t += 1

@@ -7,6 +7,7 @@ They run on the paper's 3-level laser chain (``mf_gym/LaserNav-v0``, 7 beams;
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,12 +16,16 @@ import numpy as np
 from mf_agents.experiments.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
 from mf_agents.experiments.tables import (
     Result,
+    bootstrap_ratio,
     by_label,
+    censored_note,
     convergence_note,
     convergence_rows,
+    fmt,
     markdown_table,
     mean_std,
-    ratio_rows,
+    running_level,
+    samples_to_level,
 )
 from mf_agents.experiments.trials import Experiment, Trial
 
@@ -93,56 +98,300 @@ def _cum_rows(groups: dict[str, list[Result]], at: int) -> list[dict[str, str]]:
 
 
 # ---------------------------------------------------------------------- reward
-REWARD_LEARNERS = ("gpq-mfrl", "direct", "frozen", "transferred")
+#: Real samples per mean of the running reward per step: 100 steps hold about five collisions
+#: of an untrained robot in the cluttered arena, so one collision moves the level by 0.5.
+LEVEL_WINDOW = 100
+#: The reward level every learner is timed to: this share of the best learner's final level.
+LEVEL_SHARE = 0.9
+#: The rows that learn nothing: the floor and the ceiling of the table.
+SCRIPTED = ("random", "avoider")
+#: The paper's simulator budget of Frozen and Transferred (Suryan et al. §5.2).
+PAPER_SIM_SAMPLES = 100
+
+
+@dataclass(frozen=True)
+class RewardBudgets:
+    """The budgets of one chain's ``reward`` table (measured choices: docs/results.md).
+
+    Attributes:
+        gp_real: Real (top-level) samples of the GP learners.
+        mf_total: GPQ-MFRL's budget over all levels (it stops at ``gp_real`` real samples).
+        deep_real: Real samples of the deep learners (DQN, PPO) and of AgentSwitching.
+        deep_sim: The second, large simulator budget of Frozen/Transferred around DQN and PPO.
+        scripted_real: Real samples of the random policy and the avoider.
+        eval_every: Samples (all levels) between two greedy evaluations, for every learner.
+        eval_max_steps: Cap on an evaluation episode.
+        families: The inner learners that get rows (``gpq``, ``dqn``, ``ppo``).
+        agent_switching: Whether AgentSwitching-DQN gets a row.
+    """
+
+    gp_real: int
+    mf_total: int
+    deep_real: int
+    deep_sim: int
+    scripted_real: int
+    eval_every: int
+    eval_max_steps: int
+    families: tuple[str, ...] = ("gpq", "dqn", "ppo")
+    agent_switching: bool = True
+
+
+#: Budgets per chain for the full run and for ``--smoke``.
+REWARD_BUDGETS: dict[str, RewardBudgets] = {
+    LASERNAV: RewardBudgets(1000, 6000, 10_000, 10_000, 10_000, 500, 100),
+    LASERNAV180: RewardBudgets(
+        400, 3000, 5_000, 5_000, 5_000, 500, 100, ("gpq", "dqn", "ppo"), False
+    ),
+}
+_SMOKE_BUDGETS = RewardBudgets(30, 120, 60, 60, 60, 30, 10)
+_SMOKE_180 = RewardBudgets(20, 60, 30, 30, 30, 30, 10, ("gpq", "dqn"), False)
+
+#: Display names of the inner learners.
+_FAMILY = {"gpq": "GPQ", "dqn": "DQN", "ppo": "PPO"}
+
+
+def _chain_label(env_id: str) -> str:
+    return env_id.removeprefix("mf_gym/").removesuffix("-v0")
+
+
+def _reward_rows(
+    env_id: str, b: RewardBudgets
+) -> list[tuple[str, str, int, dict[str, Any], int | None]]:
+    """``(label, learner, steps, params, top_steps)`` of every row of one chain's table."""
+    rows: list[tuple[str, str, int, dict[str, Any], int | None]] = []
+    for family in b.families:
+        name = _FAMILY[family]
+        real = b.gp_real if family == "gpq" else b.deep_real
+        sims = [PAPER_SIM_SAMPLES] if family == "gpq" else [PAPER_SIM_SAMPLES, b.deep_sim]
+        if family == "gpq":
+            rows.append(("GPQ-MFRL", "gpq-mfrl", b.mf_total, {}, b.gp_real))
+            rows.append(("GPQ", "direct", real, {"learner": "gpq"}, None))
+        else:
+            rows.append((f"Direct {name}", "direct", real, {"learner": family}, None))
+        for sim in sims:
+            for kind in ("frozen", "transferred"):
+                params = {"learner": family, "sim_samples": sim}
+                rows.append((f"{kind.title()} {name}, {sim} sim", kind, real, params, None))
+    if b.agent_switching:
+        # the agent pays 0.01 reward per unit of cost (a real sample: 1 of about 15 a step),
+        # so it has a reason to learn below; its real samples stop at the deep budget
+        params = {"learner": "dqn", "cost_penalty": 0.01, "switch_penalty": 0.1}
+        rows.append(("AgentSwitching DQN", "agent-switching", 4 * b.deep_real, params, b.deep_real))
+    for scripted in SCRIPTED:
+        rows.append((scripted, "direct", b.scripted_real, {"learner": scripted}, None))
+    return rows
 
 
 def _reward_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
-    top, total, sim = (40, 200, 40) if smoke else (600, 4000, 300)
-    every, cap = (20, 30) if smoke else (50, 200)
     trials = []
-    for learner in REWARD_LEARNERS:
-        for s in seeds:
-            mf = learner == "gpq-mfrl"
-            params = {} if learner in ("gpq-mfrl", "direct") else {"sim_samples": sim}
-            trials.append(
-                Trial(
-                    "reward",
-                    learner,
-                    LASERNAV,
-                    total if mf else top,
-                    s,
-                    params=params,
-                    top_steps=top if mf else None,
-                    eval_every=every,
-                    eval_max_steps=cap,
+    for env_id, budgets in REWARD_BUDGETS.items():
+        b = (_SMOKE_180 if env_id == LASERNAV180 else _SMOKE_BUDGETS) if smoke else budgets
+        for label, learner, steps, params, top in _reward_rows(env_id, b):
+            for s in seeds:
+                trials.append(
+                    Trial(
+                        "reward",
+                        learner,
+                        env_id,
+                        steps,
+                        s,
+                        params=params,
+                        label=f"{_chain_label(env_id)}: {label}",
+                        top_steps=top,
+                        eval_every=b.eval_every,
+                        eval_max_steps=b.eval_max_steps,
+                    )
                 )
-            )
     return trials
 
 
+def _row_name(label: str) -> str:
+    return label.split(": ", 1)[-1]
+
+
+def _level_target(groups: dict[str, list[Result]], window: int) -> tuple[float, str]:
+    """The best learner's final level (mean over seeds of its last ``window`` real rewards)
+    and its label; the scripted rows do not count."""
+    finals = {
+        label: float(np.mean([np.mean(r["top_rewards"][-window:]) for r in rs]))
+        for label, rs in groups.items()
+        if _row_name(label) not in SCRIPTED and all(len(r["top_rewards"]) for r in rs)
+    }
+    if not finals:
+        return float("nan"), ""
+    best = max(finals, key=lambda k: finals[k])
+    return finals[best], best
+
+
+def _reward_level_rows(
+    groups: dict[str, list[Result]], window: int, share: float
+) -> tuple[list[dict[str, str]], dict[str, list[tuple[float, bool]]], float, str]:
+    """One row per learner of a chain: real-sample reward, levels, samples to the target."""
+    best, best_label = _level_target(groups, window)
+    target = best - (1.0 - share) * abs(best)
+    common = min(len(r["top_rewards"]) for rs in groups.values() for r in rs)
+    rows, reached = [], {}
+    for label, rs in groups.items():
+        real = [len(r["top_rewards"]) for r in rs]
+        sim = [int(np.sum(r["samples_per_fidelity"][:-1])) for r in rs]
+        to = [samples_to_level(r["top_rewards"], target, window) for r in rs]
+        reached[label] = to
+        greedy = [float(r["curve"]["greedy_return"][-1]) for r in rs]
+        rows.append(
+            {
+                "learner": _row_name(label),
+                "real samples": mean_std(real, 0),
+                "simulator samples": mean_std(sim, 0),
+                f"cumulative real reward, first {common}": mean_std(
+                    [float(np.sum(r["top_rewards"][:common])) for r in rs], 0
+                ),
+                "reward / real sample": mean_std([float(np.mean(r["top_rewards"])) for r in rs]),
+                f"final level (last {window})": mean_std(
+                    [float(np.mean(r["top_rewards"][-window:])) for r in rs]
+                ),
+                "real samples to the level": mean_std([n for n, _ in to], 0) + censored_note(to),
+                "final greedy return": mean_std(greedy),
+                "wall-clock (s)": mean_std([r["wall_time"] for r in rs], 1),
+            }
+        )
+    return rows, reached, target, best_label
+
+
+def _reward_ratio_rows(
+    reached: dict[str, list[tuple[float, bool]]], learner: str
+) -> list[dict[str, str]]:
+    """``learner`` / every learning baseline in real samples to the level, with 95% CIs."""
+    if learner not in reached:
+        return []
+    baselines = [k for k in reached if k != learner and _row_name(k) not in SCRIPTED]
+    mean_of = {k: float(np.mean([n for n, _ in reached[k]])) for k in baselines}
+    best = min(baselines, key=lambda k: mean_of[k], default=None)
+    rows = []
+    num = [n for n, _ in reached[learner]]
+    for k in sorted(baselines, key=lambda k: mean_of[k]):
+        den = [n for n, _ in reached[k]]
+        ratio, low, high = bootstrap_ratio(num, den, paired=len(num) == len(den))
+        missed = sum(not ok for _, ok in reached[k]) + sum(not ok for _, ok in reached[learner])
+        rows.append(
+            {
+                "learner": _row_name(learner),
+                "baseline": _row_name(k) + (" (best)" if k == best else ""),
+                "ratio of real samples to the level": fmt(ratio, 2),
+                "95% CI (seeds resampled)": f"[{fmt(low, 2)}, {fmt(high, 2)}]",
+                "runs that never reached it": str(missed),
+                "paper": PAPER_MODEL_FREE,
+            }
+        )
+    return rows
+
+
+def _reward_figure_levels(
+    groups: dict[str, list[Result]], out: Path, name: str, title: str, target: float, window: int
+) -> list[dict[str, Any]]:
+    """Cumulative real reward, running reward per step and greedy return, against real samples."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = subplots(3, width=4.6, height=4.0)
+    colours = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(groups), 2)))
+    csv_rows: list[dict[str, Any]] = []
+    for (label, rs), colour in zip(groups.items(), colours, strict=False):
+        scripted = _row_name(label) in SCRIPTED
+        style = {"color": colour, "ls": "--" if scripted else "-"}
+        length = max(len(r["top_rewards"]) for r in rs)
+        cum = np.full((len(rs), length), np.nan)
+        lvl = np.full((len(rs), length), np.nan)
+        for i, r in enumerate(rs):
+            c = np.cumsum(r["top_rewards"])
+            cum[i, : len(c)] = c
+            run = running_level(r["top_rewards"], window)
+            lvl[i, window - 1 : window - 1 + len(run)] = run
+        x = np.arange(1, length + 1)
+        shaded(axes[0, 0], x, cum, _row_name(label), **style)
+        shaded(axes[0, 1], x, lvl, _row_name(label), **style)
+        gx, g = on_grid(
+            [np.asarray(r["curve"]["top"]) for r in rs],
+            [np.asarray(r["curve"]["greedy_return"]) for r in rs],
+        )
+        shaded(axes[0, 2], gx, g, _row_name(label), **style)
+        every = max(1, length // 200)
+        for r in rs:
+            c = np.cumsum(r["top_rewards"])
+            run = running_level(r["top_rewards"], window)
+            for i in range(0, len(c), every):
+                k = i - (window - 1)
+                csv_rows.append(
+                    {
+                        "chain": r["trial"]["env_id"],
+                        "learner": _row_name(label),
+                        "seed": r["trial"]["seed"],
+                        "real_samples": i + 1,
+                        "cumulative_reward": float(c[i]),
+                        "running_reward_per_step": float(run[k]) if 0 <= k < len(run) else "",
+                    }
+                )
+    if np.isfinite(target):
+        axes[0, 1].axhline(target, color="k", lw=0.8, ls=":", label="target level")
+    axes[0, 0].set_ylabel("cumulative reward of the real samples")
+    axes[0, 1].set_ylabel(f"reward per real sample (running, {window})")
+    axes[0, 2].set_ylabel("greedy return at the top")
+    for ax in axes[0]:
+        ax.set_xlabel("real (top-level) samples")
+        ax.set_xscale("symlog", linthresh=window)
+    axes[0, 1].legend(fontsize=5, ncol=2)
+    fig.suptitle(title)
+    save(fig, out / f"{name}.png")
+    return csv_rows
+
+
 def _reward_analyse(results: Sequence[Result], out: Path) -> list[str]:
-    groups = by_label(results)
-    _reward_figure(groups, out, "reward", "LaserNav: GPQ-MFRL against the baselines (GPQ inside)")
-    rows, means = convergence_rows(groups)
-    top = min(len(r["top_rewards"]) for r in results)
-    pairs = [("gpq-mfrl", b) for b in ("direct", "frozen", "transferred")]
-    ratios = ratio_rows(means, pairs, PAPER_MODEL_FREE)
-    write_csv(out / "ratios.csv", ratios)
-    write_csv(out / "cumulative.csv", _cum_rows(groups, top))
-    notes = [
-        "Baselines hold GPQ (one GP Q function); Frozen and Transferred first learn in the "
-        "kinematic level (not counted as real samples).",
-        markdown_table(_cum_rows(groups, top)),
-        markdown_table(ratios),
-        convergence_note(),
+    by_chain: dict[str, list[Result]] = {}
+    for r in results:
+        by_chain.setdefault(r["trial"]["env_id"], []).append(r)
+    all_rows: list[dict[str, str]] = []
+    notes: list[str] = []
+    figures, csv_rows, ratio_csv = [], [], []
+    for env_id, rs in by_chain.items():
+        chain = _chain_label(env_id)
+        groups = by_label(rs)
+        rows, reached, target, best = _reward_level_rows(groups, LEVEL_WINDOW, LEVEL_SHARE)
+        name = f"reward_{chain.lower()}"
+        csv_rows += _reward_figure_levels(
+            groups,
+            out,
+            name,
+            f"{chain}: GPQ-MFRL against both families, real-world reward",
+            target,
+            LEVEL_WINDOW,
+        )
+        figures.append(f"{name}.png")
+        ratios = _reward_ratio_rows(reached, f"{chain}: GPQ-MFRL")
+        ratio_csv += [{"chain": chain, **row} for row in ratios]
+        all_rows += [{"chain": chain, **row} for row in rows]
+        notes += [
+            f"## {chain}",
+            f"Target level: {fmt(target, 2)} reward per real sample = {LEVEL_SHARE:.0%} of the "
+            f"best final level ({_row_name(best)}), the running mean over {LEVEL_WINDOW} real "
+            "samples.",
+            markdown_table(ratios),
+        ]
+    write_csv(out / "reward.csv", csv_rows)
+    write_csv(out / "ratios.csv", ratio_csv)
+    notes += [
+        "Every row runs on the same seeds and is evaluated the same way: the reward of every "
+        "real (top-level) sample, and a greedy episode at the top every few samples. "
+        "Frozen and Transferred learn first in the kinematic level (not counted as real "
+        "samples); AgentSwitching chooses its level itself. A run that never reaches the "
+        "level counts all its real samples (a lower bound). The confidence intervals are "
+        "percentile bootstraps over seeds (10 000 replicates, paired: the same seeds "
+        "resampled for both learners)."
     ]
     return write_summary(
         out,
-        "reward: GPQ-MFRL vs Direct, Frozen, Transferred",
-        rows,
+        "reward: GPQ-MFRL against GPQ, DQN and PPO baselines, AgentSwitching, random, avoider",
+        all_rows,
         notes,
-        ["reward.png"],
-        ["reward.csv", "ratios.csv", "cumulative.csv"],
+        figures,
+        ["reward.csv", "ratios.csv"],
     )
 
 
@@ -279,7 +528,8 @@ def _sparse_analyse(results: Sequence[Result], out: Path) -> list[str]:
 EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "reward",
-        "cumulative reward vs real samples: GPQ-MFRL, Direct, Frozen, Transferred, LaserNav",
+        "real-world reward and real samples to a reward level: GPQ-MFRL vs GPQ/DQN/PPO "
+        "baselines, AgentSwitching, random, avoider (LaserNav, LaserNav180)",
         _reward_trials,
         _reward_analyse,
         5,

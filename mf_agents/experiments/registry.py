@@ -23,8 +23,11 @@ if TYPE_CHECKING:
 __all__ = [
     "CHAINS",
     "DEFAULT_CHAIN",
+    "DQN_DEFAULTS",
     "EXPERIMENT_MODULES",
+    "INNER_DEFAULTS",
     "LEARNERS",
+    "PPO_DEFAULTS",
     "VALUE_TOP",
     "VALUE_TOTAL",
     "LearnerSpec",
@@ -107,8 +110,9 @@ class LearnerSpec:
     Attributes:
         name: The command-line name.
         target: ``"module:Class"`` of the learner.
-        baseline: ``True`` for Direct / Frozen / Transferred: the budget counts top-level samples
-            and ``learner`` names the single-fidelity learner inside.
+        baseline: ``True`` for a learner around another (Direct / Frozen / Transferred, whose
+            budget counts top-level samples, and AgentSwitching, whose budget counts every
+            level): ``learner`` names the learner inside.
         description: One line for ``mfrl list``.
         defaults: Default parameters per chain id (``"*"``: every chain).
     """
@@ -132,8 +136,8 @@ class LearnerSpec:
         """The learner's own constructor parameters that ``--param`` may set.
 
         Args:
-            inner: For a baseline, the learner inside (``gpq`` or ``dqn``; default: this
-                baseline's default): its parameters count too, with ``learner``.
+            inner: For a baseline, the learner inside (``gpq``, ``dqn``, ``ppo``, ...; default:
+                this baseline's default): its parameters count too, with ``learner``.
 
         Raises:
             UnknownNameError: For an unknown inner learner.
@@ -193,13 +197,32 @@ LEARNERS: dict[str, LearnerSpec] = {
             "Transferred: sim_samples in the lowest level, then keep learning at the top",
             _BASELINE_DEFAULTS,
         ),
+        LearnerSpec(
+            "agent-switching",
+            "mf_agents.baselines:AgentSwitching",
+            True,
+            "AgentSwitching: an SB3 agent (--param learner=dqn|ppo) that picks the level "
+            "itself; its budget counts every level",
+            {"*": {"learner": "dqn"}},
+        ),
     )
 }
 
-#: The single-fidelity learners a baseline can hold (``--param learner=...``).
+#: The single-fidelity learners a baseline can hold (``--param learner=...``): GPQ, SB3's DQN
+#: and PPO, and the scripted floor and ceiling of a table (they learn nothing).
 _INNER: dict[str, LearnerSpec] = {
     "gpq": LEARNERS["gpq"],
     "dqn": LearnerSpec("dqn", "stable_baselines3:DQN", False, "SB3 DQN"),
+    "ppo": LearnerSpec("ppo", "stable_baselines3:PPO", False, "SB3 PPO"),
+    "random": LearnerSpec(
+        "random", "mf_agents.baselines:RandomPolicy", False, "uniform random actions"
+    ),
+    "avoider": LearnerSpec(
+        "avoider",
+        "mf_agents.baselines:ObstacleAvoider",
+        False,
+        "scripted laser obstacle avoider: turn away from the shorter readings",
+    ),
 }
 
 #: DQN settings for short budgets (the SB3 defaults wait 100 samples and explore for 10%).
@@ -209,12 +232,25 @@ DQN_DEFAULTS: dict[str, Any] = {
     "exploration_fraction": 0.3,
 }
 
+#: PPO settings for short budgets: SB3's default rollout of 2048 steps would update a policy
+#: only a few times in a few thousand samples; 256-step rollouts in minibatches of 64 update
+#: it every 256 samples (4 epochs each), with a little entropy bonus to keep exploring.
+PPO_DEFAULTS: dict[str, Any] = {
+    "n_steps": 256,
+    "batch_size": 64,
+    "n_epochs": 4,
+    "ent_coef": 0.01,
+}
+
+#: Defaults of each inner learner, under the user's parameters.
+INNER_DEFAULTS: dict[str, dict[str, Any]] = {"dqn": DQN_DEFAULTS, "ppo": PPO_DEFAULTS}
+
 
 def inner_learner(name: str) -> LearnerSpec:
     """The single-fidelity learner a baseline holds, by name.
 
     Raises:
-        UnknownNameError: For a name other than ``gpq`` or ``dqn``.
+        UnknownNameError: For a name that is not an inner learner (the message lists them).
     """
     if name not in _INNER:
         raise UnknownNameError("inner learner", name, sorted(_INNER))

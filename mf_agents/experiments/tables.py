@@ -3,7 +3,9 @@
 Every experiment module builds its ``summary.md`` rows from these helpers: numbers (:func:`fmt`,
 :func:`mean_std`), markdown tables (:func:`markdown_table`), and the convergence figures that
 several experiments compare learners by (:func:`convergence_rows`, :func:`top_samples_to_best`,
-:func:`ratio_rows`). A result is what
+:func:`ratio_rows`), and the reward-level figures of the model-free tables with their bootstrap
+confidence intervals (:func:`running_level`, :func:`samples_to_level`, :func:`bootstrap_ratio`).
+A result is what
 :func:`~mf_agents.experiments.trials.run_trial` returns.
 """
 
@@ -22,6 +24,7 @@ from mf_agents.experiments.convergence import (
 
 __all__ = [
     "Result",
+    "bootstrap_ratio",
     "by_label",
     "censored_note",
     "convergence_note",
@@ -31,6 +34,8 @@ __all__ = [
     "mean_samples_to_best",
     "mean_std",
     "ratio_rows",
+    "running_level",
+    "samples_to_level",
     "top_samples_to_best",
 ]
 
@@ -215,3 +220,120 @@ def ratio_rows(
             }
         )
     return rows
+
+
+def running_level(rewards: Sequence[float] | np.ndarray, window: int) -> np.ndarray:
+    """The running reward per step: the mean of each ``window`` consecutive rewards.
+
+    Args:
+        rewards: Rewards in the order they were earned, shape ``(n,)``.
+        window: Samples per mean, ``>= 1``.
+
+    Returns:
+        Shape ``(max(n - window + 1, 0),)``; entry ``i`` is the mean of samples ``i … i +
+        window - 1``, the level reached after ``i + window`` samples.
+
+    Raises:
+        ValueError: When ``window`` is below 1.
+
+    Example:
+        >>> running_level([0.0, 2.0, 4.0, 6.0], 2).tolist()
+        [1.0, 3.0, 5.0]
+    """
+    if int(window) < 1:
+        raise ValueError(f"window must be at least 1, got {window}")
+    r = np.asarray(rewards, dtype=np.float64).reshape(-1)
+    if r.size < window:
+        return np.zeros(0)
+    c = np.concatenate([[0.0], np.cumsum(r)])
+    return (c[window:] - c[:-window]) / window
+
+
+def samples_to_level(
+    rewards: Sequence[float] | np.ndarray, target: float, window: int
+) -> tuple[float, bool]:
+    """Samples taken until the running reward per step (:func:`running_level`) first reaches
+    ``target``, and whether it did.
+
+    A run that never reaches it counts every sample it took (a lower bound on the samples it
+    needs); one with fewer than ``window`` samples counts those.
+
+    Raises:
+        ValueError: When ``window`` is below 1 or ``target`` is not finite.
+
+    Example:
+        >>> samples_to_level([0.0, 2.0, 4.0, 6.0], 3.0, 2)
+        (3.0, True)
+        >>> samples_to_level([0.0, 2.0], 3.0, 2)
+        (2.0, False)
+    """
+    if not np.isfinite(target):
+        raise ValueError(f"target must be a finite reward level, got {target}")
+    level = running_level(rewards, window)
+    hit = np.flatnonzero(level >= target)
+    if hit.size:
+        return float(hit[0] + window), True
+    return float(len(np.asarray(rewards).reshape(-1))), False
+
+
+def bootstrap_ratio(
+    numerator: Sequence[float],
+    denominator: Sequence[float],
+    n_boot: int = 10_000,
+    level: float = 0.95,
+    paired: bool = True,
+    seed: int = 0,
+) -> tuple[float, float, float]:
+    """``mean(numerator) / mean(denominator)`` with a percentile bootstrap confidence interval.
+
+    Each replicate resamples the seeds with replacement: with ``paired=True`` one draw of seed
+    indices serves both sides (the runs of both learners share their seeds), else each side is
+    resampled on its own. A replicate whose denominator mean is not positive is dropped.
+
+    Args:
+        numerator: One value per seed (e.g. a learner's real samples to a reward level).
+        denominator: One value per seed (the baseline's).
+        n_boot: Bootstrap replicates, ``>= 1``.
+        level: Coverage of the interval, in ``(0, 1)``.
+        paired: Resample the seeds of both sides together (needs equal lengths).
+        seed: Seeds the resampling, so the table is reproducible.
+
+    Returns:
+        ``(ratio, low, high)``; NaN for all three when the denominator's mean is not positive.
+
+    Raises:
+        ValueError: Naming the culprit, for an empty or non-finite side, unequal lengths when
+            paired, ``n_boot < 1`` or ``level`` outside ``(0, 1)``.
+
+    Example:
+        >>> ratio, low, high = bootstrap_ratio([40, 50, 60], [100, 100, 100])
+        >>> ratio, bool(0.4 <= low <= ratio <= high <= 0.6)
+        (0.5, True)
+    """
+    num = np.asarray(numerator, dtype=np.float64).reshape(-1)
+    den = np.asarray(denominator, dtype=np.float64).reshape(-1)
+    for name, side in (("numerator", num), ("denominator", den)):
+        if side.size == 0:
+            raise ValueError(f"bootstrap_ratio: the {name} has no values")
+        if not np.all(np.isfinite(side)):
+            raise ValueError(f"bootstrap_ratio: the {name} has non-finite values: {side}")
+    if paired and num.size != den.size:
+        raise ValueError(
+            f"bootstrap_ratio: paired sides need one value per seed each, got {num.size} and "
+            f"{den.size} (paired=False resamples them independently)"
+        )
+    if int(n_boot) < 1:
+        raise ValueError(f"n_boot must be at least 1, got {n_boot}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level}")
+    nan = float("nan")
+    if den.mean() <= 0:
+        return nan, nan, nan
+    rng = np.random.default_rng(seed)
+    i = rng.integers(num.size, size=(int(n_boot), num.size))
+    j = i if paired else rng.integers(den.size, size=(int(n_boot), den.size))
+    n_mean, d_mean = num[i].mean(axis=1), den[j].mean(axis=1)
+    ratios = n_mean[d_mean > 0] / d_mean[d_mean > 0]
+    tail = 50.0 * (1.0 - level)
+    low, high = np.percentile(ratios, [tail, 100.0 - tail])
+    return float(num.mean() / den.mean()), float(low), float(high)

@@ -190,7 +190,7 @@ def build_learner(trial: Trial, env: Any, tensorboard_log: str | None = None) ->
         LearnerParameterError: When the constructor rejects a value (``ValueError`` or
             ``TypeError``); the message names the parameter.
     """
-    from mf_agents.experiments.registry import DQN_DEFAULTS, inner_learner, learner_spec
+    from mf_agents.experiments.registry import INNER_DEFAULTS, inner_learner, learner_spec
 
     spec = learner_spec(trial.learner)
     params = {**spec.params_for(trial.env_id), **trial.params}
@@ -199,8 +199,7 @@ def build_learner(trial: Trial, env: Any, tensorboard_log: str | None = None) ->
     if spec.baseline:
         inner_name = str(params.pop("learner", "gpq"))
         args = (inner_learner(inner_name).load(), env)
-        if inner_name == "dqn":
-            params = {**DQN_DEFAULTS, **params}
+        params = {**INNER_DEFAULTS.get(inner_name, {}), **params}
     try:
         return cls(*args, seed=trial.seed, tensorboard_log=tensorboard_log, **params)
     except (ValueError, TypeError) as exc:
@@ -248,6 +247,16 @@ def _switch_history(model: Any) -> list[Any]:
     return list(model.switch_history) if isinstance(model, MultiFidelityAlgorithm) else []
 
 
+def _top_action(model: Any, top: int) -> Any:
+    """How the evaluation acts at the top for ``model``: ``None`` (its ``predict``) except for an
+    agent that switches levels itself, kept at the top with its best level action."""
+    from mf_agents.baselines import AgentSwitching
+
+    if isinstance(model, AgentSwitching):
+        return lambda obs: model.predict_in_level(obs, top)
+    return None
+
+
 def _run(trial: Trial, out_dir: str | None) -> Result:
     import mf_gym  # registers the chains
     from mf_agents.experiments.callbacks import GreedyEvaluation, SwitchLog, switch_record
@@ -268,7 +277,7 @@ def _run(trial: Trial, out_dir: str | None) -> Result:
         except ImportError:
             tb = None
     model = build_learner(trial, env, tensorboard_log=tb)
-    evaluation = GreedyEvaluation(trial, chain)
+    evaluation = GreedyEvaluation(trial, chain, act=_top_action(model, chain.n_fidelities - 1))
     callbacks: list[Any] = [evaluation]
     switch_log = None
     if out is not None:

@@ -184,3 +184,39 @@ def test_no_warning_when_the_budget_is_reached() -> None:
         warnings.simplefilter("error", UserWarning)
         model.learn(60)
     assert model.num_timesteps == 60
+
+
+# ---------------------------------------------------------------------- kept at one level
+
+
+@pytest.mark.parametrize("learner", [DQN, PPO], ids=_ids)
+def test_predict_in_level_never_switches_and_takes_the_best_level_action(
+    learner: type[Any],
+) -> None:
+    import torch as th
+
+    model = AgentSwitching(learner, "mf_gym/LaserNav-v0", seed=0, **LEARNER_KWARGS[learner])
+    obs = np.random.default_rng(0).uniform(0.2, 5.0, size=(64, 7)).astype(np.float32)
+    for level in (0, 2):
+        actions = model.predict_in_level(obs, level)
+        assert actions.shape == (64,) and actions.max() < 19  # 19 and 20 are the switches
+        onehot = np.zeros((64, 3), dtype=np.float32)
+        onehot[:, level] = 1
+        obs_t, _ = model.model.policy.obs_to_tensor(np.concatenate([obs, onehot], axis=1))
+        with th.no_grad():
+            policy: Any = model.model.policy
+            if learner is DQN:
+                scores = policy.q_net(obs_t)
+            else:
+                scores = policy.get_distribution(obs_t).distribution.logits
+        np.testing.assert_array_equal(actions, scores[:, :19].argmax(dim=1).numpy())
+    single = model.predict_in_level(obs[0], 2)
+    assert single.shape == () and int(single) == int(model.predict_in_level(obs[:1], 2)[0])
+    sampled = model.predict_in_level(obs, 2, deterministic=False)
+    assert sampled.max() < 19
+
+
+def test_predict_in_level_refuses_a_level_outside_the_chain() -> None:
+    model = AgentSwitching(DQN, CHAIN, seed=0, **LEARNER_KWARGS[DQN])
+    with pytest.raises(ValueError, match="level must be below the chain's 2 levels, got 2"):
+        model.predict_in_level(np.zeros(1), 2)
