@@ -5,11 +5,19 @@ Times a full run of each model-based learner on ``mf_gym/GridNav-v0`` (the paper
 update (the GP absorbing the sample and refreshing its cached predictions at every cell) and the
 planning (multi-fidelity value iteration). Prints a table and writes ``model_based.csv``.
 
+With ``--readings`` it measures instead what planning on LaserNav's laser readings costs
+(`mf_gym.envs.lasernav.readings`: 3 bins per beam, 3^7 = 2187 cells × 19 actions): the memory
+of GP-VI-MFRL's tables (the peak resident memory of the process and the size of each table)
+and its time per step split the same way, and how often the collision region of the readings
+agrees with the levels' collisions on real transitions of a random policy (``readings.csv``,
+``collisions.csv``).
+
 This measures; it asserts nothing. Top-level samples to convergence over seeds are the
 ``value`` experiment's job (``mfrl reproduce value``).
 
 Example:
     python benchmarks/model_based.py --steps 3000 --seeds 0 1 2
+    python benchmarks/model_based.py --readings --steps 300 --seeds 0
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small solves: threads only
 
 import argparse
 import csv
+import resource
 import time
 from pathlib import Path
 from typing import Any
@@ -88,22 +97,125 @@ def run(cls: type[ModelBasedAlgorithm], steps: int, seed: int) -> dict[str, Any]
     }
 
 
+def _peak_mb() -> float:
+    """Peak resident memory of this process so far [MB] (Linux reports KB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run_readings(steps: int, seed: int, env_id: str) -> dict[str, Any]:
+    """GP-VI-MFRL on ``env_id`` with the chain's reading grid: memory and time per step."""
+    env = gym.make(env_id)
+    before = _peak_mb()
+    t0 = time.perf_counter()
+    model = GPVIMFRL(env, seed=seed)
+    setup = time.perf_counter() - t0
+    after_setup = _peak_mb()
+    timer = _Timed(model)
+    t0 = time.perf_counter()
+    model.learn(steps)
+    total = time.perf_counter() - t0
+    grid = model.grid
+    assert grid is not None
+    tables = sum(m.probabilities().nbytes for m in model.models.values())
+    sparse_bytes = sum(
+        T.data.nbytes + T.indices.nbytes + T.indptr.nbytes for Ts in model.planner._T for T in Ts
+    )
+    nnz = [sum(T.nnz for T in Ts) for Ts in model.planner._T]
+    env.close()
+    return {
+        "chain": env_id,
+        "seed": seed,
+        "cells": grid.n_cells,
+        "actions": int(model.action_space.n),  # type: ignore[attr-defined]
+        "steps": model.num_timesteps,
+        "samples_per_level": "/".join(str(int(n)) for n in model.samples_per_fidelity),
+        "setup_s": round(setup, 2),
+        "learn_s": round(total, 2),
+        "update_ms_per_step": round(1e3 * timer.update_s / model.num_timesteps, 1),
+        "plan_ms_per_step": round(1e3 * timer.plan_s / model.num_timesteps, 1),
+        "other_ms_per_step": round(
+            1e3 * (total - timer.update_s - timer.plan_s) / model.num_timesteps, 1
+        ),
+        "next_cell_tables_MB": round(tables / 2**20, 1),
+        "planner_sparse_MB": round(sparse_bytes / 2**20, 1),
+        "planner_nnz_per_level": "/".join(str(n) for n in nnz),
+        "peak_rss_before_MB": round(before),
+        "peak_rss_after_setup_MB": round(after_setup),
+        "peak_rss_end_MB": round(_peak_mb()),
+    }
+
+
+def collision_agreement(env_id: str, samples: int, seed: int) -> list[dict[str, Any]]:
+    """At every level of ``env_id``: a random policy's transitions, and how the collision region
+    of the readings (`reading_terminal` on the next readings) matches the level's collisions."""
+    from mf_gym.envs.lasernav.readings import COLLISION_DISTANCE, reading_terminal
+
+    rows = []
+    env = gym.make(env_id)
+    n_levels = int(env.unwrapped.n_fidelities)  # type: ignore[attr-defined]
+    for level in range(n_levels):
+        rng = np.random.default_rng(seed)
+        obs, _ = env.reset(seed=seed, options={"fidelity": level})
+        flagged, collided = [], []
+        for _ in range(samples):
+            obs, _, terminated, truncated, _ = env.step(int(rng.integers(env.action_space.n)))  # type: ignore[attr-defined]
+            flagged.append(bool(reading_terminal(obs)))
+            collided.append(bool(terminated))
+            if terminated or truncated:
+                obs, _ = env.reset(options={"fidelity": level})
+        f, c = np.asarray(flagged), np.asarray(collided)
+        rows.append(
+            {
+                "chain": env_id,
+                "level": level,
+                "threshold_m": round(COLLISION_DISTANCE, 3),
+                "transitions": samples,
+                "collisions": int(c.sum()),
+                "in_region": int(f.sum()),
+                "collisions_in_region": int((f & c).sum()),
+                "agreement": round(float(np.mean(f == c)), 4),
+                "recall": round(float((f & c).sum() / max(1, c.sum())), 3),
+                "precision": round(float((f & c).sum() / max(1, f.sum())), 3),
+            }
+        )
+    env.close()
+    return rows
+
+
+def _write(rows: list[dict[str, Any]], path: Path) -> None:
+    keys = list(rows[0])
+    print(" | ".join(keys))
+    for r in rows:
+        print(" | ".join(str(r[k]) for k in keys))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--out", type=Path, default=Path("."))
+    parser.add_argument(
+        "--readings", action="store_true", help="GP-VI-MFRL on LaserNav's laser readings"
+    )
+    parser.add_argument(
+        "--collision-samples", type=int, default=3000, help="random transitions per level"
+    )
     args = parser.parse_args(argv)
+    if args.readings:
+        chains = ("mf_gym/LaserNav-v0", "mf_gym/LaserNavOpen-v0")
+        agreement = [r for c in chains for r in collision_agreement(c, args.collision_samples, 0)]
+        _write(agreement, args.out / "collisions.csv")
+        _write(
+            [run_readings(args.steps, s, chains[0]) for s in args.seeds], args.out / "readings.csv"
+        )
+        return
     rows = [run(cls, args.steps, s) for s in args.seeds for cls in (GPVIMFRL, RMaxMFRL, GPVI, RMax)]
-    keys = list(rows[0])
-    print(" | ".join(keys))
-    for r in rows:
-        print(" | ".join(str(r[k]) for k in keys))
-    args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / "model_based.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows(rows)
+    _write(rows, args.out / "model_based.csv")
 
 
 if __name__ == "__main__":

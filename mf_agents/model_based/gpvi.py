@@ -31,6 +31,23 @@ class GPVIMFRL(ModelBasedAlgorithm):
     below does not know, and up when the last ``window`` pairs it tried are known in sum
     (DESIGN.md §3). σ is the posterior standard deviation, in cells.
 
+    **Defaults in the grid's cell units.** The transition model measures every state dimension
+    in that dimension's cell width (``grid.width``), its inputs and its outputs alike, so every
+    default below is a number of cells and means, in the state's own units, that many widths
+    of each dimension: on GridNav (1 m cells) what the numbers say, on LaserNav's reading grid
+    (2.35 m bins, `mf_gym.envs.lasernav.readings`) 2.35 times as much. σ_th = 0.5: a pair is
+    known once the model places the next state within half a cell (GridNav 0.5 m, readings
+    1.18 m). σ_th^sum = 1.5 = 3 σ_th: over the window of L = 5 pairs, the last ones may average
+    0.3 cells. Kernel: length scale 2.5 cells, output scale 1 (the prior std: one cell), noise
+    1e-2 (0.1 cells std). Pass your own to set them in cells; the planner's grid (the chain's)
+    fixes the unit.
+
+    On LaserNav the state is the 7 laser readings: the chain's grid has 3 bins per beam
+    (2187 cells × 19 actions), its reward is the sum of the next readings or −50 in the
+    collision region (the smallest reading below 0.3 m), and each action's GP predicts the
+    next reading of every beam (one output per beam, sharing the inputs and the Cholesky
+    factor). A grid too large to plan on (LaserNav180: 3^180 cells) is refused with its size.
+
     With ``cross_fidelity=True`` (beyond the paper) level ``k``'s model is instead the
     autoregressive GP ``f_k = ρ_k f_{k-1} + δ_k`` over the samples of levels ``0 … k``
     ([`CrossFidelityTransitionModels`][mf_agents.model_based.cross_fidelity.CrossFidelityTransitionModels]):
@@ -39,8 +56,8 @@ class GPVIMFRL(ModelBasedAlgorithm):
 
     Args:
         env: The chain, e.g. ``gym.make("mf_gym/GridNav-v0")``.
-        sigma_th: σ_th, in cells.
-        sigma_sum_th: σ_th^sum, in cells.
+        sigma_th: σ_th, in cells (default 0.5: half a cell of each dimension).
+        sigma_sum_th: σ_th^sum, in cells (default 1.5).
         window: L.
         beta: β_i (one float or one per level).
         gamma: Discount γ.
