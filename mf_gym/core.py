@@ -40,6 +40,12 @@ def _level_name(env: gym.Env, k: int) -> str:
     return f"level {k} ({name})"
 
 
+def _pair(value: Any) -> tuple[float, float]:
+    """``(low, high)`` as floats (raises ``TypeError``/``ValueError`` otherwise)."""
+    lo, hi = value
+    return float(lo), float(hi)
+
+
 def _placeable(env: gym.Env) -> bool:
     return callable(getattr(env, "get_state", None))
 
@@ -67,6 +73,12 @@ class MultiFidelityEnv(gym.Env):
         reward_fn: ``reward_fn(s, a, s_next)`` on simulator states, for model-based planners.
         terminal_fn: ``terminal_fn(s)`` on simulator states, for model-based planners.
         grid: A [`Grid`][mf_gym.spaces.Grid] over the states, for planners.
+        reward_range: ``(r_min, r_max)``, the bounds of one step's reward at every level, from
+            which learners derive their defaults (GPQ-MFRL's optimistic prior ``r_max / (1 -
+            γ)``, its thresholds and kernel scale). Default: the hull of the levels' own
+            ``reward_range`` attributes when every level declares a finite one, else ``None``
+            (learners then estimate it from data). A step whose reward falls outside it warns
+            once, naming the level.
         check_observations: Raise `InvalidObservationError` when a level returns a NaN or
             out-of-space observation or a non-finite reward.
 
@@ -74,7 +86,7 @@ class MultiFidelityEnv(gym.Env):
         ChainError: At construction, naming the level, when there are fewer than two levels,
             action or observation spaces differ, a state map's output has the wrong shape,
             costs are negative or decrease, or an argument is invalid (``initial_fidelity`` not
-            a level index, for one).
+            a level index, ``reward_range`` not two finite numbers ``low <= high``, for one).
 
     Example:
         >>> import gymnasium as gym
@@ -100,6 +112,7 @@ class MultiFidelityEnv(gym.Env):
         reward_fn: RewardFn | None = None,
         terminal_fn: TerminalFn | None = None,
         grid: Grid | None = None,
+        reward_range: tuple[float, float] | None = None,
         check_observations: bool = True,
     ) -> None:
         self.envs: list[gym.Env] = list(envs)
@@ -156,6 +169,8 @@ class MultiFidelityEnv(gym.Env):
         self.reward_fn = reward_fn
         self.terminal_fn = terminal_fn
         self.grid = grid
+        self.reward_range = self._resolve_reward_range(reward_range)
+        self._warned_reward_range = False
 
         self.render_mode = base.render_mode
         self.metadata = {
@@ -170,6 +185,38 @@ class MultiFidelityEnv(gym.Env):
         self._has_reset = False
 
     # ------------------------------------------------------------------ construction helpers
+    def _resolve_reward_range(
+        self, given: tuple[float, float] | None
+    ) -> tuple[float, float] | None:
+        """``given`` checked, or the hull of the levels' declared ranges (``None`` if any
+        level declares none)."""
+        if given is None:
+            declared = [getattr(env.unwrapped, "reward_range", None) for env in self.envs]
+            if any(r is None for r in declared):
+                return None
+            try:
+                lows, highs = zip(*(_pair(r) for r in declared), strict=True)
+            except (TypeError, ValueError):
+                return None
+            if not (np.all(np.isfinite(lows)) and np.all(np.isfinite(highs))):
+                return None  # gymnasium 0.x's default (-inf, inf) declares nothing
+            for k, (lo, hi) in enumerate(zip(lows, highs, strict=True)):
+                if lo > hi:
+                    raise ChainError(
+                        f"{_level_name(self.envs[k], k)} declares reward_range ({lo}, {hi}) "
+                        "with low > high"
+                    )
+            return (min(lows), max(highs))
+        try:
+            lo, hi = _pair(given)
+        except (TypeError, ValueError) as exc:
+            raise ChainError(f"reward_range must be (low, high), got {given!r}") from exc
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
+            raise ChainError(
+                f"reward_range must be two finite numbers with low <= high, got ({lo}, {hi})"
+            )
+        return (lo, hi)
+
     def _check_state_maps(self) -> None:
         """Each map must send a state of one level to a state of the other's shape."""
         shapes: list[tuple[int, ...] | None] = []
@@ -400,6 +447,16 @@ class MultiFidelityEnv(gym.Env):
         reward = float(reward)
         if self.check_observations and not np.isfinite(reward):
             raise InvalidObservationError(f"{self._where(k)} returned a non-finite reward {reward}")
+        if self.reward_range is not None and not self._warned_reward_range:
+            lo, hi = self.reward_range
+            if not lo - 1e-9 * max(1.0, abs(lo)) <= reward <= hi + 1e-9 * max(1.0, abs(hi)):
+                warnings.warn(
+                    f"{self._where(k)} paid reward {reward}, outside the chain's reward_range "
+                    f"({lo}, {hi}): defaults derived from that range (GPQ-MFRL's prior, "
+                    "thresholds) are off; pass the right reward_range to the chain",
+                    stacklevel=2,
+                )
+                self._warned_reward_range = True
         self._last_obs = obs
         cost = float(self.costs[k])
         self.samples_per_fidelity[k] += 1

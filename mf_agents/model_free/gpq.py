@@ -18,7 +18,8 @@ from mf_agents.common.validation import check_finite, check_integer
 from mf_agents.gp import SEKernel
 from mf_agents.gp.ar1 import check_cross_fidelity_options
 from mf_agents.model_free.cross_fidelity import CrossFidelityQFunction, CrossFidelityQFunctions
-from mf_agents.model_free.qmodel import QFunctionGP
+from mf_agents.model_free.qmodel import LowerLevelPrior, QFunctionGP
+from mf_agents.model_free.scales import QScale
 
 __all__ = ["GPQ", "GPQMFRL", "LASERNAV_KERNEL", "default_kernel"]
 
@@ -31,28 +32,39 @@ LASERNAV_KERNEL = SEKernel(
     lengthscale=[2.1, 5.1, 14.0, 6.2, 15.0, 2.0, 2.0, 1.0], outputscale=102.74**2, noise=20.0
 )
 
+#: The Q scale of the paper's laser chain (rewards in ``[-50, 35]``, γ = 0.9): its values are
+#: the paper's table values.
+PAPER_SCALE = QScale(-50.0, 35.0, 0.9)
 
-def default_kernel(observation_space: spaces.Space[Any], n_actions: int) -> SEKernel:
+
+def default_kernel(
+    observation_space: spaces.Space[Any], n_actions: int, scale: QScale | None = None
+) -> SEKernel:
     """The kernel GPQ-MFRL uses when none is given.
 
-    For 7-dimensional observations with 19 actions (the paper's laser chain) the paper's kernel
-    `LASERNAV_KERNEL`. Otherwise the same σ and ω² with observation length scales
-    ``0.25 · (high - low) · sqrt(d)`` (so the kernel's reach does not shrink as beams are added)
-    and action length scale 1 (actions one step apart correlate at ``exp(-1/2)``).
+    Length scales: for 7-dimensional observations with 19 actions (the paper's laser chain)
+    those of `LASERNAV_KERNEL`; otherwise ``0.25 · (high - low) · sqrt(d)`` per observation
+    dimension (so the kernel's reach does not shrink as beams are added) and 1 for the action
+    (actions one step apart correlate at ``exp(-1/2)``). Signal and noise standard deviations:
+    the paper's σ = 102.74 and ω = √20 as fractions of its Q span, applied to ``scale``'s span
+    (see [`QScale`][mf_agents.model_free.scales.QScale]); without ``scale`` the paper's own values.
 
     Args:
         observation_space: A flat ``Box``.
         n_actions: Number of discrete actions.
+        scale: The Q scale of the chain (default: the paper's laser chain).
     """
     assert isinstance(observation_space, spaces.Box)
+    scale = scale or PAPER_SCALE
     d = int(np.prod(observation_space.shape))
     if d == 7 and n_actions == 19:
-        return LASERNAV_KERNEL.copy()
-    low = np.asarray(observation_space.low, dtype=np.float64).reshape(-1)
-    high = np.asarray(observation_space.high, dtype=np.float64).reshape(-1)
-    width = np.where(np.isfinite(high - low), high - low, 1.0)
-    ls = np.maximum(0.25 * width * np.sqrt(d), 1e-3)
-    return SEKernel(np.append(ls, 1.0), 102.74**2, 20.0)
+        ls = np.asarray(LASERNAV_KERNEL.lengthscale, dtype=np.float64)
+    else:
+        low = np.asarray(observation_space.low, dtype=np.float64).reshape(-1)
+        high = np.asarray(observation_space.high, dtype=np.float64).reshape(-1)
+        width = np.where(np.isfinite(high - low), high - low, 1.0)
+        ls = np.append(np.maximum(0.25 * width * np.sqrt(d), 1e-3), 1.0)
+    return SEKernel(ls, scale.signal_std**2, scale.noise_std**2)
 
 
 class GPQMFRL(MultiFidelityAlgorithm):
@@ -75,19 +87,38 @@ class GPQMFRL(MultiFidelityAlgorithm):
     level's targets still computed with its own posterior; a sample at level ``j`` retrains levels
     ``j`` and above. Switching is unchanged (one level at a time).
 
-    Defaults are the paper's laser-chain values: σ_th = 15, σ_th^sum = 60, L = 5 and the kernel
-    of `default_kernel`.
+    **Defaults fit the chain.** ``q_init``, ``sigma_th``, ``sigma_sum_th`` and the kernel's signal
+    and noise scales are derived from the reward range ``[r_min, r_max]`` of one step and γ
+    ([`QScale`][mf_agents.model_free.scales.QScale]) unless given: ``q_init = max(r_max, r_max /
+    (1 - γ))`` (optimistic: above every return), and σ_th, σ_th^sum, σ, ω the paper's values as
+    the same fractions of the Q span ``(r_max - r_min) / (1 - γ)`` as on the paper's chain
+    (rewards in ``[-50, 35]``, γ = 0.9, span 850: σ_th = 0.0176, σ_th^sum = 0.0706, σ = 0.121,
+    ω = 0.00526 of the span). So on ``mf_gym/LaserNav-v0`` they are the paper's values (with
+    ``q_init = 350``), and a chain with rewards on another scale gets thresholds on that scale.
+    The reward range is the learner's ``reward_range``, else the chain's
+    (``MultiFidelityEnv.reward_range``, declared by every shipped chain); a chain that declares
+    none gets it estimated on the first ``learn`` from ``reward_probe`` random-policy samples at
+    the lowest level (the top for GPQ), which are real samples, counted by the chain and kept as
+    learning data (logged as ``train/probe_samples``). L = 5 as in the paper.
 
     Args:
         env: The chain, e.g. ``gym.make("mf_gym/LaserNav-v0")``.
-        sigma_th: σ_th (std of ``Q̂``).
-        sigma_sum_th: σ_th^sum.
+        sigma_th: σ_th (std of ``Q̂``; default derived from the reward range, see above).
+        sigma_sum_th: σ_th^sum (default derived likewise).
         window: L.
         beta: β_i, one float or one per level (``beta[0]`` unused).
         gamma: Discount γ.
         kernel: SE kernel over ``(observation, action · action_scale)``; default
-            `default_kernel`.
-        q_init: Constant prior mean of every ``Q̂_i`` (optimism for unvisited pairs).
+            `default_kernel` at the chain's Q scale.
+        q_init: Constant prior mean of every ``Q̂_i`` (optimism for unvisited pairs; default
+            derived from the reward range, see above).
+        reward_range: ``(r_min, r_max)`` of one step's reward, from which the defaults are
+            derived (default: the chain's).
+        reward_probe: Random-policy samples that estimate the reward range when neither the
+            learner nor the chain has one.
+        prior_from_below: The prior mean of each level's GP above the lowest is the level
+            below's estimate plus β, ``Q̂_{i-1} + β_i`` (see the class); ``False``: the paper's
+            constant ``q_init`` at every level (Algorithm 2 as published).
         action_scale: Scale of the action input.
         epsilon: Final ε of ε-greedy exploration (0: greedy).
         exploration_fraction: Fraction of ``total_timesteps`` over which ε falls linearly from
@@ -136,13 +167,16 @@ class GPQMFRL(MultiFidelityAlgorithm):
     def __init__(
         self,
         env: gym.Env | str | None,
-        sigma_th: float = 15.0,
-        sigma_sum_th: float = 60.0,
+        sigma_th: float | None = None,
+        sigma_sum_th: float | None = None,
         window: int = 5,
         beta: float | Sequence[float] = 0.0,
         gamma: float = 0.9,
         kernel: SEKernel | None = None,
-        q_init: float = 200.0,
+        q_init: float | None = None,
+        reward_range: tuple[float, float] | None = None,
+        reward_probe: int = 200,
+        prior_from_below: bool = True,
         action_scale: float = 1.0,
         epsilon: float = 0.0,
         exploration_fraction: float = 0.0,
@@ -175,7 +209,33 @@ class GPQMFRL(MultiFidelityAlgorithm):
         self.rho = rho
         self.beta_arg = beta
         self.kernel = kernel
-        self.q_init = check_finite("q_init", q_init)
+        # what the user set (None: derived from the reward range in _resolve_scale)
+        self.scale_args: dict[str, Any] = {
+            "sigma_th": None
+            if sigma_th is None
+            else check_finite("sigma_th", sigma_th, minimum=0.0),
+            "sigma_sum_th": (
+                None
+                if sigma_sum_th is None
+                else check_finite("sigma_sum_th", sigma_sum_th, minimum=0.0)
+            ),
+            "q_init": None if q_init is None else check_finite("q_init", q_init),
+            "kernel": kernel,
+        }
+        self.q_init = PAPER_SCALE.q_init if q_init is None else float(q_init)
+        self.reward_range = reward_range
+        if reward_range is not None:
+            try:
+                lo, hi = (float(v) for v in reward_range)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"reward_range must be (low, high), got {reward_range!r}") from exc
+            QScale(lo, hi, 0.0)  # validates the bounds
+            self.reward_range = (lo, hi)
+        self.reward_probe = check_integer("reward_probe", reward_probe, minimum=1)
+        self.prior_from_below = bool(prior_from_below)
+        self.probe_samples_taken = 0
+        self.scale: QScale | None = None
+        self._scale_pending = False
         self.action_scale = check_finite("action_scale", action_scale, minimum=0.0, strict=True)
         self.epsilon = check_finite("epsilon", epsilon, minimum=0.0, maximum=1.0)
         self.exploration_fraction = check_finite(
@@ -207,13 +267,14 @@ class GPQMFRL(MultiFidelityAlgorithm):
         kwargs.setdefault("gamma", gamma)
         super().__init__(
             env,
-            sigma_th=sigma_th,
-            sigma_sum_th=sigma_sum_th,
+            sigma_th=PAPER_SCALE.sigma_th if sigma_th is None else sigma_th,
+            sigma_sum_th=PAPER_SCALE.sigma_sum_th if sigma_sum_th is None else sigma_sum_th,
             window=window,
             _init_setup_model=False,
             **kwargs,
         )
         if self.env is not None:
+            self._resolve_scale(self.reward_range or self.chain.reward_range)
             if not isinstance(self.observation_space, spaces.Box):
                 raise ValueError(f"GPQ-MFRL needs Box observations, got {self.observation_space}")
             self.beta = self._beta_array(beta)
@@ -227,6 +288,68 @@ class GPQMFRL(MultiFidelityAlgorithm):
                 check_cross_fidelity_options(n, rho, self.fit_every)
         if _init_setup_model:
             self._setup_model()
+
+    # ------------------------------------------------------------------ defaults
+    def _resolve_scale(self, reward_range: tuple[float, float] | None) -> None:
+        """Set every default the user left unset from ``reward_range`` and γ.
+
+        ``None`` (a chain that declares no range) keeps the paper's values for now and marks
+        the range for estimation on the first ``learn`` (`probe_reward_range`).
+        """
+        args = self.scale_args
+        derives = any(v is None for v in args.values())
+        self._scale_pending = reward_range is None and derives
+        self.scale = None if reward_range is None else QScale(*reward_range, self.gamma)
+        scale = self.scale or PAPER_SCALE
+        self.sigma_th = scale.sigma_th if args["sigma_th"] is None else args["sigma_th"]
+        self.sigma_sum_th = (
+            scale.sigma_sum_th if args["sigma_sum_th"] is None else args["sigma_sum_th"]
+        )
+        self.q_init = scale.q_init if args["q_init"] is None else args["q_init"]
+        self.kernel = args["kernel"]  # None: default_kernel at this scale, in _build_models
+
+    def _random_rollout(self, level: int, n: int) -> list[tuple[Any, int, float, Any, bool, bool]]:
+        """``n`` random-policy transitions at ``level``: ``(s, a, r, s', terminated, ended)``."""
+        env, chain = self.gym_env, self.chain
+        obs, _ = env.reset(seed=self.seed, options={"fidelity": level})
+        out = []
+        for _ in range(n):
+            a = int(self._rng.integers(self.n_actions))
+            next_obs, r, terminated, truncated, _ = env.step(a)
+            out.append(
+                (obs, a, float(r), next_obs, bool(terminated), bool(terminated or truncated))
+            )
+            obs = next_obs
+            if terminated or truncated:
+                obs, _ = env.reset(options={"fidelity": chain.fidelity})
+        self._obs = None  # the next learn starts a new episode
+        self.num_timesteps = chain.total_samples
+        return out
+
+    def probe_reward_range(self) -> tuple[float, float]:
+        """Estimate the reward range from ``reward_probe`` random-policy samples and derive the
+        defaults from it (done by the first ``learn`` when neither the learner nor the chain
+        declares a range).
+
+        The samples are taken at the lowest level (the top for GPQ), counted by the chain and
+        added to that level's data; ``train/probe_samples`` reports them. A random policy may
+        never meet the best reward (a goal it does not reach), so the prior is optimistic only
+        about what it saw: declare ``reward_range`` on the chain where you know it.
+
+        Returns:
+            The estimated ``(r_min, r_max)``.
+        """
+        level = self.top if self.top_only else 0
+        batch = self._random_rollout(level, self.reward_probe)
+        self.probe_samples_taken += len(batch)
+        rewards = [t[2] for t in batch]
+        estimate = (min(rewards), max(rewards))
+        self._resolve_scale(estimate)
+        self._switching = self._make_switching()
+        self._build_models()
+        for obs, a, r, next_obs, terminated, _ in batch:
+            self._absorb(level, obs, a, r, next_obs, terminated)
+        return estimate
 
     # ------------------------------------------------------------------ models
     @property
@@ -246,9 +369,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
     def _build_models(self) -> None:
         assert self.observation_space is not None
         if self.kernel is None:
-            self.kernel = default_kernel(self.observation_space, self.n_actions)
+            self.kernel = default_kernel(self.observation_space, self.n_actions, self.scale)
         obs_dim = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
-        self._cache: dict[int, tuple[bytes, int, NDArray[np.float64], NDArray[np.float64]]] = {}
+        self._cache: dict[int, tuple[bytes, Any, NDArray[np.float64], NDArray[np.float64]]] = {}
         self._joint: CrossFidelityQFunctions | None = None
         self.models: dict[int, QFunctionGP | CrossFidelityQFunction]
         if self.cross_fidelity:
@@ -269,8 +392,13 @@ class GPQMFRL(MultiFidelityAlgorithm):
         if self.q_function is not None:
             self.models = {k: self._make_q_function(k, obs_dim) for k in self.levels}
             return
-        self.models = {
-            k: QFunctionGP(
+        self.models = {}
+        for k in self.levels:
+            below = self.models.get(k - 1)
+            prior = None
+            if self.prior_from_below and isinstance(below, QFunctionGP):
+                prior = LowerLevelPrior(below, float(self.beta[k]))
+            self.models[k] = QFunctionGP(
                 obs_dim,
                 self.n_actions,
                 self.kernel.copy(),
@@ -280,9 +408,8 @@ class GPQMFRL(MultiFidelityAlgorithm):
                 inducing_fraction=self.inducing_fraction,
                 refresh_every=self.refresh_every,
                 fit_every=self.fit_every,
+                prior=prior,
             )
-            for k in self.levels
-        }
 
     def _make_q_function(self, level: int, obs_dim: int) -> Any:
         assert self.q_function is not None
@@ -302,11 +429,12 @@ class GPQMFRL(MultiFidelityAlgorithm):
         """``Q̂_level(s, ·)`` and its std, cached until that level absorbs a sample."""
         key = np.asarray(obs, dtype=np.float64).tobytes()
         model = self.model_for(level)
+        revision = getattr(model, "revision", model.n)
         hit = self._cache.get(level)
-        if hit is not None and hit[0] == key and hit[1] == model.n:
+        if hit is not None and hit[0] == key and hit[1] == revision:
             return hit[2], hit[3]
         mean, std = model.predict_all(obs)
-        self._cache[level] = (key, model.n, mean, std)
+        self._cache[level] = (key, revision, mean, std)
         return mean, std
 
     # ------------------------------------------------------------------ chooseAction
@@ -317,8 +445,13 @@ class GPQMFRL(MultiFidelityAlgorithm):
         highest known level ``j < level`` gives ``Q̂_j(s, a) + β_{j+1} + … + β_level``; pairs no
         level knows take ``Q̂_0(s, a)`` (its optimistic prior) plus all those bonuses.
         """
+        return self._q_and_known(obs, level)[0]
+
+    def _q_and_known(self, obs: Any, level: int) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """`q_estimate` and which actions some level knows (std ≤ σ_th)."""
         if self.top_only:
-            return self._predict(obs, level)[0].copy()
+            mean, std = self._predict(obs, level)
+            return mean.copy(), std <= self.sigma_th
         A = self.n_actions
         q = np.empty(A)
         done = np.zeros(A, dtype=bool)
@@ -335,7 +468,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
             q[known] = mean[known] + bonus
             done |= known
         q[~done] = self._predict(obs, 0)[0][~done] + float(self.beta[1 : level + 1].sum())
-        return q
+        return q, done
 
     def _argmax(self, q: NDArray[np.float64], deterministic: bool) -> int:
         best = np.flatnonzero(q >= q.max() - 1e-9)
@@ -368,7 +501,13 @@ class GPQMFRL(MultiFidelityAlgorithm):
         self.model_for(level).add(obs, action, reward, next_obs, terminated)
 
     def _greedy_action(self, obs: Any, deterministic: bool = True) -> int:
-        return self._argmax(self.q_estimate(obs, self.top), deterministic=deterministic)
+        """The policy ``predict`` follows: the best action among those some level knows (an
+        unknown pair's value is its optimistic prior, a reason to explore, not to exploit);
+        ``chooseAction``'s value when no action is known yet."""
+        q, known = self._q_and_known(obs, self.top)
+        if known.any():
+            q = np.where(known, q, -np.inf)
+        return self._argmax(q, deterministic=deterministic)
 
     def q_values(self, obs: Any, level: int | None = None) -> NDArray[np.float64]:
         """``Q̂_level(s, ·)``, the posterior mean of one level's GP (default the top)."""
@@ -401,6 +540,8 @@ class GPQMFRL(MultiFidelityAlgorithm):
         stats = {f"data_{k}": float(self.models[k].n) for k in self.levels}
         if self.fit_samples_taken:
             stats["fit_samples"] = float(self.fit_samples_taken)
+        if self.probe_samples_taken:
+            stats["probe_samples"] = float(self.probe_samples_taken)
         return stats
 
     # ------------------------------------------------------------------ hyperparameters
@@ -420,6 +561,8 @@ class GPQMFRL(MultiFidelityAlgorithm):
         ``num_timesteps``), then ``total_timesteps`` learning samples follow; the logger reports
         them as ``train/fit_samples``.
         """
+        if self._scale_pending:
+            self.probe_reward_range()
         if not self._batch_fitted:
             self.fit_batch()
         return super().learn(
@@ -437,21 +580,13 @@ class GPQMFRL(MultiFidelityAlgorithm):
         """
         from mf_agents.gp import ExactGP
 
-        env, chain = self.gym_env, self.chain
         level = self.top if self.top_only else self.fit_fidelity
-        obs, _ = env.reset(seed=self.seed, options={"fidelity": level})
-        X, rewards, ends = [], [], []
         model = self.model_for(level)
-        for _ in range(self.fit_samples):
-            a = int(self._rng.integers(self.n_actions))
-            next_obs, r, terminated, truncated, _ = env.step(a)
-            X.append(model.inputs(obs)[a])
-            rewards.append(float(r))
-            ends.append(bool(terminated or truncated))
-            obs = next_obs
-            self.fit_samples_taken += 1
-            if terminated or truncated:
-                obs, _ = env.reset(options={"fidelity": chain.fidelity})
+        batch = self._random_rollout(level, self.fit_samples)
+        self.fit_samples_taken += len(batch)
+        X = [model.inputs(t[0])[t[1]] for t in batch]
+        rewards = [t[2] for t in batch]
+        ends = [t[5] for t in batch]
         y = np.zeros(len(rewards))
         acc = 0.0
         for j in range(len(rewards) - 1, -1, -1):
@@ -473,8 +608,6 @@ class GPQMFRL(MultiFidelityAlgorithm):
             m.set_kernel(kernel.copy())
         self._cache.clear()
         self._batch_fitted = True
-        self._obs = None
-        self.num_timesteps = chain.total_samples
         return kernel
 
     # ------------------------------------------------------------------ save / load

@@ -19,14 +19,15 @@ the ``(s'_j, a)`` points as a registered query set of the engine instead.
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from collections.abc import Hashable
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mf_agents.gp import ExactGP, SEKernel
 
-__all__ = ["QFunctionGP", "bootstrap_targets"]
+__all__ = ["LowerLevelPrior", "PriorMean", "QFunctionGP", "bootstrap_targets"]
 
 FloatArray = NDArray[np.float64]
 
@@ -58,8 +59,43 @@ def bootstrap_targets(
     return r + gamma * best * ~np.asarray(terminal, dtype=bool)
 
 
+class PriorMean(Protocol):
+    """A prior mean of ``Q̂`` that changes over time (e.g. the level below's estimate)."""
+
+    def values(self, obs: FloatArray) -> FloatArray:
+        """The prior mean of every action at each observation: ``(k, d)`` → ``(k, A)``."""
+
+    def version(self) -> Hashable:
+        """Changes whenever `values` may have changed."""
+
+
+class LowerLevelPrior:
+    """``Q̂_{i-1}(s, a) + β_i``: the level below's posterior mean plus the bonus, as the prior
+    mean of level ``i``'s Q function.
+
+    Args:
+        below: The level below's Q function.
+        beta: β_i.
+    """
+
+    def __init__(self, below: QFunctionGP, beta: float) -> None:
+        self.below = below
+        self.beta = float(beta)
+
+    def values(self, obs: FloatArray) -> FloatArray:
+        return self.below.mean_all(obs) + self.beta
+
+    def version(self) -> Hashable:
+        return self.below.revision
+
+
 class QFunctionGP:
     """``Q̂(s, a)`` of one level: a GP over ``(s, a)`` and the level's transitions.
+
+    With a ``prior`` (GPQ-MFRL above the lowest level: the level below's estimate plus β) the
+    GP models ``Q̂ - prior`` with mean zero, so a pair without data of its own takes the prior's
+    value, in the posterior mean and in the bootstrapped targets alike; when the prior changes
+    (the level below learned) the stored prior values are recomputed and the targets retrained.
 
     Args:
         obs_dim: Length ``d`` of a (flat) observation.
@@ -75,6 +111,8 @@ class QFunctionGP:
         fit_every: Exact GP: refit the hyperparameters on the current data every so many
             samples; sparse GP: refit them at every refresh of the inducing points. ``None``
             keeps them fixed.
+        prior: A [`PriorMean`][mf_agents.model_free.qmodel.PriorMean] in place of the constant
+            ``q_init`` (which is then unused).
 
     Example:
         >>> q = QFunctionGP(1, 2, SEKernel([1.0, 0.5], 100.0, 1.0), q_init=0.0, gamma=0.9)
@@ -95,9 +133,16 @@ class QFunctionGP:
         inducing_fraction: float | None = None,
         refresh_every: int = 10,
         fit_every: int | None = None,
+        prior: PriorMean | None = None,
     ) -> None:
         self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
         self.q_init, self.gamma = float(q_init), float(gamma)
+        self.prior = prior
+        # the GP's constant mean: q_init, or 0 when it models the residual from a prior
+        self._base = 0.0 if prior is not None else self.q_init
+        self._prior_version: Hashable = None
+        self._prior_x = np.zeros(0)  # prior at the data's (s_j, a_j)
+        self._prior_next = np.zeros((0, int(n_actions)))  # prior at (s'_j, ·)
         self.action_scale = float(action_scale)
         self.inducing_fraction = inducing_fraction
         self.refresh_every = int(refresh_every)
@@ -134,14 +179,14 @@ class QFunctionGP:
 
     def _make_gp(self, kernel: SEKernel) -> Any:
         if self.inducing_fraction is None:
-            return ExactGP(self.input_dim, 1, kernel=kernel, mean=self.q_init, fit_every=None)
+            return ExactGP(self.input_dim, 1, kernel=kernel, mean=self._base, fit_every=None)
         from mf_agents.gp import SparseGP
 
         return SparseGP(
             self.input_dim,
             1,
             kernel=kernel,
-            mean=self.q_init,
+            mean=self._base,
             inducing_fraction=self.inducing_fraction,
             refresh_every=self.refresh_every,
             refit_on_refresh=self.fit_every is not None,
@@ -153,18 +198,70 @@ class QFunctionGP:
         acts = np.arange(self.n_actions, dtype=np.float64) * self.action_scale
         return np.column_stack([np.repeat(s[None], self.n_actions, axis=0), acts])
 
+    @property
+    def revision(self) -> Hashable:
+        """Changes whenever the posterior may have: a sample absorbed, or the prior changed."""
+        version = None if self.prior is None else self.prior.version()
+        return (self.n, version)
+
+    def _prior_at(self, obs: FloatArray) -> FloatArray:
+        """The prior mean at observations ``(k, d)``, shape ``(k, A)`` (zeros without prior:
+        the GP's constant mean carries ``q_init`` then)."""
+        if self.prior is None:
+            return np.zeros((len(obs), self.n_actions))
+        return np.asarray(self.prior.values(obs), dtype=np.float64).reshape(len(obs), -1)
+
+    def sync_prior(self, retrain: bool = True) -> None:
+        """Recompute the stored prior values and retrain when the prior has changed
+        (``retrain=False``: the targets already agree with it, as after a load)."""
+        if self.prior is None:
+            return
+        version = self.prior.version()
+        if version == self._prior_version:
+            return
+        self._prior_version = version
+        n = self.n
+        if n:
+            S = self.gp.X[:n, : self.obs_dim]
+            acts = np.asarray(self.gp.X[:n, self.obs_dim] / self.action_scale).round()
+            self._prior_x = self._prior_at(S)[np.arange(n), acts.astype(np.int64)]
+            S2 = np.asarray(self._next_obs, dtype=np.float64).reshape(n, self.obs_dim)
+            self._prior_next = self._prior_at(S2)
+            if retrain:
+                self.retarget()
+
     def predict_all(self, obs: Any) -> tuple[FloatArray, FloatArray]:
         """Posterior mean ``Q̂(s, ·)`` and std of every action at ``obs``, each ``(A,)``."""
+        self.sync_prior()
         mean, std = self.gp.predict(self.inputs(obs))
-        return np.asarray(mean)[:, 0], np.asarray(std)
+        s = np.asarray(obs, dtype=np.float64).reshape(1, -1)
+        return np.asarray(mean)[:, 0] + self._prior_at(s)[0], np.asarray(std)
+
+    def mean_all(self, obs: Any) -> FloatArray:
+        """Posterior mean ``Q̂(s, ·)`` at many observations ``(k, d)``, shape ``(k, A)``,
+        without the variances (the exact GP reads it off its weights)."""
+        self.sync_prior()
+        S = np.asarray(obs, dtype=np.float64).reshape(-1, self.obs_dim)
+        prior = self._prior_at(S)
+        n = self.n
+        if not n:
+            return self._base + prior
+        if not self.exact:
+            X = np.concatenate([self.inputs(s) for s in S])
+            mean, _ = self.gp.predict(X)
+            return np.asarray(mean)[:, 0].reshape(len(S), self.n_actions) + prior
+        k_s, _ = self._split_kernel()
+        return self._base + prior + k_s(S, self.gp.X[:n, : self.obs_dim]) @ self._action_weights()
 
     def add(self, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool) -> None:
         """Absorb one transition and retrain every target of the level (batch retraining)."""
+        self.sync_prior()
         x = self.inputs(obs)[int(action)]
+        s_next = np.asarray(next_obs, dtype=np.float64).reshape(-1)
+        self._append_prior(x[None, : self.obs_dim], np.array([int(action)]), s_next[None])
         self.gp.add(x, float(reward))
         self._rewards.append(float(reward))
         self._terminal.append(bool(terminated))
-        s_next = np.asarray(next_obs, dtype=np.float64).reshape(-1)
         self._next_obs.append(s_next)
         self._extend_next_states(1)
         exact = self.exact
@@ -191,12 +288,21 @@ class QFunctionGP:
         S2 = np.asarray(next_obs, dtype=np.float64).reshape(-1, self.obs_dim)
         r = np.asarray(rewards, dtype=np.float64).reshape(-1)
         X = np.column_stack([S, acts * self.action_scale])
+        self.sync_prior()
+        self._append_prior(S, acts, S2)
         self.gp.add(X, r)
         self._rewards.extend(r.tolist())
         self._terminal.extend(bool(t) for t in np.asarray(terminated).reshape(-1))
         self._next_obs.extend(np.array(s) for s in S2)
         self._extend_next_states(len(S2))
         self.retarget()
+
+    def _append_prior(self, S: FloatArray, acts: Any, S2: FloatArray) -> None:
+        if self.prior is None:
+            return
+        px = self._prior_at(S)[np.arange(len(S)), np.asarray(acts, dtype=np.int64)]
+        self._prior_x = np.concatenate([self._prior_x, px])
+        self._prior_next = np.concatenate([self._prior_next, self._prior_at(S2)])
 
     # ------------------------------------------------------------------ next-state values
     def _split_kernel(self) -> tuple[SEKernel, float]:
@@ -235,15 +341,22 @@ class QFunctionGP:
     def next_values(self) -> FloatArray:
         """``Q̂(s'_j, a)`` for every sample ``j`` and action ``a``, shape ``(n, A)``."""
         n = self.n
+        prior = self._prior_next[:n] if self.prior is not None else 0.0
         if not self.exact:
             mean, _ = self.gp.predict_registered(self._qid)
-            return np.asarray(mean)[:, 0].reshape(n, self.n_actions)
+            return np.asarray(mean)[:, 0].reshape(n, self.n_actions) + prior
+        return self._base + prior + self._M[:n, :n] @ self._action_weights()
+
+    def _action_weights(self) -> FloatArray:
+        """``w ⊙ K_a``: the representer weights times the action kernel, shape ``(n, A)``
+        (the mean at observations ``S`` is then the base plus ``k_s(S, S_data) @`` this)."""
+        n = self.n
         _, l_a = self._split_kernel()
         acts = np.arange(self.n_actions, dtype=np.float64) * self.action_scale
         data_acts = self.gp.X[:n, self.obs_dim]
         K_a = np.exp(-0.5 * ((acts[:, None] - data_acts[None, :]) / l_a) ** 2)  # (A, n)
         w = self.gp.weights()[:, 0]
-        return self.q_init + self._M[:n, :n] @ (w[:, None] * K_a.T)
+        return np.asarray(w[:, None] * K_a.T)
 
     def targets(self) -> FloatArray:
         """``y_j = r_j + γ max_a Q̂(s'_j, a)`` (``r_j`` at terminals) from the current posterior."""
@@ -252,7 +365,8 @@ class QFunctionGP:
     def retarget(self) -> None:
         """One sweep of batch retraining: recompute all targets and refit the posterior mean."""
         if self.n:
-            self.gp.set_targets(self.targets())
+            y = self.targets()
+            self.gp.set_targets(y - self._prior_x[: self.n] if self.prior is not None else y)
 
     def set_kernel(self, kernel: SEKernel) -> None:
         """Use new hyperparameters (refactorises once)."""
@@ -262,7 +376,9 @@ class QFunctionGP:
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:
-        """The GP (data, kernel, query set) and the transitions, as plain values."""
+        """The GP (data, kernel, query set) and the transitions, as plain values (the prior is
+        brought up to date first, as any query would)."""
+        self.sync_prior()
         return {
             "gp": self.gp.state_dict(),
             "rewards": np.asarray(self._rewards, dtype=np.float64),
@@ -279,3 +395,5 @@ class QFunctionGP:
         self._terminal = [bool(t) for t in state["terminal"]]
         self._next_obs = [np.array(s) for s in state["next_obs"]]
         self._rebuild_next_states()
+        self._prior_version = None  # saved in sync with the prior: recompute its values only
+        self.sync_prior(retrain=False)

@@ -10,7 +10,14 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from mf_gym.envs.gridnav.layout import ARENA_SIZE, HIT_REWARD, GridNavLayout, render_arena
+from mf_gym.envs.gridnav.layout import (
+    ARENA_SIZE,
+    GOAL_REWARD,
+    HIT_REWARD,
+    STEP_REWARD,
+    GridNavLayout,
+    render_arena,
+)
 
 __all__ = ["GridNavLevel"]
 
@@ -43,6 +50,8 @@ class GridNavLevel(gym.Env):
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(layout.n_actions)
         self.observation_space = spaces.Box(0.0, ARENA_SIZE, shape=(2,), dtype=np.float32)
+        #: Bounds of one step's reward: a hit, a plain step or the goal.
+        self.reward_range = (min(HIT_REWARD, STEP_REWARD), max(GOAL_REWARD, STEP_REWARD))
         self.state_space = spaces.Box(0.0, ARENA_SIZE, shape=(2,), dtype=np.float64)
 
     @abstractmethod

@@ -90,6 +90,18 @@ class HighwayFull(HighwayEnv):
         bound = 1.0 if bounded else np.inf
         self.observation_space = spaces.Box(-bound, bound, shape=shape, dtype=np.float32)
 
+    @property
+    def reward_range(self) -> tuple[float, float]:
+        """Bounds of one step's reward: ``[0, 1]`` when highway-env normalises it (the
+        default), else the span of its weighted terms (collision, speed, right lane; off the
+        road it is 0)."""
+        c = self.config
+        if c.get("normalize_reward", True):
+            return (0.0, 1.0)
+        low = min(0.0, float(c["collision_reward"]))
+        high = max(0.0, float(c["high_speed_reward"]) + float(c["right_lane_reward"]))
+        return (low, high)
+
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = super().step(action)
         return self._flat(obs), float(reward), bool(terminated), bool(truncated), info

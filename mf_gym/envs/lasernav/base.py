@@ -113,6 +113,8 @@ class LaserNavBase(gym.Env[NDArray[np.float32], np.int64]):
         )
         #: Angular velocity of each action [rad/s], shape ``(N_ACTIONS,)``.
         self.omegas = np.linspace(-OMEGA_MAX, OMEGA_MAX, N_ACTIONS)
+        #: Bounds of one step's reward: a collision, or every beam at its longest range.
+        self.reward_range = (COLLISION_REWARD, self.n_beams * MAX_RANGE)
         self._obs = np.full(self.n_beams, MAX_RANGE, dtype=np.float32)
         self._crashed = False
 

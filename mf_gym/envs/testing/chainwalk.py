@@ -72,6 +72,8 @@ class ChainWalkLevel(gym.Env):
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(2)
         self.observation_space = spaces.Box(0.0, float(n - 1), shape=(1,), dtype=np.float32)
+        #: Bounds of one step's reward: a bump (or slip), a plain move, or the right end.
+        self.reward_range = (BUMP_REWARD, GOAL_REWARD)
         self.state_space = spaces.Box(0.0, float(n - 1), shape=(1,), dtype=np.float64)
         self._pos = start
 

@@ -1,0 +1,104 @@
+"""GPQ-MFRL's defaults, derived from the chain's reward range and γ.
+
+The paper's laser-chain values (σ_th = 15, σ_th^sum = 60, SE signal std σ = 102.74, noise
+variance ω² = 20) are in the units of its Q values. Its rewards lie in ``[-50, 35]`` (a
+collision, or 7 beams at their 5 m range) and γ = 0.9, so its Q values span at most
+``(35 - (-50)) / (1 - 0.9) = 850``. `QScale` keeps each paper value as that fraction of the span
+and applies it to the span of the chain at hand, so a chain whose rewards are twenty times larger
+gets thresholds and a kernel twenty times larger, and the paper's chain gets the paper's values.
+The prior mean is optimistic: no return exceeds ``max(r_max, r_max / (1 - γ))``.
+
+Example:
+    >>> scale = QScale(-50.0, 35.0, 0.9)
+    >>> round(scale.span, 6), round(scale.q_init, 6)
+    (850.0, 350.0)
+    >>> round(scale.sigma_th, 6), round(scale.sigma_sum_th, 6), round(scale.signal_std, 6)
+    (15.0, 60.0, 102.74)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = [
+    "NOISE_STD_FRACTION",
+    "PAPER_Q_SPAN",
+    "SIGMA_SUM_TH_FRACTION",
+    "SIGMA_TH_FRACTION",
+    "SIGNAL_STD_FRACTION",
+    "QScale",
+]
+
+#: Span of Q on the paper's laser chain: rewards in ``[-50, 35]``, γ = 0.9.
+PAPER_Q_SPAN = (35.0 - (-50.0)) / (1.0 - 0.9)
+#: σ_th = 15 as a fraction of that span.
+SIGMA_TH_FRACTION = 15.0 / PAPER_Q_SPAN
+#: σ_th^sum = 60 as a fraction of that span.
+SIGMA_SUM_TH_FRACTION = 60.0 / PAPER_Q_SPAN
+#: The kernel's signal standard deviation σ = 102.74 as a fraction of that span.
+SIGNAL_STD_FRACTION = 102.74 / PAPER_Q_SPAN
+#: The kernel's noise standard deviation ω = √20 as a fraction of that span.
+NOISE_STD_FRACTION = math.sqrt(20.0) / PAPER_Q_SPAN
+
+
+@dataclass(frozen=True)
+class QScale:
+    """The scale of Q values on a chain whose step rewards lie in ``[r_min, r_max]``.
+
+    Args:
+        r_min: Lowest reward of one step.
+        r_max: Highest reward of one step.
+        gamma: Discount γ in ``[0, 1)``.
+
+    Raises:
+        ValueError: When a bound is not finite, ``r_min > r_max`` or γ is outside ``[0, 1)``.
+    """
+
+    r_min: float
+    r_max: float
+    gamma: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.r_min) and math.isfinite(self.r_max)):
+            raise ValueError(f"reward range must be finite, got ({self.r_min}, {self.r_max})")
+        if self.r_min > self.r_max:
+            raise ValueError(f"reward range needs low <= high, got ({self.r_min}, {self.r_max})")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ValueError(f"gamma must be in [0, 1), got {self.gamma}")
+
+    @property
+    def span(self) -> float:
+        """``(r_max - r_min) / (1 - γ)``: how far apart two Q values can be (at least as wide
+        as any chain's real spread). A constant reward (``r_min == r_max``) gets the span of
+        rewards in ``[0, max(|r|, 1)]`` instead, so the thresholds stay positive."""
+        width = self.r_max - self.r_min
+        if width <= 1e-12 * max(1.0, abs(self.r_max)):
+            width = max(abs(self.r_max), 1.0)
+        return width / (1.0 - self.gamma)
+
+    @property
+    def q_init(self) -> float:
+        """An optimistic prior mean: ``max(r_max, r_max / (1 - γ))``, above every return (the
+        first term for all-negative rewards, where an episode that ends at once is best)."""
+        return max(self.r_max, self.r_max / (1.0 - self.gamma))
+
+    @property
+    def sigma_th(self) -> float:
+        """σ_th: `SIGMA_TH_FRACTION` of the span."""
+        return SIGMA_TH_FRACTION * self.span
+
+    @property
+    def sigma_sum_th(self) -> float:
+        """σ_th^sum: `SIGMA_SUM_TH_FRACTION` of the span."""
+        return SIGMA_SUM_TH_FRACTION * self.span
+
+    @property
+    def signal_std(self) -> float:
+        """The SE kernel's signal standard deviation: `SIGNAL_STD_FRACTION` of the span."""
+        return SIGNAL_STD_FRACTION * self.span
+
+    @property
+    def noise_std(self) -> float:
+        """The kernel's noise standard deviation: `NOISE_STD_FRACTION` of the span."""
+        return NOISE_STD_FRACTION * self.span

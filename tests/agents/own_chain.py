@@ -1,0 +1,147 @@
+"""PondWalk: a chain of our own that no experiment, default or tuning uses.
+
+A point robot in the unit square walks from the south-west corner to a goal square in the
+north-east corner around a pond. Rewards are on a scale of their own (no shipped chain has it):
+``-1`` a step, ``-10`` a step that ends in the pond, ``0`` on reaching the goal (terminal), so
+every return is negative. Four actions move 0.1 north, east, south or west. The levels differ in
+their dynamics, as a cheap simulator differs from the real robot:
+
+* level 0: exact moves;
+* level 1: moves 10 % short, with Gaussian noise of 0.01;
+* level 2 (three-level version only): moves 15 % short, a drift of 0.02 to the south and noise
+  of 0.02.
+
+The state is the position (placeable: ``get_state`` / ``reset(options={"state": s})``), the same
+coordinates at every level. Used by ``tests/agents/test_own_chain.py`` and
+``python tests/agents/own_chain.py`` (the measurement behind the note on issue #15).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from mf_gym import MultiFidelityEnv
+
+STEP = 0.1
+START = (0.1, 0.1)
+#: The pond: a disc in the middle of the square.
+POND_CENTRE, POND_RADIUS = (0.5, 0.5), 0.2
+#: The goal: x and y both at least this.
+GOAL = 0.8
+MOVES = np.array([[0.0, 1.0], [1.0, 0.0], [0.0, -1.0], [-1.0, 0.0]])
+#: (step scale, southward drift, noise std) per level.
+LEVELS = ((1.0, 0.0, 0.0), (0.9, 0.0, 0.01), (0.85, 0.02, 0.02))
+
+
+class PondLevel(gym.Env[NDArray[np.float32], np.int64]):
+    """One level of PondWalk (see the module)."""
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(self, level: int, max_steps: int = 50) -> None:
+        self.scale, self.drift, self.noise = LEVELS[level]
+        self.max_steps = max_steps
+        self.action_space = spaces.Discrete(4)
+        self.observation_space = spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32)
+        self.reward_range = (-10.0, 0.0)
+        self._pos = np.array(START)
+        self._t = 0
+
+    def get_state(self) -> NDArray[np.float64]:
+        return self._pos.copy()
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        if options and "state" in options:
+            self._pos = np.clip(np.asarray(options["state"], dtype=np.float64), 0.0, 1.0)
+        else:
+            self._pos = np.array(START) + self.np_random.uniform(-0.02, 0.02, size=2)
+        self._t = 0
+        return self._pos.astype(np.float32), {}
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        move = MOVES[int(action)] * STEP * self.scale + np.array([0.0, -self.drift])
+        if self.noise:
+            move = move + self.np_random.normal(0.0, self.noise, size=2)
+        self._pos = np.clip(self._pos + move, 0.0, 1.0)
+        self._t += 1
+        at_goal = bool(self._pos[0] >= GOAL and self._pos[1] >= GOAL)
+        in_pond = float(np.hypot(*(self._pos - POND_CENTRE))) < POND_RADIUS
+        reward = 0.0 if at_goal else (-10.0 if in_pond else -1.0)
+        return self._pos.astype(np.float32), reward, at_goal, self._t >= self.max_steps, {}
+
+
+def make_pond_chain(n_levels: int = 2) -> MultiFidelityEnv:
+    """PondWalk with 2 or 3 levels (costs 1, 10[, 100])."""
+    return MultiFidelityEnv([PondLevel(k) for k in range(n_levels)])
+
+
+def greedy_reaches_goal(model: Any, n_levels: int, seed: int, max_steps: int = 40) -> bool:
+    """Whether the learner's greedy policy walks from the start to the goal at the top level (on
+    a separate copy of the top level, whose samples nobody counts)."""
+    env = PondLevel(n_levels - 1, max_steps=max_steps)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(max_steps):
+        obs, _, terminated, truncated, _ = env.step(int(model.predict(obs, deterministic=True)[0]))
+        if terminated:
+            return True
+        if truncated:
+            break
+    return False
+
+
+def top_samples_to_goal(
+    learner_cls: type[Any], n_levels: int, seed: int, budget: int, every: int = 25
+) -> int | None:
+    """Top-level samples a learner with default settings takes until its greedy policy reaches
+    the goal at the top level, checked every ``every`` samples over all levels; ``None`` when
+    it does not within ``budget`` samples over all levels."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Check(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.reached: int | None = None
+            self.last_top = -1
+
+        def _on_step(self) -> bool:
+            model: Any = self.model
+            top = int(model.samples_per_fidelity[-1])
+            if self.num_timesteps % every or top == self.last_top:
+                return True
+            self.last_top = top
+            if greedy_reaches_goal(model, n_levels, seed):
+                self.reached = top
+                return False
+            return True
+
+    check = Check()
+    learner_cls(make_pond_chain(n_levels), seed=seed).learn(budget, callback=check)
+    return check.reached
+
+
+if __name__ == "__main__":  # the measurement: python tests/agents/own_chain.py [seeds] [budget]
+    from mf_agents.model_free import GPQ, GPQMFRL
+
+    seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 5
+    budget = int(sys.argv[2]) if len(sys.argv) > 2 else 3000
+    for levels in (2, 3):
+        for cls in (GPQMFRL, GPQ):
+            start = time.perf_counter()
+            runs = [top_samples_to_goal(cls, levels, s, budget) for s in range(seeds)]
+            done = [r for r in runs if r is not None]
+            print(
+                f"{levels} levels {cls.__name__:8s} top samples to the goal: {runs} "
+                f"({len(done)}/{seeds} reached; mean of those {np.mean(done) if done else 'nan'}) "
+                f"{time.perf_counter() - start:.0f} s",
+                flush=True,
+            )
