@@ -61,6 +61,12 @@ class _Timed:
 
         model.planner.plan = timed_plan  # type: ignore[method-assign]
 
+    def per_step(self, total: float, steps: int, digits: int) -> dict[str, float]:
+        """Milliseconds per step in the model updates, the planning and the rest of ``total``."""
+        parts = (self.update_s, self.plan_s, total - self.update_s - self.plan_s)
+        keys = ("update_ms_per_step", "plan_ms_per_step", "other_ms_per_step")
+        return {k: round(1e3 * v / steps, digits) for k, v in zip(keys, parts, strict=True)}
+
     def _timed_add(self, add: Any) -> Any:
         def timed(*args: Any, **kwargs: Any) -> Any:
             t = time.perf_counter()
@@ -87,11 +93,7 @@ def run(cls: type[ModelBasedAlgorithm], steps: int, seed: int) -> dict[str, Any]
         "steps": model.num_timesteps,
         "setup_s": round(setup, 2),
         "learn_s": round(total, 2),
-        "update_ms_per_step": round(1e3 * timer.update_s / model.num_timesteps, 3),
-        "plan_ms_per_step": round(1e3 * timer.plan_s / model.num_timesteps, 3),
-        "other_ms_per_step": round(
-            1e3 * (total - timer.update_s - timer.plan_s) / model.num_timesteps, 3
-        ),
+        **timer.per_step(total, model.num_timesteps, 3),
         "top_samples": int(model.samples_per_fidelity[-1]),
         "V_s0": round(model.value(np.array([1.5, 1.5])), 3),
     }
@@ -131,11 +133,7 @@ def run_readings(steps: int, seed: int, env_id: str) -> dict[str, Any]:
         "samples_per_level": "/".join(str(int(n)) for n in model.samples_per_fidelity),
         "setup_s": round(setup, 2),
         "learn_s": round(total, 2),
-        "update_ms_per_step": round(1e3 * timer.update_s / model.num_timesteps, 1),
-        "plan_ms_per_step": round(1e3 * timer.plan_s / model.num_timesteps, 1),
-        "other_ms_per_step": round(
-            1e3 * (total - timer.update_s - timer.plan_s) / model.num_timesteps, 1
-        ),
+        **timer.per_step(total, model.num_timesteps, 1),
         "next_cell_tables_MB": round(tables / 2**20, 1),
         "planner_sparse_MB": round(sparse_bytes / 2**20, 1),
         "planner_nnz_per_level": "/".join(str(n) for n in nnz),

@@ -36,8 +36,10 @@ LEARNERS = ("gpvi-mfrl", "gpq-mfrl")
 #: The chains, by the name their trials' labels carry: LaserNav first (the paper's table).
 CHAINS = {"LaserNav": LASERNAV, "GridNav": GRIDNAV}
 #: LaserNav: samples over all levels, top-level cap, samples between greedy evaluations, cap
-#: on an evaluation episode. GP-VI-MFRL reaches 100 real samples after about 420 in all.
-LASER_BUDGET = (1000, 100, 50, 200)
+#: on an evaluation episode. Every run stops at 100 real samples: GP-VI-MFRL gets there after
+#: about 420 samples in all (about 75 s, its planner's cost), GPQ-MFRL after about 1500 (seed 0:
+#: 968 / 458 / 100 per level, 12 s); within 1000 it stays below the top.
+LASER_BUDGET = (3000, 100, 50, 200)
 
 
 def _label(learner: str, chain: str) -> str:
