@@ -81,6 +81,14 @@ class GPQMFRL(MultiFidelityAlgorithm):
     pair is unknown below, up when the last ``window`` pairs are known in sum) are the base class's;
     σ is the posterior standard deviation throughout.
 
+    Above the lowest level the GP's prior mean is, by default, the level below's estimate plus
+    β (``prior_from_below``): a pair without data of its own at level ``i`` is worth ``Q̂_{i-1} +
+    β_i`` in the targets as in ``chooseAction`` (with the paper's constant prior the targets
+    value every untried action at ``q_init`` while ``chooseAction`` values it from below, so the
+    tried actions look better than they are and the others are never tried). ``predict`` exploits:
+    it takes the best action among those some level knows (``chooseAction``'s values when none
+    is known).
+
     With ``cross_fidelity=True`` (beyond the paper) ``Q̂_k`` is instead the autoregressive GP
     ``Q_k = ρ_k Q_{k-1} + δ_k`` over the transitions of levels ``0 … k``
     ([`CrossFidelityQFunctions`][mf_agents.model_free.cross_fidelity.CrossFidelityQFunctions]), each
