@@ -91,6 +91,7 @@ def _laser_rows(groups: dict[str, list[Result]]) -> list[dict[str, str]]:
 
     The cumulative reward is over the first ``N`` real samples, ``N`` the fewest any run that
     reached the top level took; runs that never reached it are counted in the first column.
+    A collision is a negative reward (LaserNav pays the sum of the readings, −50 on one).
     """
     reached = [len(r["top_rewards"]) for rs in groups.values() for r in rs if len(r["top_rewards"])]
     at = min(reached, default=0)
@@ -105,6 +106,11 @@ def _laser_rows(groups: dict[str, list[Result]]) -> list[dict[str, str]]:
                 "samples per level": " / ".join(f"{m:.0f}" for m in samples.mean(axis=0)),
                 f"cumulative reward, first {at} real samples": (
                     mean_std([float(np.sum(r["top_rewards"][:at])) for r in up], 0) if up else "nan"
+                ),
+                f"collisions in the first {at}": (
+                    mean_std([float(np.sum(r["top_rewards"][:at] < 0)) for r in up], 1)
+                    if up
+                    else "nan"
                 ),
                 "mean reward per real sample": (
                     mean_std([float(np.mean(r["top_rewards"])) for r in up], 1) if up else "nan"

@@ -77,6 +77,10 @@ def test_lasernav_table_counts_the_real_samples_of_the_runs_that_got_there(tmp_p
     assert q["cumulative reward, first 3 real samples"] == "-40 ± 0"  # the one run up there
     assert (vi["runs reaching the top"], q["runs reaching the top"]) == ("2/2", "1/2")
     assert q["mean reward per real sample"] == "-6.0 ± 0.0"
+    assert (vi["collisions in the first 3"], q["collisions in the first 3"]) == (
+        "0.0 ± 0.0",
+        "1.0 ± 0.0",
+    )
     assert vi["final greedy return"] == "30 ± 0"  # 30 and 31: one decimal short of a tie
     assert vi["samples per level"] == "60 / 36 / 4"  # (37 + 36) / 2 rounds to even
     text = (tmp_path / "summary.md").read_text()
