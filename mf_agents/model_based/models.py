@@ -142,7 +142,8 @@ class TabularTransitionModel:
     """Counts of observed next cells per (cell, action): RMax's model.
 
     A pair is known after ``m`` visits; its ``std()`` is 0 then and 1 before, so the switching
-    rules of the GP learners apply unchanged.
+    rules of the GP learners apply unchanged. Tables above `FLOAT64_ENTRIES` numbers keep
+    int32 counts and float32 probabilities.
 
     Args:
         grid: The planner's grid.
@@ -155,9 +156,11 @@ class TabularTransitionModel:
             raise ValueError(f"m must be >= 1, got {m}")
         self.grid, self.n_actions, self.m = grid, int(n_actions), int(m)
         n = grid.n_cells
-        self.counts = np.zeros((n, self.n_actions, n), dtype=np.int64)
+        large = n * self.n_actions * n > FLOAT64_ENTRIES
+        # large grids (laser readings): half the memory, counts far below 2^31
+        self.counts = np.zeros((n, self.n_actions, n), dtype=np.int32 if large else np.int64)
         self._visits = np.zeros((n, self.n_actions), dtype=np.int64)
-        self._P = np.zeros((n, self.n_actions, n))
+        self._P = np.zeros((n, self.n_actions, n), dtype=np.float32 if large else np.float64)
 
     def add(self, state: NDArray[np.float64], action: int, next_state: NDArray[np.float64]) -> None:
         """Count one transition."""
@@ -185,11 +188,12 @@ class TabularTransitionModel:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore the counts."""
-        self.counts = np.asarray(state["counts"], dtype=np.int64).copy()
+        self.counts = np.asarray(state["counts"], dtype=self.counts.dtype).copy()
         self.m = int(state["m"])
-        self._visits = self.counts.sum(axis=2)
+        self._visits = self.counts.sum(axis=2, dtype=np.int64)
         totals = self.counts.sum(axis=2, keepdims=True)
-        self._P = np.divide(self.counts, totals, out=np.zeros(self.counts.shape), where=totals > 0)
+        out = np.zeros(self.counts.shape, dtype=self._P.dtype)
+        self._P = np.divide(self.counts, totals, out=out, where=totals > 0)
 
     @property
     def n(self) -> int:

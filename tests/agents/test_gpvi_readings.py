@@ -128,3 +128,21 @@ def test_reading_grid_size_grows_as_bins_to_the_beams() -> None:
     assert reading_grid(7, bins=4).n_cells == 4**7
     # 4 bins over 7 beams and 19 actions is over the planner's limit
     assert (4**7) ** 2 * 19 > MAX_PLANNER_ENTRIES >= (3**7) ** 2 * 19
+
+
+def test_large_tables_are_kept_in_half_precision(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mf_agents.model_based import models
+
+    grid = Grid([0.0], [4.0], (4,))
+    small = models.TabularTransitionModel(grid, 2, m=1)
+    monkeypatch.setattr(models, "FLOAT64_ENTRIES", 10)  # 4 * 2 * 4 = 32 entries: "large"
+    gp, table = models.GPTransitionModel(grid, 2), models.TabularTransitionModel(grid, 2, m=1)
+    assert gp.probabilities().dtype == np.float32 and table.probabilities().dtype == np.float32
+    assert table.counts.dtype == np.int32 and small.counts.dtype == np.int64
+    for t in (small, table):
+        t.add(np.array([0.5]), 1, np.array([1.5]))
+    restored = models.TabularTransitionModel(grid, 2, m=1)
+    restored.load_state_dict(table.state_dict())
+    assert restored.counts.dtype == np.int32 and restored.probabilities().dtype == np.float32
+    np.testing.assert_array_equal(restored.probabilities(), small.probabilities())
+    np.testing.assert_array_equal(restored.std(), small.std())
