@@ -10,6 +10,8 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 
+from mf_gym.suite import SUITE
+
 __all__ = ["CHAIN_IDS", "ENV_SPECS", "LEVEL_IDS", "register_all"]
 
 
@@ -57,6 +59,9 @@ ENV_SPECS: tuple[EnvSpec, ...] = (
     _chain("Highway", "mf_gym.envs.highway:make_highway", None),
     _level("Highway-Fast", "mf_gym.envs.highway:HighwayFast", None),
     _level("Highway-Full", "mf_gym.envs.highway:HighwayFull", None),
+    # The suite: shifted versions of Gymnasium environments (mf_gym.suite; levels truncate
+    # episodes themselves, as the environments they are made from do).
+    *(_chain(name, "mf_gym.suite:make_suite_chain", None, suite_name=name) for name in SUITE),
 )
 
 CHAIN_IDS: tuple[str, ...] = tuple(s.id for s in ENV_SPECS if s.is_chain)

@@ -17,6 +17,8 @@ import inspect
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from mf_gym.suite import SUITE as _SUITE
+
 if TYPE_CHECKING:
     from mf_agents.experiments.trials import Experiment
 
@@ -54,6 +56,7 @@ CHAINS: tuple[str, ...] = (
     "mf_gym/LaserNav180-v0",
     "mf_gym/LaserNavOpen-v0",
     "mf_gym/Highway-v0",
+    *(f"mf_gym/{name}-v0" for name in _SUITE),
 )
 
 #: Top-level samples and total budget of ``value`` and ``mfrl compare``: on GridNav RMax needs

@@ -1,0 +1,404 @@
+"""Any Gymnasium environment as a chain: levels that are shifted versions of one environment.
+
+Most multi-fidelity and sim-to-real setups start from an existing environment and a cheaper or
+shifted version of it: other physics parameters, a coarser time step, added noise. `shifted_chain`
+builds a [`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] from a registered id and one `Shift` per
+level::
+
+    import mf_gym
+
+    chain = mf_gym.shifted_chain(
+        "CartPole-v1",
+        levels=[{"length": 0.8, "force_mag": 12.0}, {}],  # a shifted cart-pole, then the real one
+        costs=[1, 100],
+    )
+
+Each level is ``gym.make(env_id)`` with its shift applied (`ShiftedLevel`). So that switching
+carries the simulator state across levels, a level must be *placeable*; `ShiftedLevel` supplies
+``get_state`` / ``reset(options={"state": s})`` for the families it knows (`state_access_for`):
+
+* classic control (CartPole, MountainCar, Acrobot, Pendulum): the ``state`` vector;
+* MuJoCo: ``qpos`` followed by ``qvel``, placed with ``set_state``.
+
+For any other environment pass ``state_access=`` (a `StateAccess`), or ``placeable=False`` to accept
+that a switch resets the new level instead of carrying the state (and a clear error otherwise).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol, SupportsFloat, runtime_checkable
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from mf_gym.core import ChainError, MultiFidelityEnv
+
+__all__ = [
+    "ClassicControlState",
+    "MujocoState",
+    "Shift",
+    "ShiftedLevel",
+    "StateAccess",
+    "shifted_chain",
+    "state_access_for",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: MuJoCo shifts by name: what each changes in ``env.unwrapped.model``.
+MUJOCO_PARAMS = {
+    "gravity": "the gravity vector (a float sets its z component, e.g. -9.81)",
+    "friction": "a factor on every geom's sliding friction",
+    "mass": "a factor on every body's mass",
+    "timestep": "the integrator's time step (model.opt.timestep)",
+    "frame_skip": "physics steps per action (env.unwrapped.frame_skip)",
+}
+
+
+@runtime_checkable
+class StateAccess(Protocol):
+    """How to read and place the simulator state of one family of environments."""
+
+    def get(self, env: gym.Env) -> FloatArray:
+        """The simulator state of ``env.unwrapped``, a flat float array."""
+
+    def set(self, env: gym.Env, state: FloatArray) -> Any:
+        """Put ``env.unwrapped`` (just reset) in ``state``; return the observation there."""
+
+
+class ClassicControlState:
+    """Gymnasium's classic-control environments: the ``state`` vector (CartPole's
+    ``(x, ẋ, θ, θ̇)``, Pendulum's ``(θ, θ̇)``, ...); the observation is rebuilt from it."""
+
+    def get(self, env: gym.Env) -> FloatArray:
+        return np.asarray(env.unwrapped.state, dtype=np.float64).copy()  # type: ignore[attr-defined]
+
+    def set(self, env: gym.Env, state: FloatArray) -> Any:
+        u: Any = env.unwrapped
+        old = np.asarray(u.state)
+        state = np.asarray(state, dtype=np.float64).reshape(old.shape)
+        u.state = state.astype(old.dtype)
+        for name in ("_get_obs", "_get_ob"):  # Pendulum, Acrobot: features of the state
+            if callable(getattr(u, name, None)):
+                return getattr(u, name)()
+        return np.asarray(u.state, dtype=env.observation_space.dtype)
+
+
+class MujocoState:
+    """MuJoCo environments: ``qpos`` then ``qvel``, placed with ``set_state``."""
+
+    def get(self, env: gym.Env) -> FloatArray:
+        u: Any = env.unwrapped
+        return np.concatenate([u.data.qpos, u.data.qvel]).astype(np.float64)
+
+    def set(self, env: gym.Env, state: FloatArray) -> Any:
+        u: Any = env.unwrapped
+        nq = u.model.nq
+        state = np.asarray(state, dtype=np.float64).reshape(-1)
+        u.set_state(state[:nq], state[nq:])
+        return u._get_obs()
+
+
+def _is_mujoco(env: gym.Env) -> bool:
+    try:
+        from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+    except Exception:  # mujoco not installed: no env can be one
+        return False
+    return isinstance(env.unwrapped, MujocoEnv)
+
+
+def _is_classic_control(env: gym.Env) -> bool:
+    return type(env.unwrapped).__module__.startswith("gymnasium.envs.classic_control")
+
+
+def state_access_for(env: gym.Env) -> StateAccess | None:
+    """The `StateAccess` of ``env``'s family, or ``None`` for a family this module does not know."""
+    if _is_mujoco(env):
+        return MujocoState()
+    if _is_classic_control(env):
+        return ClassicControlState()
+    return None
+
+
+@dataclass(frozen=True)
+class Shift:
+    """How one level differs from the environment it is made from.
+
+    Attributes:
+        params: Physics parameters. Classic control: attributes of ``env.unwrapped`` (CartPole's
+            ``length``, ``masspole``, ``force_mag``, ``gravity``, ``tau``; Pendulum's ``g``,
+            ``m``, ``l``, ``dt``; MountainCar's ``force``, ``gravity``; Acrobot's
+            ``LINK_LENGTH_1``, ``LINK_MASS_2``, ...; CartPole's derived masses follow).
+            MuJoCo: ``gravity``, ``friction`` (factor), ``mass`` (factor), ``timestep``,
+            ``frame_skip`` (see `MUJOCO_PARAMS`).
+        frame_skip: Repeat each action this many times, summing the rewards (a coarser control
+            step), stopping early at the end of an episode.
+        obs_noise: Standard deviation of Gaussian noise added to each observation (clipped to
+            the observation space).
+        transition_noise: Standard deviation of Gaussian noise added to the simulator state
+            after each step (needs a placeable level).
+        make_kwargs: Keyword arguments of ``gym.make`` for this level.
+        modify: ``modify(env.unwrapped)``, called once after the parameters, for anything else.
+    """
+
+    params: Mapping[str, Any] = field(default_factory=dict)
+    frame_skip: int = 1
+    obs_noise: float = 0.0
+    transition_noise: float = 0.0
+    make_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    modify: Callable[[Any], None] | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.frame_skip, int | np.integer) or self.frame_skip < 1:
+            raise ValueError(f"frame_skip must be a whole number >= 1, got {self.frame_skip!r}")
+        for name in ("obs_noise", "transition_noise"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        if self.modify is not None and not callable(self.modify):
+            raise TypeError(f"modify must be callable, got {type(self.modify).__name__}")
+
+    @classmethod
+    def of(cls, spec: Shift | Mapping[str, Any]) -> Shift:
+        """A `Shift` from itself or from a dict: ``Shift``'s field names are its fields, any
+        other key is a physics parameter (``{"length": 0.8, "frame_skip": 2}``).
+
+        Raises:
+            TypeError: For anything else.
+        """
+        if isinstance(spec, Shift):
+            return spec
+        if not isinstance(spec, Mapping):
+            raise TypeError(f"a level is a Shift or a dict, got {type(spec).__name__}")
+        fields = {"params", "frame_skip", "obs_noise", "transition_noise", "make_kwargs", "modify"}
+        own = {k: v for k, v in spec.items() if k in fields}
+        params = {
+            **dict(own.pop("params", {})),
+            **{k: v for k, v in spec.items() if k not in fields},
+        }
+        return cls(params=params, **own)
+
+
+def _numeric_attributes(obj: Any) -> list[str]:
+    names = set(vars(obj)) | {n for n in vars(type(obj)) if n.isupper()}
+    return sorted(
+        n
+        for n in names
+        if not n.startswith("_")
+        and isinstance(getattr(obj, n, None), int | float | np.floating)
+        and not isinstance(getattr(obj, n), bool)
+        and not n.startswith("screen")
+    )
+
+
+def _apply_params(env: gym.Env, params: Mapping[str, Any], name: str) -> None:
+    u: Any = env.unwrapped
+    if _is_mujoco(env):
+        for key, value in params.items():
+            if key == "gravity":
+                g = np.atleast_1d(np.asarray(value, dtype=np.float64))
+                if g.size == 1:
+                    u.model.opt.gravity[2] = float(g[0])
+                else:
+                    u.model.opt.gravity[:] = g
+            elif key == "friction":
+                u.model.geom_friction[:, 0] *= float(value)
+            elif key == "mass":
+                u.model.body_mass[:] *= float(value)
+            elif key == "timestep":
+                u.model.opt.timestep = float(value)
+            elif key == "frame_skip":
+                u.frame_skip = int(value)
+            else:
+                known = ", ".join(f"{k} ({v})" for k, v in MUJOCO_PARAMS.items())
+                raise ChainError(f"{name}: unknown MuJoCo parameter {key!r}; known: {known}")
+        return
+    for key, value in params.items():
+        if not hasattr(u, key):
+            known = ", ".join(_numeric_attributes(u)) or "none"
+            raise ChainError(
+                f"{name}: {type(u).__name__} has no parameter {key!r}; its numeric attributes: "
+                f"{known} (use modify= for anything else)"
+            )
+        setattr(u, key, value)
+    if type(u).__name__ == "CartPoleEnv":  # quantities CartPole derives once in __init__
+        u.total_mass = u.masspole + u.masscart
+        u.polemass_length = u.masspole * u.length
+
+
+class ShiftedLevel(gym.Env[Any, Any]):
+    """One level: ``gym.make(env_id)`` (kept as ``self.env``) with a `Shift` applied.
+
+    Placeable (``get_state``, ``reset(options={"state": s})``) when ``state_access`` is given
+    or known for the family; [`MultiFidelityEnv`][mf_gym.MultiFidelityEnv] recognises that.
+    An environment of its own, not a ``gym.Wrapper``: Gymnasium recreates wrappers from the
+    spec of what they wrap, and a level is defined by its shift, not by that spec.
+
+    Args:
+        env_id: A registered Gymnasium id.
+        shift: The level's `Shift` (or a dict, see `Shift.of`).
+        state_access: How to read and place the state (default: `state_access_for` the env).
+        name: Used in error messages (default ``env_id``).
+
+    Raises:
+        ChainError: For an unknown physics parameter (the message lists the known ones), or
+            ``transition_noise`` on a level that cannot be placed.
+    """
+
+    def __init__(
+        self,
+        env_id: str,
+        shift: Shift | Mapping[str, Any] | None = None,
+        state_access: StateAccess | None = None,
+        name: str | None = None,
+    ) -> None:
+        self.shift = Shift.of(shift or {})
+        env = gym.make(env_id, **dict(self.shift.make_kwargs))
+        self.env = env
+        self.action_space = env.action_space
+        self.observation_space = env.observation_space
+        self.metadata = dict(env.metadata)
+        self.render_mode = env.render_mode
+        self.name = name or env_id
+        _apply_params(env, self.shift.params, self.name)
+        if self.shift.modify is not None:
+            self.shift.modify(env.unwrapped)
+        self.access = state_access if state_access is not None else state_access_for(env)
+        if self.shift.transition_noise and self.access is None:
+            raise ChainError(
+                f"{self.name}: transition_noise needs a placeable level, and this family has no "
+                "known state access (pass state_access=)"
+            )
+        self._rng = np.random.default_rng()
+
+    @property
+    def placeable(self) -> bool:
+        """Whether the level can be placed in a state."""
+        return self.access is not None
+
+    def __getattr__(self, name: str) -> Any:
+        # MultiFidelityEnv looks for get_state: offer it only when the level can be placed
+        if name == "get_state" and self.access is not None:
+            access = self.access
+            return lambda: access.get(self.env)
+        raise AttributeError(name)
+
+    def _noisy_obs(self, obs: Any) -> Any:
+        if not self.shift.obs_noise:
+            return obs
+        space = self.observation_space
+        arr = np.asarray(obs, dtype=np.float64)
+        arr = arr + self._rng.normal(0.0, self.shift.obs_noise, size=arr.shape)
+        if isinstance(space, spaces.Box):
+            arr = np.clip(arr, space.low, space.high)
+        return arr.astype(space.dtype)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset; ``options["state"]`` places the level there (a placeable level only).
+
+        Raises:
+            ValueError: For a ``"state"`` of a level that cannot be placed, or of the wrong size.
+        """
+        super().reset(seed=seed)
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        options = dict(options or {})
+        state = options.pop("state", None)
+        obs, info = self.env.reset(seed=seed, options=options or None)
+        if state is not None:
+            if self.access is None:
+                raise ValueError(f"{self.name} cannot be placed in a state")
+            size = self.access.get(self.env).size
+            state = np.asarray(state, dtype=np.float64).reshape(-1)
+            if state.size != size:
+                raise ValueError(f"{self.name}'s state has {size} entries, got {state.size}")
+            obs = self.access.set(self.env, state)
+        return self._noisy_obs(obs), info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        total = 0.0
+        for _ in range(self.shift.frame_skip):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total += float(reward)
+            if terminated or truncated:
+                break
+        if self.shift.transition_noise and not (terminated or truncated):
+            assert self.access is not None
+            s = self.access.get(self.env)
+            obs = self.access.set(
+                self.env, s + self._rng.normal(0.0, self.shift.transition_noise, size=s.shape)
+            )
+        return self._noisy_obs(obs), total, terminated, truncated, info
+
+    def render(self) -> Any:
+        """The environment's own rendering."""
+        return self.env.render()
+
+    def close(self) -> None:
+        self.env.close()
+        super().close()
+
+    def __repr__(self) -> str:
+        return f"ShiftedLevel({self.name!r}, {self.shift})"
+
+
+def shifted_chain(
+    env_id: str,
+    levels: Sequence[Shift | Mapping[str, Any]],
+    costs: Sequence[float] | None = None,
+    *,
+    state_access: StateAccess | None = None,
+    placeable: bool = True,
+    **chain_kwargs: Any,
+) -> MultiFidelityEnv:
+    """A chain whose levels are ``env_id`` with one `Shift` each, lowest fidelity first.
+
+    Args:
+        env_id: A registered Gymnasium id, e.g. ``"CartPole-v1"`` or ``"HalfCheetah-v5"``.
+        levels: One `Shift` (or dict, see `Shift.of`) per level; ``{}`` is the unchanged env.
+        costs: Cost of a sample per level (default ``10**k``).
+        state_access: How to read and place the state, for a family `state_access_for` does
+            not know.
+        placeable: ``False`` accepts levels that cannot be placed: a switch then resets the
+            new level instead of carrying the state (the chain warns once).
+        **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.MultiFidelityEnv]
+            (``reward_range``, ``initial_fidelity``, ...).
+
+    Returns:
+        The chain, identity state maps between levels.
+
+    Raises:
+        ChainError: For fewer than two levels, a level that cannot be placed while
+            ``placeable=True`` (naming the family and what is missing), an unknown parameter,
+            or levels whose spaces disagree.
+
+    Example:
+        >>> chain = shifted_chain("CartPole-v1", [{"length": 0.8}, {}], costs=[1, 100])
+        >>> obs, _ = chain.reset(seed=0)
+        >>> obs, _ = chain.set_fidelity(1)  # the state crosses to the real cart-pole
+        >>> bool(np.allclose(chain.envs[0].get_state(), chain.envs[1].get_state()))
+        True
+    """
+    if len(levels) < 2:
+        raise ChainError(f"a chain needs at least two levels, got {len(levels)}")
+    envs = [
+        ShiftedLevel(env_id, spec, state_access, name=f"{env_id} level {k}")
+        for k, spec in enumerate(levels)
+    ]
+    if placeable and not envs[0].placeable:
+        u = envs[0].env.unwrapped
+        for env in envs:
+            env.close()
+        raise ChainError(
+            f"cannot place {env_id} ({type(u).__module__}.{type(u).__name__}) in a state: "
+            "state get/set is known for classic control (the state vector) and MuJoCo (qpos, "
+            "qvel); pass state_access= (get(env) -> array, set(env, state) -> obs), or "
+            "placeable=False to let a switch reset the new level instead"
+        )
+    return MultiFidelityEnv(envs, costs=costs, **chain_kwargs)

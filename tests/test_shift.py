@@ -1,0 +1,176 @@
+"""`mf_gym.shifted_chain`: any Gymnasium environment as a chain (classic control and MuJoCo), and
+the suite's chains in Gymnasium's and SB3's vector environments. (The suite's registered chains
+also go through Gymnasium's and SB3's checkers in ``tests/test_registered_envs.py``.)"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import mf_gym
+from mf_gym import ChainError, MultiFidelityEnv
+from mf_gym.shift import ClassicControlState, Shift, ShiftedLevel, shifted_chain
+from mf_gym.wrappers import AgentSwitchingWrapper
+
+FAMILIES = {
+    "CartPole-v1": [{"length": 0.8, "force_mag": 12.0}, {}],
+    "MountainCar-v0": [{"force": 0.0015}, {}],
+    "Acrobot-v1": [{"LINK_MASS_2": 0.7, "frame_skip": 2}, {}],
+    "Pendulum-v1": [{"g": 8.0}, {"m": 1.2, "obs_noise": 0.01}, {}],
+    "HalfCheetah-v5": [{"friction": 0.5, "gravity": -4.9}, {"transition_noise": 0.01}, {}],
+}
+
+
+@pytest.mark.parametrize("env_id", list(FAMILIES))
+def test_a_chain_from_each_family_passes_the_checkers_and_carries_its_state(env_id: str) -> None:
+    chain = shifted_chain(env_id, FAMILIES[env_id])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for level in chain.envs:
+            gym_check_env(level, skip_render_check=True)
+        for env in (chain, AgentSwitchingWrapper(shifted_chain(env_id, FAMILIES[env_id]))):
+            gym_check_env(env, skip_render_check=True)
+            sb3_check_env(env, warn=False)
+    chain.reset_accounting()  # the checkers stepped it
+    chain.reset(seed=0)
+    for _ in range(3):
+        chain.step(chain.action_space.sample())
+    state = chain.get_state()
+    chain.set_fidelity(1)
+    np.testing.assert_allclose(chain.get_state(), state)
+    assert chain.samples_per_fidelity.tolist()[:2] == [3, 0]
+
+
+def test_cartpole_parameters_change_the_dynamics_and_its_derived_masses() -> None:
+    short, long = ShiftedLevel("CartPole-v1"), ShiftedLevel("CartPole-v1", {"length": 0.8})
+    assert long.env.unwrapped.polemass_length == pytest.approx(0.1 * 0.8)  # type: ignore[attr-defined]
+    s = np.array([0.0, 0.0, 0.05, 0.0])
+    steps = []
+    for level in (short, long):
+        level.reset(seed=0, options={"state": s})
+        steps.append(level.step(1)[0])
+    assert not np.allclose(steps[0], steps[1])  # a longer pole falls more slowly
+
+
+def test_frame_skip_repeats_the_action_and_sums_the_rewards() -> None:
+    one, two = ShiftedLevel("CartPole-v1"), ShiftedLevel("CartPole-v1", {"frame_skip": 2})
+    s = np.array([0.0, 0.0, 0.01, 0.0])
+    one.reset(seed=0, options={"state": s})
+    two.reset(seed=0, options={"state": s})
+    one.step(1)
+    after_two, *_ = one.step(1)
+    obs, reward, *_ = two.step(1)
+    np.testing.assert_allclose(obs, after_two)
+    assert reward == 2.0
+
+
+def test_observation_noise_stays_in_the_space_and_follows_the_seed() -> None:
+    level = ShiftedLevel("Pendulum-v1", {"obs_noise": 0.5})
+    a, _ = level.reset(seed=3)
+    b, _ = level.reset(seed=3)
+    np.testing.assert_array_equal(a, b)
+    clean = ShiftedLevel("Pendulum-v1")
+    c, _ = clean.reset(seed=3)
+    assert not np.allclose(a, c)
+    for _ in range(20):
+        obs, *_ = level.step(level.action_space.sample())
+        assert level.observation_space.contains(obs)
+
+
+def test_an_unknown_parameter_is_named_with_the_known_ones() -> None:
+    with pytest.raises(ChainError, match=r"no parameter 'lenght'.*length"):
+        shifted_chain("CartPole-v1", [{"lenght": 0.8}, {}])
+    with pytest.raises(ChainError, match=r"unknown MuJoCo parameter 'friktion'.*friction"):
+        shifted_chain("HalfCheetah-v5", [{"friktion": 0.5}, {}])
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("frame_skip", 0), ("obs_noise", -1.0), ("transition_noise", np.nan)]
+)
+def test_a_bad_shift_is_refused(field: str, value: Any) -> None:
+    with pytest.raises(ValueError, match=field):
+        Shift(**{field: value})
+
+
+def test_a_family_without_state_access_is_refused_unless_the_user_accepts_resets() -> None:
+    with pytest.raises(ChainError, match=r"cannot place FrozenLake-v1 .*placeable=False"):
+        shifted_chain("FrozenLake-v1", [{}, {}])
+    chain = shifted_chain(
+        "FrozenLake-v1", [{"make_kwargs": {"is_slippery": False}}, {}], placeable=False
+    )
+    assert chain.placeable == [False, False]
+    chain.reset(seed=0)
+    with pytest.warns(UserWarning, match="reset"):
+        chain.set_fidelity(1)
+    with pytest.raises(ChainError, match="transition_noise needs a placeable level"):
+        shifted_chain("FrozenLake-v1", [{"transition_noise": 0.1}, {}], placeable=False)
+
+
+def test_a_users_state_access_places_any_environment() -> None:
+    class FrozenLakeState:
+        def get(self, env: gym.Env) -> np.ndarray:
+            return np.array([float(env.unwrapped.s)])  # type: ignore[attr-defined]
+
+        def set(self, env: gym.Env, state: np.ndarray) -> Any:
+            env.unwrapped.s = int(state[0])  # type: ignore[attr-defined]
+            return int(state[0])
+
+    chain = shifted_chain("FrozenLake-v1", [{}, {}], state_access=FrozenLakeState())
+    chain.reset(seed=0)
+    chain.step(2)  # east (slippery: it may go elsewhere)
+    state = chain.get_state()
+    obs, _ = chain.set_fidelity(1)
+    assert obs == int(state[0]) and chain.get_state()[0] == state[0]
+
+
+def test_a_classic_control_state_of_the_wrong_size_is_refused() -> None:
+    level = ShiftedLevel("CartPole-v1")
+    with pytest.raises(ValueError, match="4 entries, got 2"):
+        level.reset(seed=0, options={"state": [0.0, 0.0]})
+    assert isinstance(level.access, ClassicControlState)
+
+
+def test_suite_chains_are_registered_with_their_costs() -> None:
+    env = gym.make("mf_gym/CartPoleMF3-v0")
+    chain = env.unwrapped
+    assert isinstance(chain, MultiFidelityEnv)
+    assert chain.costs.tolist() == [1.0, 10.0, 100.0]
+    assert chain.envs[0].shift.frame_skip == 2  # type: ignore[attr-defined]
+    assert "mf_gym/HalfCheetahMF-v0" in mf_gym.CHAIN_IDS
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_suite_chains_run_in_gymnasiums_vector_environments(mode: str) -> None:
+    envs = gym.make_vec("mf_gym/CartPoleMF-v0", num_envs=2, vectorization_mode=mode)
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (2, 4)
+    for _ in range(5):
+        obs, reward, *_ = envs.step(envs.action_space.sample())
+    assert reward.shape == (2,)
+    envs.close()
+
+
+def test_suite_chains_run_in_sb3s_subproc_vec_env_with_agent_switching() -> None:
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    envs = make_vec_env(
+        "mf_gym:mf_gym/CartPoleMF-v0",  # "module:id": a spawned worker imports mf_gym first
+        n_envs=2,
+        vec_env_cls=SubprocVecEnv,
+        env_kwargs={"switching": "agent"},
+        vec_env_kwargs={"start_method": "spawn"},
+    )
+    obs = envs.reset()
+    assert obs.shape == (2, 4 + 2)  # the level, one-hot, appended
+    for _ in range(5):
+        actions = np.array([envs.action_space.sample() for _ in range(2)])
+        obs, _, _, info = envs.step(actions)
+    assert {"fidelity", "cost"} <= set(info[0])
+    envs.close()
