@@ -132,10 +132,14 @@ class GreedyEvaluation(BaseCallback):
         self._last = -1
 
     def _probe_states(self, env: gym.Env) -> Any:
-        """The paper's probe grid (`probe_grid`); where it does not apply, observations of a
-        seeded random walk at the lowest level, shape ``(N_PROBES, d)``."""
+        """The paper's probe grid (`probe_grid`; at most ``trial.max_probes`` of it, evenly
+        spaced); where it does not apply, observations of a seeded random walk at the lowest
+        level, shape ``(N_PROBES, d)``."""
         grid = probe_grid(env.observation_space)
         if grid is not None:
+            limit = self.trial.max_probes
+            if limit is not None and limit < len(grid):
+                return grid[np.linspace(0, len(grid) - 1, max(int(limit), 1)).round().astype(int)]
             return grid
         seed = self.trial.seed
         rng = np.random.default_rng(seed)

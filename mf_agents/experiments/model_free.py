@@ -123,6 +123,8 @@ class RewardBudgets:
         eval_max_steps: Cap on an evaluation episode.
         families: The inner learners that get rows (``gpq``, ``dqn``, ``ppo``).
         agent_switching: Whether AgentSwitching-DQN gets a row.
+        deep_paper_sim: Whether DQN and PPO get Frozen/Transferred rows with the paper's 100
+            simulator samples too (GPQ always does).
     """
 
     gp_real: int
@@ -134,17 +136,18 @@ class RewardBudgets:
     eval_max_steps: int
     families: tuple[str, ...] = ("gpq", "dqn", "ppo")
     agent_switching: bool = True
+    deep_paper_sim: bool = True
 
 
 #: Budgets per chain for the full run and for ``--smoke``.
 REWARD_BUDGETS: dict[str, RewardBudgets] = {
-    LASERNAV: RewardBudgets(1000, 6000, 10_000, 10_000, 10_000, 500, 100),
+    LASERNAV: RewardBudgets(500, 1500, 4_000, 4_000, 3_000, 500, 100),
     LASERNAV180: RewardBudgets(
-        400, 3000, 5_000, 5_000, 5_000, 500, 100, ("gpq", "dqn", "ppo"), False
+        200, 600, 3_000, 3_000, 3_000, 500, 100, ("gpq", "dqn"), False, False
     ),
 }
 _SMOKE_BUDGETS = RewardBudgets(30, 120, 60, 60, 60, 30, 10)
-_SMOKE_180 = RewardBudgets(20, 60, 30, 30, 30, 30, 10, ("gpq", "dqn"), False)
+_SMOKE_180 = RewardBudgets(20, 60, 30, 30, 30, 30, 10, ("gpq", "dqn"), False, False)
 
 #: Display names of the inner learners.
 _FAMILY = {"gpq": "GPQ", "dqn": "DQN", "ppo": "PPO"}
@@ -162,7 +165,8 @@ def _reward_rows(
     for family in b.families:
         name = _FAMILY[family]
         real = b.gp_real if family == "gpq" else b.deep_real
-        sims = [PAPER_SIM_SAMPLES] if family == "gpq" else [PAPER_SIM_SAMPLES, b.deep_sim]
+        sims = [PAPER_SIM_SAMPLES] if family == "gpq" or b.deep_paper_sim else []
+        sims += [] if family == "gpq" else [b.deep_sim]
         if family == "gpq":
             rows.append(("GPQ-MFRL", "gpq-mfrl", b.mf_total, {}, b.gp_real))
             rows.append(("GPQ", "direct", real, {"learner": "gpq"}, None))
@@ -209,6 +213,11 @@ def _row_name(label: str) -> str:
     return label.split(": ", 1)[-1]
 
 
+def _chosen(label: str) -> bool:
+    """Whether the row's learner chooses its own number of real samples (AgentSwitching)."""
+    return _row_name(label).startswith("AgentSwitching")
+
+
 def _level_target(groups: dict[str, list[Result]], window: int) -> tuple[float, str]:
     """The best learner's final level (mean over seeds of its last ``window`` real rewards)
     and its label; the scripted rows do not count."""
@@ -229,7 +238,9 @@ def _reward_level_rows(
     """One row per learner of a chain: real-sample reward, levels, samples to the target."""
     best, best_label = _level_target(groups, window)
     target = best - (1.0 - share) * abs(best)
-    common = min(len(r["top_rewards"]) for rs in groups.values() for r in rs)
+    # over the real samples every run took (AgentSwitching chooses how many it takes)
+    fixed = [len(r["top_rewards"]) for k, rs in groups.items() for r in rs if not _chosen(k)]
+    common = min(fixed or [0])
     rows, reached = [], {}
     for label, rs in groups.items():
         real = [len(r["top_rewards"]) for r in rs]
@@ -396,8 +407,13 @@ def _reward_analyse(results: Sequence[Result], out: Path) -> list[str]:
 
 
 # ---------------------------------------------------------------------- value-change
+#: Probe states of the ``levels`` extra in ``--smoke`` (the full run uses all 2187): each
+#: evaluation costs one Q prediction per probe, level and action.
+_SMOKE_PROBES = 27
+
+
 def _value_change_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
-    total, every = (150, 30) if smoke else (2000, 100)
+    total, every = (150, 30) if smoke else (2000, 250)
     return [
         Trial(
             "value-change",
@@ -408,6 +424,7 @@ def _value_change_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
             eval_every=every,
             eval_max_steps=30 if smoke else 200,
             extras=("levels",),
+            max_probes=_SMOKE_PROBES if smoke else None,
         )
         for s in seeds
     ]
@@ -462,9 +479,14 @@ def _value_change_analyse(results: Sequence[Result], out: Path) -> list[str]:
     fig.suptitle("GPQ-MFRL on LaserNav: how each level's Q settles")
     save(fig, out / "value_change.png")
     write_csv(out / "value_change.csv", csv_rows)
+    n_probes = {int(r["trial"].get("max_probes") or 2187) for r in results}
     notes = [
-        "ΣV and the mean std are over 32 fixed probe observations (a seeded random walk at the "
-        "lowest level), evaluated for every level's GP at each evaluation."
+        "ΣV and the mean std are over the paper's probe readings {1, 3, 5}^7 (3^7 = 2187 laser "
+        f"scans; {', '.join(map(str, sorted(n_probes)))} of them here, evenly spaced when "
+        "fewer), evaluated for every level's GP at each evaluation. On a wider fan "
+        "(LaserNav180) the 7 values are spread over 7 contiguous beam sectors; on an "
+        "observation of fewer than 7 dimensions a seeded random walk at the lowest level "
+        "gives 32 probes instead."
     ]
     return write_summary(
         out,

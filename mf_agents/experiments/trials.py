@@ -61,6 +61,8 @@ class Trial:
         eval_max_steps: Cap on the length of an evaluation episode (``None``: the chain's).
         extras: What else to record: ``"std_map"`` (top-level posterior std per cell, grid
             learners) and ``"levels"`` (per level: sum of V and mean std over probe states).
+        max_probes: ``"levels"`` only: evaluate on at most this many probe states, evenly
+            spaced through the probe grid (``None``: all of them; the paper's 2187 on LaserNav).
     """
 
     experiment: str
@@ -76,6 +78,7 @@ class Trial:
     eval_episodes: int = 1
     eval_max_steps: int | None = None
     extras: tuple[str, ...] = ()
+    max_probes: int | None = None
 
     @property
     def key(self) -> str:

@@ -218,6 +218,12 @@ def test_levels_extra_uses_the_paper_probes_on_lasernav_and_a_walk_elsewhere() -
         Trial("t", "gpq-mfrl", "mf_gym/LaserNav-v0", 10, 0, extras=("levels",)), lasernav
     )
     assert ev.probes is not None and ev.probes.shape == (2187, 7)
+    few = GreedyEvaluation(
+        Trial("t", "gpq-mfrl", "mf_gym/LaserNav-v0", 10, 0, extras=("levels",), max_probes=27),
+        lasernav,
+    )
+    assert few.probes.shape == (27, 7)
+    np.testing.assert_array_equal(few.probes[[0, -1]], ev.probes[[0, -1]])  # spread over all
     walk = gym.make("mf_gym/GridNav-v0").unwrapped
     ev = GreedyEvaluation(
         Trial("t", "gpq-mfrl", "mf_gym/GridNav-v0", 10, 0, extras=("levels",)), walk
