@@ -95,8 +95,9 @@ class QFunctionGP:
     With a ``prior`` (GPQ-MFRL above the lowest level: the level below's estimate plus β) the
     GP models ``Q̂ - prior`` with mean zero, so a pair without data of its own takes the prior's
     value, in the posterior mean and in the bootstrapped targets alike. When the prior has
-    changed (the level below learned), the next sample at this level recomputes the stored
-    prior values and retrains every target: once per return to the level, not at every query.
+    changed (the level below learned), the next query or sample recomputes the stored prior
+    values and retrains every target (`sync_prior`), so the level always agrees with the one
+    below: O(n·A) predictions of the level below and one retraining sweep, once per change.
 
     Args:
         obs_dim: Length ``d`` of a (flat) observation.
@@ -234,17 +235,19 @@ class QFunctionGP:
     def predict_all(self, obs: Any) -> tuple[FloatArray, FloatArray]:
         """Posterior mean ``Q̂(s, ·)`` and std of every action at ``obs``, each ``(A,)``.
 
-        With a prior: its current value at ``obs`` plus the residual GP as of the level's last
-        sample (a query does not retrain; the next `add` does, when the prior changed).
+        With a prior that changed since the level last looked, the level retrains first
+        (`sync_prior`), so its values always agree with the level below.
         """
+        self.sync_prior()
         mean, std = self.gp.predict(self.inputs(obs))
         s = np.asarray(obs, dtype=np.float64).reshape(1, -1)
         return np.asarray(mean)[:, 0] + self._prior_at(s)[0], np.asarray(std)
 
     def mean_all(self, obs: Any) -> FloatArray:
         """Posterior mean ``Q̂(s, ·)`` at many observations ``(k, d)``, shape ``(k, A)``,
-        without the variances (the exact GP reads it off its weights; with a prior, as in
-        `predict_all`)."""
+        without the variances (the exact GP reads it off its weights; with a prior, after
+        `sync_prior`, as in `predict_all`)."""
+        self.sync_prior()
         S = np.asarray(obs, dtype=np.float64).reshape(-1, self.obs_dim)
         prior = self._prior_at(S)
         n = self.n
