@@ -141,9 +141,9 @@ class RewardBudgets:
 
 #: Budgets per chain for the full run and for ``--smoke``.
 REWARD_BUDGETS: dict[str, RewardBudgets] = {
-    LASERNAV: RewardBudgets(500, 1500, 4_000, 4_000, 3_000, 500, 100),
+    LASERNAV: RewardBudgets(1000, 6000, 4_000, 4_000, 3_000, 500, 100),
     LASERNAV180: RewardBudgets(
-        200, 600, 3_000, 3_000, 3_000, 500, 100, ("gpq", "dqn"), False, False
+        300, 3000, 3_000, 3_000, 3_000, 500, 100, ("gpq", "dqn"), False, False
     ),
 }
 _SMOKE_BUDGETS = RewardBudgets(30, 120, 60, 60, 60, 30, 10)
@@ -271,25 +271,37 @@ def _reward_level_rows(
 def _reward_ratio_rows(
     reached: dict[str, list[tuple[float, bool]]], learner: str
 ) -> list[dict[str, str]]:
-    """``learner`` / every learning baseline in real samples to the level, with 95% CIs."""
+    """``learner`` / every learning baseline in real samples to the level, with 95% CIs.
+
+    The best baseline reaches the level in the most runs, and among those needs the fewest real
+    samples on average. A run that never reaches the level counts its real samples, a lower
+    bound: when some of the learner's runs never reach it the ratio is a lower bound (``≥``),
+    when some of the baseline's do it is an upper bound (``≤``), and when both, neither.
+    """
     if learner not in reached:
         return []
     baselines = [k for k in reached if k != learner and _row_name(k) not in SCRIPTED]
-    mean_of = {k: float(np.mean([n for n, _ in reached[k]])) for k in baselines}
-    best = min(baselines, key=lambda k: mean_of[k], default=None)
+
+    def rank(k: str) -> tuple[int, float]:
+        return (-sum(ok for _, ok in reached[k]), float(np.mean([n for n, _ in reached[k]])))
+
+    best = min(baselines, key=rank, default=None)
     rows = []
     num = [n for n, _ in reached[learner]]
-    for k in sorted(baselines, key=lambda k: mean_of[k]):
+    learner_missed = sum(not ok for _, ok in reached[learner])
+    for k in sorted(baselines, key=rank):
         den = [n for n, _ in reached[k]]
         ratio, low, high = bootstrap_ratio(num, den, paired=len(num) == len(den))
-        missed = sum(not ok for _, ok in reached[k]) + sum(not ok for _, ok in reached[learner])
+        missed = sum(not ok for _, ok in reached[k])
+        bound = {(True, False): "≥ ", (False, True): "≤ ", (True, True): "unbounded: "}
+        prefix = bound.get((learner_missed > 0, missed > 0), "")
         rows.append(
             {
                 "learner": _row_name(learner),
                 "baseline": _row_name(k) + (" (best)" if k == best else ""),
-                "ratio of real samples to the level": fmt(ratio, 2),
+                "ratio of real samples to the level": prefix + fmt(ratio, 2),
                 "95% CI (seeds resampled)": f"[{fmt(low, 2)}, {fmt(high, 2)}]",
-                "runs that never reached it": str(missed),
+                "runs that never reached it (learner, baseline)": f"{learner_missed}, {missed}",
                 "paper": PAPER_MODEL_FREE,
             }
         )

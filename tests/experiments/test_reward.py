@@ -137,7 +137,8 @@ def test_reward_analysis_times_every_learner_to_the_same_level(tmp_path: Path) -
     assert float(row["ratio of real samples to the level"]) == pytest.approx(expected, abs=0.005)
     low, high = (float(x) for x in row["95% CI (seeds resampled)"].strip("[]").split(","))
     assert low <= expected <= high and high - low < 0.2
-    assert row["runs that never reached it"] == "0"
+    assert row["runs that never reached it (learner, baseline)"] == "0, 0"
+    assert ratios["Direct DQN"]["runs that never reached it (learner, baseline)"] == "0, 0"
     text = (tmp_path / "summary.md").read_text()
     assert "Target level: 18.00" in text and f"{LEVEL_SHARE:.0%}" in text
     assert f"over {LEVEL_WINDOW} real samples" in text
@@ -230,3 +231,20 @@ def test_levels_extra_uses_the_paper_probes_on_lasernav_and_a_walk_elsewhere() -
     )
     assert ev.probes is not None and ev.probes.shape[0] == 32
     assert mf_gym.CHAIN_IDS
+
+
+def test_a_learner_that_never_reaches_the_level_gets_a_lower_bound(tmp_path: Path) -> None:
+    results = []
+    for seed in range(3):
+        stuck = np.full(100, 10.0) if seed == 0 else _ramp(300, 1000)  # 100 real samples only
+        results.append(_result("GPQ-MFRL", seed, stuck))
+        results.append(_result("GPQ", seed, _ramp(600, 1000)))
+        results.append(_result("Frozen GPQ, 100 sim", seed, np.full(1000, 12.0)))
+    _reward_analyse(results, tmp_path)
+    with (tmp_path / "ratios.csv").open() as f:
+        ratios = {row["baseline"]: row for row in csv.DictReader(f)}
+    # the run stuck at 100 real samples counts 100: the true ratio can only be larger
+    assert ratios["GPQ (best)"]["ratio of real samples to the level"].startswith("≥ ")
+    assert ratios["GPQ (best)"]["runs that never reached it (learner, baseline)"] == "1, 0"
+    frozen = ratios["Frozen GPQ, 100 sim"]
+    assert frozen["ratio of real samples to the level"].startswith("unbounded: ")
