@@ -427,7 +427,12 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
     def _restore_learned(self, state: dict[str, Any]) -> None:
         for k, s in state["models"].items():
             self.models[int(k)].load_state_dict(s)
-        self.planner.Q = [np.array(q) for q in state["Q"]]
+        saved = [np.array(q) for q in state["Q"]]
+        self.planner.Q = [q.copy() for q in saved]
         self._last_check = state["last_check"]
         self._converged = bool(state["converged"])
         self._replan()
+        # the replan compiles the restored models into the planner; the values stay the saved
+        # ones, so the loaded learner acts as the saved one did (on a large grid a replan sweeps
+        # only a few times, which would move them)
+        self.planner.Q = saved

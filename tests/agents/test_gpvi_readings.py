@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -146,3 +148,15 @@ def test_large_tables_are_kept_in_half_precision(monkeypatch: pytest.MonkeyPatch
     assert restored.counts.dtype == np.int32 and restored.probabilities().dtype == np.float32
     np.testing.assert_array_equal(restored.probabilities(), small.probabilities())
     np.testing.assert_array_equal(restored.std(), small.std())
+
+
+def test_save_load_on_the_reading_grid_predicts_the_same(tmp_path: Path) -> None:
+    env = gym.make("mf_gym/LaserNav-v0", n_beams=6)
+    model = GPVIMFRL(env, seed=1).learn(25)
+    model.save(tmp_path / "gpvi_readings")
+    loaded = GPVIMFRL.load(tmp_path / "gpvi_readings", env=env)
+    for k in model.levels:
+        np.testing.assert_allclose(loaded.models[k].std(), model.models[k].std(), atol=1e-12)
+        np.testing.assert_array_equal(loaded.q_values(k), model.q_values(k))
+    obs, _ = gym.make("mf_gym/LaserNav-v0", n_beams=6).reset(seed=2)
+    assert loaded.predict(obs)[0] == model.predict(obs)[0]
