@@ -253,7 +253,8 @@ def _reward_level_rows(
                 "learner": _row_name(label),
                 "real samples": mean_std(real, 0),
                 "simulator samples": mean_std(sim, 0),
-                f"cumulative real reward, first {common}": mean_std(
+                "N: real samples every run took": str(common),
+                "cumulative real reward, first N": mean_std(
                     [float(np.sum(r["top_rewards"][:common])) for r in rs], 0
                 ),
                 "reward / real sample": mean_std([float(np.mean(r["top_rewards"])) for r in rs]),
