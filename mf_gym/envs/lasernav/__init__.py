@@ -113,7 +113,7 @@ def make_lasernav(
         fan: Width of the laser fan [rad].
         render_mode: ``None`` or ``"rgb_array"``.
         arena: The room every level simulates, an
-            [`Arena`][mf_gym.envs.lasernav.arena.Arena] or the name of a shipped one:
+            `Arena` (`mf_gym.envs.lasernav.arena`) or the name of a shipped one:
             ``"cluttered"`` (the default) or ``"open"`` (the four-box arena of earlier
             releases, ``mf_gym/LaserNavOpen-v0``).
         level_kwargs: Extra keyword arguments for every level (e.g. ``start_noise``).

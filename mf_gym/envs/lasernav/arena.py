@@ -1,7 +1,7 @@
 """The LaserNav arenas, shared by every level: a 10 m × 10 m room with box obstacles.
 
 Coordinates are metres, the room is ``[0, 10] × [0, 10]``, angles are radians counter-clockwise
-from the x axis. An [`Arena`][mf_gym.envs.lasernav.arena.Arena] is the room and its obstacles;
+from the x axis. An `Arena` is the room and its obstacles;
 every level of a chain builds its simulator from the same arena, so a pose ``(x, y, θ)`` means
 the same place at every level and moves across the chain by identity. The arena also holds the
 numpy geometry that the kinematic level simulates with and that every level uses to validate

@@ -54,7 +54,7 @@ class LaserNavBullet(ArenaLevel):
             0 applies the command at once. The lag state starts at 0 after each reset.
         friction: Lateral friction coefficient of the ground and the robot.
         time_step: Physics step [s]; ``CONTROL_PERIOD`` must be a multiple of it.
-        **kwargs: Those of [`ArenaLevel`][mf_gym.envs.lasernav.level.ArenaLevel] (``arena``) and
+        **kwargs: Those of `ArenaLevel` (`mf_gym.envs.lasernav.level`) (``arena``) and
             [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 
     Raises:

@@ -21,7 +21,7 @@ __all__ = ["LaserNavKinematic"]
 class LaserNavKinematic(ArenaLevel):
     """LaserNav on an ideal unicycle: no dynamics, no noise, exact ranges.
 
-    Args are those of [`ArenaLevel`][mf_gym.envs.lasernav.level.ArenaLevel] (the arena) and
+    Args are those of `ArenaLevel` (`mf_gym.envs.lasernav.level`) (the arena) and
     [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 
     Example:

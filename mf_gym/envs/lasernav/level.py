@@ -24,7 +24,7 @@ class ArenaLevel(LaserNavBase):
     """A LaserNav level whose room and obstacles are ``arena``.
 
     Args:
-        arena: An [`Arena`][mf_gym.envs.lasernav.arena.Arena] or the name of a shipped one
+        arena: An `Arena` (`mf_gym.envs.lasernav.arena`) or the name of a shipped one
             (``"cluttered"``, the default, or ``"open"``).
         **kwargs: Those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 

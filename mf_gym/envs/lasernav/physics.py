@@ -43,7 +43,7 @@ class LaserNavPhysics(ArenaLevel):
         mass: Mass of the robot [kg].
         max_force: Traction of the linear joint [N]; bounds the robot's acceleration.
         max_torque: Traction of the angular joint [N·m].
-        **kwargs: Those of [`ArenaLevel`][mf_gym.envs.lasernav.level.ArenaLevel] (``arena``) and
+        **kwargs: Those of `ArenaLevel` (`mf_gym.envs.lasernav.level`) (``arena``) and
             [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
     """
 
