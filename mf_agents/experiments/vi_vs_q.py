@@ -37,8 +37,8 @@ LEARNERS = ("gpvi-mfrl", "gpq-mfrl")
 CHAINS = {"LaserNav": LASERNAV, "GridNav": GRIDNAV}
 #: LaserNav: samples over all levels, top-level cap, samples between greedy evaluations, cap
 #: on an evaluation episode. Every run stops at 100 real samples: GP-VI-MFRL gets there after
-#: about 420 samples in all (about 75 s, its planner's cost), GPQ-MFRL after about 1500 (seed 0:
-#: 968 / 458 / 100 per level, 12 s); within 1000 it stays below the top.
+#: about 380 samples below the top (10 seeds; about 85 s a run, its planner's cost), GPQ-MFRL
+#: after about 1700 (1164 / 518 per level; with 1000 in all seed 0 stays below: 693 / 307 / 0).
 LASER_BUDGET = (3000, 100, 50, 200)
 
 
