@@ -18,6 +18,7 @@ nav:
   - Concepts: concepts.md
   - Architecture: architecture.md
   - Chains: chains.md
+  - Chains from Gymnasium environments: chains-from-gymnasium.md
   - Learners:
       - learners/index.md
       - GP-VI-MFRL: learners/gpvi-mfrl.md

@@ -10,10 +10,14 @@
 
     agent = gym.make("mf_gym/ChainWalk-v0", switching="agent", cost_penalty=0.01)
     # AgentSwitchingWrapper(CostPenalty(chain)): the agent picks the level (mf_gym.wrappers)
+
+    cartpole = mf_gym.shifted_chain("CartPole-v1", levels=[{"length": 0.8}, {}], costs=[1, 100])
+    # any Gymnasium environment, shifted per level (mf_gym.shift); a suite: mf_gym.suite
 """
 
 from mf_gym.core import ChainError, InvalidObservationError, MultiFidelityEnv
 from mf_gym.registration import CHAIN_IDS, LEVEL_IDS, register_all
+from mf_gym.shift import Shift, ShiftedLevel, shifted_chain
 from mf_gym.spaces import CellCenterMap, Grid, IdentityMap, StateMap
 from mf_gym.wrappers import AgentSwitchingWrapper, CostPenalty, find_wrapper
 
@@ -28,9 +32,12 @@ __all__ = [
     "IdentityMap",
     "InvalidObservationError",
     "MultiFidelityEnv",
+    "Shift",
+    "ShiftedLevel",
     "StateMap",
     "find_wrapper",
     "register_all",
+    "shifted_chain",
 ]
 __version__ = "0.1.0"
 
