@@ -213,6 +213,11 @@ def _row_name(label: str) -> str:
     return label.split(": ", 1)[-1]
 
 
+def _mean(rewards: np.ndarray) -> float:
+    """The mean reward, NaN for a run without real samples (it never reached the top)."""
+    return float(np.mean(rewards)) if len(rewards) else float("nan")
+
+
 def _chosen(label: str) -> bool:
     """Whether the row's learner chooses its own number of real samples (AgentSwitching)."""
     return _row_name(label).startswith("AgentSwitching")
@@ -238,8 +243,10 @@ def _reward_level_rows(
     """One row per learner of a chain: real-sample reward, levels, samples to the target."""
     best, best_label = _level_target(groups, window)
     target = best - (1.0 - share) * abs(best)
-    # over the real samples every run took (AgentSwitching chooses how many it takes)
-    fixed = [len(r["top_rewards"]) for k, rs in groups.items() for r in rs if not _chosen(k)]
+    # over the real samples every run took that took any (AgentSwitching chooses how many)
+    fixed = [
+        n for k, rs in groups.items() for r in rs if not _chosen(k) if (n := len(r["top_rewards"]))
+    ]
     common = min(fixed or [0])
     rows, reached = [], {}
     for label, rs in groups.items():
@@ -257,9 +264,9 @@ def _reward_level_rows(
                 "cumulative real reward, first N": mean_std(
                     [float(np.sum(r["top_rewards"][:common])) for r in rs], 0
                 ),
-                "reward / real sample": mean_std([float(np.mean(r["top_rewards"])) for r in rs]),
+                "reward / real sample": mean_std([_mean(r["top_rewards"]) for r in rs]),
                 f"final level (last {window})": mean_std(
-                    [float(np.mean(r["top_rewards"][-window:])) for r in rs]
+                    [_mean(r["top_rewards"][-window:]) for r in rs]
                 ),
                 "real samples to the level": mean_std([n for n, _ in to], 0) + censored_note(to),
                 "final greedy return": mean_std(greedy),
@@ -290,18 +297,22 @@ def _reward_ratio_rows(
     rows = []
     num = [n for n, _ in reached[learner]]
     learner_missed = sum(not ok for _, ok in reached[learner])
+    never_up = not any(num)  # no real sample in any run: no ratio at all
     for k in sorted(baselines, key=rank):
         den = [n for n, _ in reached[k]]
         ratio, low, high = bootstrap_ratio(num, den, paired=len(num) == len(den))
         missed = sum(not ok for _, ok in reached[k])
         bound = {(True, False): "≥ ", (False, True): "≤ ", (True, True): "unbounded: "}
         prefix = bound.get((learner_missed > 0, missed > 0), "")
+        text = "n/a: no real sample in any run" if never_up else prefix + fmt(ratio, 2)
         rows.append(
             {
                 "learner": _row_name(learner),
                 "baseline": _row_name(k) + (" (best)" if k == best else ""),
-                "ratio of real samples to the level": prefix + fmt(ratio, 2),
-                "95% CI (seeds resampled)": f"[{fmt(low, 2)}, {fmt(high, 2)}]",
+                "ratio of real samples to the level": text,
+                "95% CI (seeds resampled)": "n/a"
+                if never_up
+                else f"[{fmt(low, 2)}, {fmt(high, 2)}]",
                 "runs that never reached it (learner, baseline)": f"{learner_missed}, {missed}",
                 "paper": PAPER_MODEL_FREE,
             }

@@ -248,3 +248,18 @@ def test_a_learner_that_never_reaches_the_level_gets_a_lower_bound(tmp_path: Pat
     assert ratios["GPQ (best)"]["runs that never reached it (learner, baseline)"] == "1, 0"
     frozen = ratios["Frozen GPQ, 100 sim"]
     assert frozen["ratio of real samples to the level"].startswith("unbounded: ")
+
+
+def test_a_learner_that_never_goes_up_has_no_ratio(tmp_path: Path) -> None:
+    results = []
+    for seed in range(2):
+        results.append(_result("GPQ-MFRL", seed, np.zeros(0), sim=3000))
+        results.append(_result("GPQ", seed, _ramp(100, 300)))
+    _reward_analyse(results, tmp_path)
+    with (tmp_path / "ratios.csv").open() as f:
+        (row,) = list(csv.DictReader(f))
+    assert row["ratio of real samples to the level"] == "n/a: no real sample in any run"
+    with (tmp_path / "summary.csv").open() as f:
+        rows = {r["learner"]: r for r in csv.DictReader(f)}
+    assert rows["GPQ-MFRL"]["N: real samples every run took"] == "300"  # the runs that took any
+    assert rows["GPQ-MFRL"]["final level (last 100)"] == "nan ± nan"
