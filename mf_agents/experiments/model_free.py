@@ -323,7 +323,8 @@ def _reward_ratio_rows(
 def _reward_figure_levels(
     groups: dict[str, list[Result]], out: Path, name: str, title: str, target: float, window: int
 ) -> list[dict[str, Any]]:
-    """Cumulative real reward, running reward per step and greedy return, against real samples."""
+    """Average cumulative real reward (cumulative reward / real samples so far), running reward
+    per step and greedy return, against real samples; the CSV holds the cumulative reward."""
     import matplotlib.pyplot as plt
 
     fig, axes = subplots(3, width=4.6, height=4.0)
@@ -332,12 +333,14 @@ def _reward_figure_levels(
     for (label, rs), colour in zip(groups.items(), colours, strict=False):
         scripted = _row_name(label) in SCRIPTED
         style = {"color": colour, "ls": "--" if scripted else "-"}
+        if _row_name(label) == "GPQ-MFRL":
+            style.update(color="k", lw=2.2)
         length = max(len(r["top_rewards"]) for r in rs)
         cum = np.full((len(rs), length), np.nan)
         lvl = np.full((len(rs), length), np.nan)
         for i, r in enumerate(rs):
             c = np.cumsum(r["top_rewards"])
-            cum[i, : len(c)] = c
+            cum[i, : len(c)] = c / np.arange(1, len(c) + 1)  # the average cumulative reward
             run = running_level(r["top_rewards"], window)
             lvl[i, window - 1 : window - 1 + len(run)] = run
         x = np.arange(1, length + 1)
@@ -366,7 +369,7 @@ def _reward_figure_levels(
                 )
     if np.isfinite(target):
         axes[0, 1].axhline(target, color="k", lw=0.8, ls=":", label="target level")
-    axes[0, 0].set_ylabel("cumulative reward of the real samples")
+    axes[0, 0].set_ylabel("average cumulative reward of the real samples")
     axes[0, 1].set_ylabel(f"reward per real sample (running, {window})")
     axes[0, 2].set_ylabel("greedy return at the top")
     for ax in axes[0]:
