@@ -186,3 +186,16 @@ def test_bad_arenas_name_the_culprit() -> None:
     blocked = Arena("start", (Box("on start", 4.8, 4.8, 5.2, 5.2),))
     with pytest.raises(ValueError, match="on start of the start arena"):
         LaserNavKinematic(arena=blocked)
+
+
+@pytest.mark.parametrize("cls", LEVELS, ids=LEVEL_IDS)
+def test_a_pose_touching_an_edge_within_the_contact_slop_is_accepted(cls: type) -> None:
+    # the pose a physics level reached without colliding, 0.3 mm inside the radius of a box
+    box = next(b for b in CLUTTERED.obstacles if b.name == "box south-east")
+    env = _level(cls, "cluttered")
+    touching = np.array([box.x0 - ROBOT_RADIUS + 3e-4, 1.897, -0.7])
+    env.reset(options={"state": touching})
+    np.testing.assert_allclose(env.get_state()[:2], touching[:2], atol=1e-6)
+    with pytest.raises(ValueError, match="box south-east"):
+        env.reset(options={"state": np.array([box.x0 - ROBOT_RADIUS + 0.02, 1.897, -0.7])})
+    env.close()

@@ -14,10 +14,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from mf_gym.envs.lasernav.arena import DEFAULT_ARENA, Arena, get_arena
+from mf_gym.envs.lasernav.arena import DEFAULT_ARENA, ROBOT_RADIUS, Arena, get_arena
 from mf_gym.envs.lasernav.base import LaserNavBase
 
-__all__ = ["ArenaLevel"]
+__all__ = ["POSE_TOLERANCE", "ArenaLevel"]
+
+#: How far [m] a placed robot may overlap an edge and still count as free. The physics levels
+#: report a collision only past their contact slop, so a pose they reach without colliding can
+#: lie a fraction of a millimetre inside the robot's radius from an edge (measured: 0.3 mm
+#: against a box on LaserNav's pybullet level); switching carries it to the next level, which
+#: must accept it.
+POSE_TOLERANCE = 5e-3
 
 
 class ArenaLevel(LaserNavBase):
@@ -28,6 +35,8 @@ class ArenaLevel(LaserNavBase):
             (``"cluttered"``, the default, or ``"open"``).
         **kwargs: Those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 
+    A pose is free when the robot's disc overlaps no edge by more than `POSE_TOLERANCE`.
+
     Raises:
         ValueError: For an unknown arena name, or a start pose blocked in the arena.
     """
@@ -37,7 +46,9 @@ class ArenaLevel(LaserNavBase):
         super().__init__(**kwargs)
 
     def _check_pose(self, pose: NDArray[np.float64]) -> None:  # type: ignore[override]
-        blocker = self.arena.blocking_obstacle(float(pose[0]), float(pose[1]))
+        blocker = self.arena.blocking_obstacle(
+            float(pose[0]), float(pose[1]), ROBOT_RADIUS - POSE_TOLERANCE
+        )
         if blocker is not None:
             raise ValueError(
                 f"LaserNav pose ({pose[0]:.3f}, {pose[1]:.3f}) is blocked by {blocker}"
