@@ -101,10 +101,10 @@ def greedy_reaches_goal(model: Any, n_levels: int, seed: int, max_steps: int = 4
 
 def top_samples_to_goal(
     learner_cls: type[Any], n_levels: int, seed: int, budget: int, every: int = 25
-) -> int | None:
-    """Top-level samples a learner with default settings takes until its greedy policy reaches
-    the goal at the top level, checked every ``every`` samples over all levels; ``None`` when
-    it does not within ``budget`` samples over all levels."""
+) -> tuple[bool, int]:
+    """Whether a learner with default settings gets its greedy policy to the goal at the top
+    level within ``budget`` samples over all levels (checked every ``every`` samples), and the
+    top-level samples it took until then (all it took when it does not: a lower bound)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Check(BaseCallback):
@@ -125,8 +125,10 @@ def top_samples_to_goal(
             return True
 
     check = Check()
-    learner_cls(make_pond_chain(n_levels), seed=seed).learn(budget, callback=check)
-    return check.reached
+    model = learner_cls(make_pond_chain(n_levels), seed=seed).learn(budget, callback=check)
+    if check.reached is not None:
+        return True, check.reached
+    return False, int(model.samples_per_fidelity[-1])
 
 
 if __name__ == "__main__":  # the measurement: python tests/agents/own_chain.py [seeds] [budget]
@@ -138,10 +140,11 @@ if __name__ == "__main__":  # the measurement: python tests/agents/own_chain.py 
         for cls in (GPQMFRL, GPQ):
             start = time.perf_counter()
             runs = [top_samples_to_goal(cls, levels, s, budget) for s in range(seeds)]
-            done = [r for r in runs if r is not None]
+            tops = [t if ok else f">={t}" for ok, t in runs]
+            reached = sum(ok for ok, _ in runs)
             print(
-                f"{levels} levels {cls.__name__:8s} top samples to the goal: {runs} "
-                f"({len(done)}/{seeds} reached; mean of those {np.mean(done) if done else 'nan'}) "
-                f"{time.perf_counter() - start:.0f} s",
+                f"{levels} levels {cls.__name__:8s} top samples to the goal: {tops} "
+                f"({reached}/{seeds} reached; mean {np.mean([t for _, t in runs]):.0f}, a miss "
+                f"counting the top samples it took) {time.perf_counter() - start:.0f} s",
                 flush=True,
             )

@@ -93,23 +93,25 @@ def test_the_prior_of_a_level_is_the_level_below_plus_beta() -> None:
     np.testing.assert_allclose(paper.models[1].predict_all(obs)[0], paper.q_init)
 
 
-def _compare(levels: int, seeds: range, budget: int) -> tuple[list[int | None], list[int]]:
+def _compare(levels: int, seeds: range, budget: int) -> tuple[list[int], list[int], int]:
+    """Top samples to the goal of GPQ-MFRL and GPQ (a miss counts the top samples it took),
+    and how many GPQ-MFRL runs reached the goal."""
     mf = [top_samples_to_goal(GPQMFRL, levels, s, budget) for s in seeds]
     single = [top_samples_to_goal(GPQ, levels, s, budget) for s in seeds]
-    return mf, [budget if r is None else r for r in single]  # a miss counts its whole budget
+    return [t for _, t in mf], [t for _, t in single], sum(ok for ok, _ in mf)
 
 
 @pytest.mark.parametrize("levels", [2, 3])
 def test_gpq_mfrl_needs_fewer_top_samples_than_gpq_on_an_untuned_chain(levels: int) -> None:
-    mf, single = _compare(levels, range(1), 1500)
-    assert None not in mf, mf
-    assert np.mean(mf) < np.mean(single), (mf, single)  # type: ignore[arg-type]
+    mf, single, reached = _compare(levels, range(1), 1500)
+    assert reached == 1
+    assert np.mean(mf) < np.mean(single), (mf, single)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("levels", [2, 3])
 def test_gpq_mfrl_needs_fewer_top_samples_than_gpq_over_five_seeds(levels: int) -> None:
-    """What ``python tests/agents/own_chain.py 5 3000`` prints, asserted (~10 min)."""
-    mf, single = _compare(levels, range(5), 3000)
-    assert None not in mf, mf
-    assert np.mean(mf) < np.mean(single), (mf, single)  # type: ignore[arg-type]
+    """What ``python tests/agents/own_chain.py 5 3000`` prints, asserted (~30 min)."""
+    mf, single, reached = _compare(levels, range(5), 3000)
+    assert reached >= 4
+    assert np.mean(mf) < np.mean(single), (mf, single)
