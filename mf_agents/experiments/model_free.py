@@ -327,7 +327,7 @@ def _reward_figure_levels(
     per step and greedy return, against real samples; the CSV holds the cumulative reward."""
     import matplotlib.pyplot as plt
 
-    fig, axes = subplots(3, width=4.6, height=4.0)
+    fig, axes = subplots(3, width=4.0, height=3.4)
     colours = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(groups), 2)))
     csv_rows: list[dict[str, Any]] = []
     for (label, rs), colour in zip(groups.items(), colours, strict=False):
