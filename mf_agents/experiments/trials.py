@@ -163,25 +163,30 @@ class TopRewards(gym.Wrapper[Any, Any, Any, Any]):
     Attributes:
         top: The top level's index.
         rewards: The reward of each top-level sample, in order.
+        level_rewards: The reward of each sample at each level, in order (one list per level).
 
     Example:
         >>> import mf_gym
         >>> env = TopRewards(gym.make("mf_gym/ChainWalk-v0"))
         >>> _ = env.reset(seed=0, options={"fidelity": env.top})
         >>> _ = env.step(1)
-        >>> len(env.rewards)
-        1
+        >>> len(env.rewards), [len(r) for r in env.level_rewards]
+        (1, [0, 1])
     """
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         super().__init__(env)
         self.top = int(env.get_wrapper_attr("n_fidelities")) - 1
         self.rewards: list[float] = []
+        self.level_rewards: list[list[float]] = [[] for _ in range(self.top + 1)]
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, r, term, trunc, info = self.env.step(action)
-        if info.get("fidelity") == self.top:
+        level = info.get("fidelity")
+        if level == self.top:
             self.rewards.append(float(r))
+        if isinstance(level, int) and 0 <= level <= self.top:
+            self.level_rewards[level].append(float(r))
         return obs, r, term, trunc, info
 
 
@@ -225,7 +230,8 @@ def run_trial(trial: Trial, out_dir: str | None = None) -> Result:
     Returns:
         ``trial`` (its settings as a dict), ``curve`` (arrays over evaluations: ``step``,
         ``top``, ``samples`` ``(m, d)``, ``greedy_return``, ``value``, ``wall`` and any extras),
-        ``top_rewards`` (reward of every top-level sample, in order), ``switches`` (records of
+        ``top_rewards`` (reward of every top-level sample, in order), ``level_rewards`` (the
+        same per level), ``switches`` (records of
         ``step``, ``from_level``, ``to_level``, ``reason``), ``samples_per_fidelity`` and
         ``wall_time`` (seconds).
 
@@ -311,6 +317,7 @@ def _run(trial: Trial, out_dir: str | None) -> Result:
         "trial": asdict(trial),
         "curve": curve,
         "top_rewards": np.asarray(env.rewards, dtype=np.float64),
+        "level_rewards": [np.asarray(x, dtype=np.float64) for x in env.level_rewards],
         "switches": switches,
         "samples_per_fidelity": np.asarray(chain.samples_per_fidelity, dtype=np.int64),
         "wall_time": wall,

@@ -90,11 +90,15 @@ def _laser_rows(groups: dict[str, list[Result]]) -> list[dict[str, str]]:
     """Per learner: where its samples went, the reward of its real samples, its greedy return.
 
     The cumulative reward is over the first ``N`` real samples, ``N`` the fewest any run that
-    reached the top level took; runs that never reached it are counted in the first column.
+    reached the top level took; runs that never reached it are counted in the first column. The
+    middle level's (the paper's measure) is over the first ``M`` samples there, ``M`` the fewest
+    any run took.
     A collision is a negative reward (LaserNav pays the sum of the readings, −50 on one).
     """
     reached = [len(r["top_rewards"]) for rs in groups.values() for r in rs if len(r["top_rewards"])]
     at = min(reached, default=0)
+    mids = [r["level_rewards"][1] for rs in groups.values() for r in rs if "level_rewards" in r]
+    mid_at = min((len(m) for m in mids), default=0)
     rows = []
     for label, rs in groups.items():
         up = [r for r in rs if len(r["top_rewards"])]
@@ -112,6 +116,11 @@ def _laser_rows(groups: dict[str, list[Result]]) -> list[dict[str, str]]:
                     if up
                     else "nan"
                 ),
+                f"cumulative reward, first {mid_at} middle-level samples": (
+                    mean_std([float(np.sum(r["level_rewards"][1][:mid_at])) for r in rs], 0)
+                    if mids and all("level_rewards" in r for r in rs)
+                    else "not recorded"
+                ),
                 "mean reward per real sample": (
                     mean_std([float(np.mean(r["top_rewards"])) for r in up], 1) if up else "nan"
                 ),
@@ -127,7 +136,7 @@ def _laser_rows(groups: dict[str, list[Result]]) -> list[dict[str, str]]:
 def _laser_figure(groups: dict[str, list[Result]], out: Path) -> list[dict[str, Any]]:
     """The greedy top-level return against the samples of the middle level and of all levels,
     and the cumulative reward of the real samples; the plotted curves as CSV rows."""
-    fig, axes = subplots(3, width=3.6)
+    fig, axes = subplots(4, width=3.6)
     rows: list[dict[str, Any]] = []
     for label, rs in groups.items():
         middle = [np.asarray(r["curve"]["samples"])[:, 1] for r in rs]
@@ -144,6 +153,14 @@ def _laser_figure(groups: dict[str, list[Result]], out: Path) -> list[dict[str, 
             for i, c in enumerate(cums):
                 runs[i, : len(c)] = c
             shaded(axes[0, 2], np.arange(1, length + 1), runs, label)
+        # the paper's measure: cumulative reward in the middle level against its samples
+        mids = [np.cumsum(r["level_rewards"][1]) for r in rs if "level_rewards" in r]
+        length = max((len(c) for c in mids), default=0)
+        if length:
+            runs = np.full((len(mids), length), np.nan)
+            for i, c in enumerate(mids):
+                runs[i, : len(c)] = c
+            shaded(axes[0, 3], np.arange(1, length + 1), runs, label)
         for r, m, a, g in zip(rs, middle, every, greedy, strict=True):
             rows += [
                 {
@@ -162,6 +179,8 @@ def _laser_figure(groups: dict[str, list[Result]], out: Path) -> list[dict[str, 
         ax.set_ylabel("greedy return at the top level")
     axes[0, 2].set_xlabel("real (top-level) samples")
     axes[0, 2].set_ylabel("cumulative reward of the real samples")
+    axes[0, 3].set_xlabel("samples in the middle level (pymunk)")
+    axes[0, 3].set_ylabel("cumulative reward in the middle level")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("LaserNav: GP-VI-MFRL (planning on readings) against GPQ-MFRL")
     save(fig, out / "vi_vs_q_lasernav.png")
