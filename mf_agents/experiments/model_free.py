@@ -13,7 +13,15 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mf_agents.experiments.plotting import (
+    on_grid,
+    save,
+    shaded,
+    shaded_ragged,
+    subplots,
+    write_csv,
+    write_summary,
+)
 from mf_agents.experiments.tables import (
     Result,
     bootstrap_ratio,
@@ -46,11 +54,7 @@ def _reward_figure(
     csv_rows: list[dict[str, Any]] = []
     for label, rs in groups.items():
         cums = [np.cumsum(r["top_rewards"]) for r in rs]
-        length = max(len(c) for c in cums)
-        runs = np.full((len(rs), length), np.nan)
-        for i, c in enumerate(cums):
-            runs[i, : len(c)] = c
-        shaded(axes[0, 0], np.arange(1, length + 1), runs, label)
+        shaded_ragged(axes[0, 0], cums, label)
         x, g = on_grid(
             [np.asarray(r["curve"]["top"]) for r in rs],
             [np.asarray(r["curve"]["greedy_return"]) for r in rs],

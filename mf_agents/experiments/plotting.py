@@ -20,6 +20,7 @@ __all__ = [
     "on_grid",
     "save",
     "shaded",
+    "shaded_ragged",
     "subplots",
     "write_csv",
     "write_summary",
@@ -81,6 +82,18 @@ def shaded(ax: Any, x: NDArray[Any], runs: NDArray[Any], label: str, **kw: Any) 
             mean, std = np.nanmean(runs, axis=0), np.nanstd(runs, axis=0)
     (line,) = ax.plot(x, mean, label=f"{label} (n={len(runs)})", **kw)
     ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
+
+
+def shaded_ragged(ax: Any, series: list[NDArray[Any]], label: str, **kw: Any) -> None:
+    """`shaded` for runs of different lengths, each against its own index ``1, 2, …``; a run
+    adds nothing past its end. Nothing is drawn when every run is empty."""
+    length = max((len(s) for s in series), default=0)
+    if not length:
+        return
+    runs = np.full((len(series), length), np.nan)
+    for i, s in enumerate(series):
+        runs[i, : len(s)] = s
+    shaded(ax, np.arange(1, length + 1), runs, label, **kw)
 
 
 def write_csv(

@@ -16,7 +16,15 @@ import numpy as np
 
 from mf_agents.experiments.model_based import GRIDNAV
 from mf_agents.experiments.model_free import LASERNAV, _cum_rows, _reward_figure
-from mf_agents.experiments.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mf_agents.experiments.plotting import (
+    on_grid,
+    save,
+    shaded,
+    shaded_ragged,
+    subplots,
+    write_csv,
+    write_summary,
+)
 from mf_agents.experiments.tables import (
     Result,
     by_label,
@@ -146,21 +154,10 @@ def _laser_figure(groups: dict[str, list[Result]], out: Path) -> list[dict[str, 
             # a run keeps its last value once its budget is spent: no curve to the right of it
             x, g = on_grid(xs, greedy)
             shaded(ax, x, g, label)
-        cums = [np.cumsum(r["top_rewards"]) for r in rs]
-        length = max((len(c) for c in cums), default=0)
-        if length:
-            runs = np.full((len(rs), length), np.nan)
-            for i, c in enumerate(cums):
-                runs[i, : len(c)] = c
-            shaded(axes[0, 2], np.arange(1, length + 1), runs, label)
+        shaded_ragged(axes[0, 2], [np.cumsum(r["top_rewards"]) for r in rs], label)
         # the paper's measure: cumulative reward in the middle level against its samples
         mids = [np.cumsum(r["level_rewards"][1]) for r in rs if "level_rewards" in r]
-        length = max((len(c) for c in mids), default=0)
-        if length:
-            runs = np.full((len(mids), length), np.nan)
-            for i, c in enumerate(mids):
-                runs[i, : len(c)] = c
-            shaded(axes[0, 3], np.arange(1, length + 1), runs, label)
+        shaded_ragged(axes[0, 3], mids, label)
         for r, m, a, g in zip(rs, middle, every, greedy, strict=True):
             rows += [
                 {
