@@ -28,7 +28,7 @@ def test_sparse_approaches_exact_as_fraction_grows() -> None:
     me, se = exact.predict(Xs)
     errors = []
     for frac in (0.05, 0.15, 0.25, 0.5, 1.0):
-        sp = SparseGP(3, 2, KERNEL, inducing_fraction=frac, refresh_every=10)
+        sp = SparseGP(3, 2, KERNEL, inducing_fraction=frac, refresh_every=10, inducing_tol=0.0)
         qid = sp.register_queries(Xs[:40])
         for i in range(300):
             sp.add(X[i], Y[i])
