@@ -1,0 +1,24 @@
+"""Deep multi-fidelity learners (beyond the paper): MF-DQN and MF-SAC, the paper's switching rule
+with the spread of a randomised-prior ensemble in place of the GP's σ."""
+
+from mf_agents.deep.base import DeepMultiFidelity, LevelBuffer
+from mf_agents.deep.ensemble import (
+    SIGMA_SUM_TH_RATIO,
+    SIGMA_TH_RATIO,
+    EnsembleMLP,
+    PriorEnsemble,
+    thresholds_from_spread,
+)
+from mf_agents.deep.mfdqn import MFDQN, QLevel
+
+__all__ = [
+    "MFDQN",
+    "SIGMA_SUM_TH_RATIO",
+    "SIGMA_TH_RATIO",
+    "DeepMultiFidelity",
+    "EnsembleMLP",
+    "LevelBuffer",
+    "PriorEnsemble",
+    "QLevel",
+    "thresholds_from_spread",
+]
