@@ -208,6 +208,12 @@ LEARNERS: dict[str, LearnerSpec] = {
             "itself; its budget counts every level",
             {"*": {"learner": "dqn"}},
         ),
+        LearnerSpec(
+            "mf-dqn",
+            "mf_agents.deep:MFDQN",
+            False,
+            "MF-DQN: randomised-prior Q ensembles per level, the paper's switching rule",
+        ),
     )
 }
 
@@ -217,6 +223,7 @@ _INNER: dict[str, LearnerSpec] = {
     "gpq": LEARNERS["gpq"],
     "dqn": LearnerSpec("dqn", "stable_baselines3:DQN", False, "SB3 DQN"),
     "ppo": LearnerSpec("ppo", "stable_baselines3:PPO", False, "SB3 PPO"),
+    "sb3-sac": LearnerSpec("sb3-sac", "stable_baselines3:SAC", False, "SB3 SAC (Box actions)"),
     "random": LearnerSpec(
         "random", "mf_agents.baselines:RandomPolicy", False, "uniform random actions"
     ),
