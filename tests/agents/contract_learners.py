@@ -31,6 +31,13 @@ DQN_KWARGS: dict[str, Any] = {
     "train_freq": 4,
     "target_update_interval": 50,
 }
+#: MF-DQN / MF-SAC: small ensembles that start training after a few samples.
+DEEP_KWARGS: dict[str, Any] = {
+    "learning_starts": 20,
+    "batch_size": 16,
+    "n_members": 3,
+    "net_arch": (16, 16),
+}
 
 
 def _learners() -> dict[str, tuple[Callable[..., Any], Any]]:
@@ -39,6 +46,7 @@ def _learners() -> dict[str, tuple[Callable[..., Any], Any]]:
 
     from mf_agents import GPQ, GPQMFRL, GPVI, GPVIMFRL, RMax, RMaxMFRL
     from mf_agents.baselines import AgentSwitching, Direct, Frozen, Transferred
+    from mf_agents.deep import MFDQN
 
     return {
         "gpvi-mfrl": (lambda env, seed: GPVIMFRL(env, seed=seed), GPVIMFRL),
@@ -64,6 +72,7 @@ def _learners() -> dict[str, tuple[Callable[..., Any], Any]]:
             ),
             AgentSwitching,
         ),
+        "mf-dqn": (lambda env, seed: MFDQN(env, seed=seed, **DEEP_KWARGS), MFDQN),
     }
 
 
@@ -80,6 +89,7 @@ CASES: tuple[str, ...] = tuple(
         "frozen-ppo",
         "transferred-gpq",
         "agent-switching-dqn",
+        "mf-dqn",
     )
     for chain in (
         "mf_gym/ChainWalk-v0",
