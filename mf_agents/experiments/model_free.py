@@ -1,7 +1,7 @@
-"""The model-free experiments: reward, value-change and sparse (LaserNav).
+"""The model-free experiments: reward and value-change (LaserNav).
 
-They run on the paper's 3-level laser chain (``mf_gym/LaserNav-v0``, 7 beams;
-``LaserNav180-v0`` for ``sparse``). ``vi-vs-q`` lives in :mod:`mf_agents.experiments.vi_vs_q`.
+They run on the paper's 3-level laser chain (``mf_gym/LaserNav-v0``, 7 beams). ``vi-vs-q`` lives
+in :mod:`mf_agents.experiments.vi_vs_q`, ``sparse`` in :mod:`mf_agents.experiments.sparse`.
 """
 
 from __future__ import annotations
@@ -27,8 +27,6 @@ from mf_agents.experiments.tables import (
     bootstrap_ratio,
     by_label,
     censored_note,
-    convergence_note,
-    convergence_rows,
     fmt,
     markdown_table,
     mean_std,
@@ -529,54 +527,6 @@ def _value_change_analyse(results: Sequence[Result], out: Path) -> list[str]:
     )
 
 
-# ---------------------------------------------------------------------- sparse
-FRACTIONS = (0.05, 0.15, 0.25, None)
-
-
-def _sparse_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
-    top, total, every = (20, 150, 30) if smoke else (150, 2000, 100)
-    return [
-        Trial(
-            "sparse",
-            "gpq-mfrl",
-            LASERNAV180,
-            total,
-            s,
-            params={"inducing_fraction": f},
-            label="full GP" if f is None else f"sparse {round(100 * f)}%",
-            top_steps=top,
-            eval_every=every,
-            eval_max_steps=30 if smoke else 200,
-        )
-        for f in FRACTIONS
-        for s in seeds
-    ]
-
-
-def _sparse_analyse(results: Sequence[Result], out: Path) -> list[str]:
-    groups = by_label(results)
-    _reward_figure(groups, out, "sparse", "LaserNav180: sparse GPs against the full GP")
-    reached = [len(r["top_rewards"]) for r in results if len(r["top_rewards"])]
-    cum = _cum_rows(groups, min(reached, default=0))
-    conv, _ = convergence_rows(groups)
-    write_csv(out / "cumulative.csv", cum)
-    notes = [
-        "GPQ-MFRL with inducing points a fraction of each level's data (refreshed every 10 "
-        "samples) against the exact GP. The cumulative reward is over the real samples that "
-        "every run which reached the top level took; a run that never went up has none.",
-        markdown_table(conv),
-        convergence_note(),
-    ]
-    return write_summary(
-        out,
-        "sparse: inducing points vs the full GP",
-        cum,
-        notes,
-        ["sparse.png"],
-        ["sparse.csv", "cumulative.csv"],
-    )
-
-
 #: The experiments of this module, in ``mfrl list`` order.
 EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
@@ -593,12 +543,5 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         _value_change_trials,
         _value_change_analyse,
         3,
-    ),
-    Experiment(
-        "sparse",
-        "reward and wall-clock for 5/15/25% inducing points and the full GP (LaserNav180)",
-        _sparse_trials,
-        _sparse_analyse,
-        2,
     ),
 )

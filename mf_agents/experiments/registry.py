@@ -328,7 +328,13 @@ def parse_params(items: list[str] | None, spec: LearnerSpec) -> dict[str, Any]:
 
 #: The modules under ``mf_agents.experiments`` whose ``EXPERIMENTS`` tuple is collected, in
 #: ``mfrl list`` order.
-EXPERIMENT_MODULES: tuple[str, ...] = ("model_based", "model_free", "vi_vs_q", "cross_fidelity")
+EXPERIMENT_MODULES: tuple[str, ...] = (
+    "model_based",
+    "model_free",
+    "vi_vs_q",
+    "cross_fidelity",
+    "sparse",
+)
 
 
 @functools.cache
