@@ -353,6 +353,14 @@ class CrossFidelityQFunction:
         mean, std = self.models.gps[self.level].predict(self.inputs(obs), self.level)
         return np.asarray(mean)[:, 0], np.asarray(std)
 
+    def predict_many(self, obs: Any) -> tuple[FloatArray, FloatArray]:
+        """`predict_all` at many observations ``(k, d)`` in one GP call, each ``(k, A)``."""
+        S = np.asarray(obs, dtype=np.float64).reshape(len(obs), -1)
+        X = np.concatenate([self.inputs(s) for s in S])
+        mean, std = self.models.gps[self.level].predict(X, self.level)
+        shape = (len(S), -1)
+        return np.asarray(mean)[:, 0].reshape(shape), np.asarray(std).reshape(shape)
+
     def add(self, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool) -> None:
         """Absorb one transition of this level (retrains this level and those above)."""
         self.models.add(self.level, obs, action, reward, next_obs, terminated)

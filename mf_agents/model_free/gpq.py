@@ -537,11 +537,18 @@ class GPQMFRL(MultiFidelityAlgorithm):
         """
         if probe_obs is None or len(probe_obs) == 0:
             raise ValueError("GPQ-MFRL's level_stats needs probe observations, shape (k, obs_dim)")
+        probes = np.asarray(probe_obs, dtype=np.float64).reshape(len(probe_obs), -1)
         sum_v, mean_std = [], []
         for k in self.levels:
-            stats = [self.models[k].predict_all(o) for o in np.asarray(probe_obs)]
-            sum_v.append(float(sum(float(m.max()) for m, _ in stats)))
-            mean_std.append(float(np.mean([sd for _, sd in stats])))
+            model = self.models[k]
+            if hasattr(model, "predict_many"):  # one GP call for every probe
+                mean, std = model.predict_many(probes)
+            else:  # a user's QFunction: one probe at a time
+                stats = [model.predict_all(o) for o in probes]
+                mean = np.stack([m for m, _ in stats])
+                std = np.stack([sd for _, sd in stats])
+            sum_v.append(float(mean.max(axis=1).sum()))
+            mean_std.append(float(std.mean()))
         return {"sum_v": sum_v, "mean_std": mean_std}
 
     def _train_stats(self) -> dict[str, float]:

@@ -243,6 +243,17 @@ class QFunctionGP:
         s = np.asarray(obs, dtype=np.float64).reshape(1, -1)
         return np.asarray(mean)[:, 0] + self._prior_at(s)[0], np.asarray(std)
 
+    def predict_many(self, obs: Any) -> tuple[FloatArray, FloatArray]:
+        """`predict_all` at many observations ``(k, d)`` in one GP call: mean and std, each
+        ``(k, A)``."""
+        self.sync_prior()
+        S = np.asarray(obs, dtype=np.float64).reshape(-1, self.obs_dim)
+        mean, std = self.gp.predict(np.concatenate([self.inputs(s) for s in S]))
+        shape = (len(S), self.n_actions)
+        return np.asarray(mean)[:, 0].reshape(shape) + self._prior_at(S), np.asarray(std).reshape(
+            shape
+        )
+
     def mean_all(self, obs: Any) -> FloatArray:
         """Posterior mean ``Q̂(s, ·)`` at many observations ``(k, d)``, shape ``(k, A)``,
         without the variances (the exact GP reads it off its weights; with a prior, after
