@@ -18,7 +18,9 @@ carries the simulator state across levels, a level must be *placeable*; `Shifted
 ``get_state`` / ``reset(options={"state": s})`` for the families it knows (`state_access_for`):
 
 * classic control (CartPole, MountainCar, Acrobot, Pendulum): the ``state`` vector;
-* MuJoCo: ``qpos`` followed by ``qvel``, placed with ``set_state``.
+* MuJoCo: ``qpos`` followed by ``qvel``, placed with ``set_state``;
+* Box2D's LunarLander: the lander's and the legs' poses and velocities, the legs' ground
+  contacts, the wind phase and the terrain (`LunarLanderState`).
 
 For any other environment pass ``state_access=`` (a `StateAccess`), or ``placeable=False`` to accept
 that a switch resets the new level instead of carrying the state (and a clear error otherwise).
@@ -39,6 +41,7 @@ from mf_gym.core import ChainError, MultiFidelityEnv
 
 __all__ = [
     "ClassicControlState",
+    "LunarLanderState",
     "MujocoState",
     "Shift",
     "ShiftedLevel",
@@ -103,6 +106,113 @@ class MujocoState:
         return u._get_obs()
 
 
+class LunarLanderState:
+    """Box2D's LunarLander (discrete or ``continuous=True``): everything its future depends on,
+    33 numbers.
+
+    ``[0:6]`` the lander body ``(x, y, angle, vx, vy, ω)`` in world units; ``[6:12]`` and
+    ``[12:18]`` the left and right leg bodies, the same six each; ``[18:20]`` the legs' ground
+    contacts (0 or 1); ``[20:22]`` the wind and torque phases (``wind_idx``, ``torque_idx``; 0
+    without wind); ``[22:33]`` the terrain: the heights of its 11 chunk points, left to right.
+
+    *Setting* a state means: the level's terrain is rebuilt from those heights (LunarLander
+    draws a new terrain at every reset, so a state that crossed from another level keeps the
+    ground it was flying over), and the three bodies are moved there with those velocities.
+    The reward's shaping term is recomputed for the placed state, so the first step after
+    placing is rewarded for its own progress only. Not part of the state: the exhaust particles
+    (drawing only), the random engine dispersion (drawn from the level's ``np_random`` at every
+    step) and the leg joints' warm-start impulses inside Box2D (not exposed): a placed lander
+    then flies as the original to Box2D's float32 precision, its legs within about 1 cm.
+    """
+
+    CHUNKS = 11
+    SIZE = 22 + CHUNKS
+
+    @staticmethod
+    def _bodies(u: Any) -> list[Any]:
+        return [u.lander, *u.legs]
+
+    def get(self, env: gym.Env) -> FloatArray:
+        u: Any = env.unwrapped
+        if u.lander is None:
+            raise ValueError("LunarLander has no state before its first reset")
+        parts: list[float] = []
+        for body in self._bodies(u):
+            parts += [body.position[0], body.position[1], body.angle]
+            parts += [body.linearVelocity[0], body.linearVelocity[1], body.angularVelocity]
+        parts += [float(leg.ground_contact) for leg in u.legs]
+        parts += [float(getattr(u, "wind_idx", 0)), float(getattr(u, "torque_idx", 0))]
+        parts += [p[0][1] for p in u.sky_polys] + [u.sky_polys[-1][1][1]]
+        return np.asarray(parts, dtype=np.float64)
+
+    def set(self, env: gym.Env, state: FloatArray) -> Any:
+        from gymnasium.envs.box2d import lunar_lander as ll
+
+        u: Any = env.unwrapped
+        state = np.asarray(state, dtype=np.float64).reshape(-1)
+        if state.size != self.SIZE:
+            raise ValueError(f"a LunarLander state has {self.SIZE} entries, got {state.size}")
+        width, height = ll.VIEWPORT_W / ll.SCALE, ll.VIEWPORT_H / ll.SCALE
+        # the terrain, as LunarLander.reset builds it, from the state's chunk heights
+        u.world.DestroyBody(u.moon)
+        u.moon = u.world.CreateStaticBody(shapes=ll.edgeShape(vertices=[(0, 0), (width, 0)]))
+        u.moon.color1 = u.moon.color2 = (0.0, 0.0, 0.0)
+        xs = [width / (self.CHUNKS - 1) * i for i in range(self.CHUNKS)]
+        ys = [float(y) for y in state[22:]]
+        u.sky_polys = []
+        for i in range(self.CHUNKS - 1):
+            p1, p2 = (xs[i], ys[i]), (xs[i + 1], ys[i + 1])
+            u.moon.CreateEdgeFixture(vertices=[p1, p2], density=0, friction=0.1)
+            u.sky_polys.append([p1, p2, (p2[0], height), (p1[0], height)])
+        for k, body in enumerate(self._bodies(u)):
+            x, y, angle, vx, vy, w = (float(v) for v in state[6 * k : 6 * k + 6])
+            body.position = (x, y)
+            body.angle = angle
+            body.linearVelocity = (vx, vy)
+            body.angularVelocity = w
+            body.awake = True
+        for leg, contact in zip(u.legs, state[18:20], strict=True):
+            leg.ground_contact = bool(contact > 0.5)
+        if u.enable_wind:
+            u.wind_idx, u.torque_idx = int(state[20]), int(state[21])
+        u.game_over = False
+        obs = self._observation(u, ll)
+        u.prev_shaping = (
+            -100 * np.hypot(obs[0], obs[1])
+            - 100 * np.hypot(obs[2], obs[3])
+            - 100 * abs(obs[4])
+            + 10 * obs[6]
+            + 10 * obs[7]
+        )
+        return obs
+
+    @staticmethod
+    def _observation(u: Any, ll: Any) -> NDArray[np.float32]:
+        """LunarLander's observation of its bodies (as its ``step`` computes it)."""
+        pos, vel = u.lander.position, u.lander.linearVelocity
+        half_w, half_h = ll.VIEWPORT_W / ll.SCALE / 2, ll.VIEWPORT_H / ll.SCALE / 2
+        return np.array(
+            [
+                (pos.x - half_w) / half_w,
+                (pos.y - (u.helipad_y + ll.LEG_DOWN / ll.SCALE)) / half_h,
+                vel.x * half_w / ll.FPS,
+                vel.y * half_h / ll.FPS,
+                u.lander.angle,
+                20.0 * u.lander.angularVelocity / ll.FPS,
+                1.0 if u.legs[0].ground_contact else 0.0,
+                1.0 if u.legs[1].ground_contact else 0.0,
+            ],
+            dtype=np.float32,
+        )
+
+
+def _is_lunar_lander(env: gym.Env) -> bool:
+    u = env.unwrapped
+    return type(u).__name__ == "LunarLander" and type(u).__module__.startswith(
+        "gymnasium.envs.box2d"
+    )
+
+
 def _is_mujoco(env: gym.Env) -> bool:
     try:
         from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
@@ -121,6 +231,8 @@ def state_access_for(env: gym.Env) -> StateAccess | None:
         return MujocoState()
     if _is_classic_control(env):
         return ClassicControlState()
+    if _is_lunar_lander(env):
+        return LunarLanderState()
     return None
 
 
@@ -397,8 +509,9 @@ def shifted_chain(
             env.close()
         raise ChainError(
             f"cannot place {env_id} ({type(u).__module__}.{type(u).__name__}) in a state: "
-            "state get/set is known for classic control (the state vector) and MuJoCo (qpos, "
-            "qvel); pass state_access= (get(env) -> array, set(env, state) -> obs), or "
+            "state get/set is known for classic control (the state vector), MuJoCo (qpos, "
+            "qvel) and Box2D's LunarLander (bodies and terrain); pass state_access= "
+            "(get(env) -> array, set(env, state) -> obs), or "
             "placeable=False to let a switch reset the new level instead"
         )
     return MultiFidelityEnv(envs, costs=costs, **chain_kwargs)

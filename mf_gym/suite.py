@@ -1,10 +1,12 @@
 """A benchmark suite of chains built from Gymnasium environments with `mf_gym.shift`.
 
 Each entry of `SUITE` is a chain of shifted versions of one Gymnasium environment, lowest
-fidelity first, registered as ``mf_gym/<Name>-v0``: the physics shifts are of the size the
-off-dynamics literature uses (gravity, friction, mass or length changed by 20–100 %), and the
-three-level versions add a coarser control step or sensor noise at the cheap end. Costs are
-``(1, 100)`` for two levels and ``(1, 10, 100)`` for three.
+fidelity first, registered as ``mf_gym/<Name>-v0``: the shifts are of the size the
+off-dynamics literature uses (gravity, friction, mass, length or time step changed by 50–100 %,
+a forgiving simulator's wider failure limits), sized by ``benchmarks/suite_gaps.py`` so that the
+cheap level's policy is wrong at the top (the measured gaps are in
+docs/chains-from-gymnasium.md); the three-level versions put a smaller shift in the middle.
+Costs are ``(1, 100)`` for two levels and ``(1, 10, 100)`` for three.
 
 Example:
     >>> import gymnasium as gym
@@ -38,47 +40,67 @@ class SuiteChain(NamedTuple):
     description: str
 
 
+#: The cheap cart-pole: other physics and wider failure limits (CartPole's limits are attributes
+#: read at every step; the observation space keeps the top's bounds, which these stay inside).
+_CARTPOLE_SIM = {
+    "length": 1.0,
+    "force_mag": 15.0,
+    "x_threshold": 4.0,
+    "theta_threshold_radians": 0.4,
+}
+#: The cheap acrobot: Acrobot integrates each step over ``dt`` (0.2 s).
+_ACROBOT_SIM = {"dt": 0.4, "LINK_MASS_2": 0.5}
+#: The cheap pendulum: gravity torque below the motor's (3g/2l = 6 against 3u/ml² = 12).
+_PENDULUM_SIM = {"g": 4.0, "m": 0.5}
+
 #: The suite, by registered name (``mf_gym/<name>-v0``).
 SUITE: dict[str, SuiteChain] = {
     "CartPoleMF": SuiteChain(
         "CartPole-v1",
-        ({"length": 0.8, "force_mag": 12.0}, {}),
-        "pole 1.6x longer, push 1.2x stronger",
+        (_CARTPOLE_SIM, {}),
+        "pole 2x longer, push 1.5x stronger, in a forgiving simulator: the track 1.7x longer, "
+        "the pole may lean 23 degrees before the episode ends (12 at the top)",
     ),
     "CartPoleMF3": SuiteChain(
         "CartPole-v1",
-        ({"length": 0.8, "force_mag": 12.0, "frame_skip": 2}, {"length": 0.65}, {}),
-        "pole 1.6x longer, push 1.2x stronger, each action held twice; then pole 1.3x longer",
+        (_CARTPOLE_SIM, {"length": 0.75, "force_mag": 12.0}, {}),
+        "as CartPoleMF; then the real limits with a pole 1.5x longer, push 1.2x stronger",
     ),
     "MountainCarMF": SuiteChain(
         "MountainCar-v0",
-        ({"force": 0.0015}, {}),
-        "engine 1.5x stronger",
+        ({"force": 0.002}, {}),
+        "engine 2x stronger",
     ),
     "MountainCarMF3": SuiteChain(
         "MountainCar-v0",
-        ({"force": 0.0015}, {"force": 0.0012, "gravity": 0.0027}, {}),
-        "engine 1.5x stronger; then 1.2x stronger with 8 % more gravity",
+        ({"force": 0.002}, {"force": 0.0015}, {}),
+        "engine 2x stronger; then 1.5x stronger",
     ),
     "AcrobotMF": SuiteChain(
         "Acrobot-v1",
-        ({"LINK_MASS_2": 0.7, "LINK_LENGTH_1": 0.8}, {}),
-        "second link 30 % lighter, first 20 % shorter",
+        (_ACROBOT_SIM, {}),
+        "a 2x coarser time step (each action acts twice as long) and the second link half as heavy",
     ),
     "AcrobotMF3": SuiteChain(
         "Acrobot-v1",
-        ({"LINK_MASS_2": 0.7, "LINK_LENGTH_1": 0.8, "frame_skip": 2}, {"LINK_MASS_2": 0.85}, {}),
-        "second link 30 % lighter, first 20 % shorter, actions held twice; then 15 % lighter",
+        (_ACROBOT_SIM, {"LINK_MASS_2": 0.75}, {}),
+        "as AcrobotMF; then the real time step with the second link 25 % lighter",
     ),
     "PendulumMF": SuiteChain(
         "Pendulum-v1",
-        ({"g": 8.0, "m": 0.8}, {}),
-        "gravity and mass 20 % lower",
+        (_PENDULUM_SIM, {}),
+        "gravity 60 % weaker and half the mass: the motor lifts the pendulum straight up, where "
+        "at the top it must swing it up",
     ),
     "PendulumMF3": SuiteChain(
         "Pendulum-v1",
-        ({"g": 8.0, "m": 0.8}, {"g": 9.0, "obs_noise": 0.02}, {}),
-        "gravity and mass 20 % lower; then gravity 10 % lower with sensor noise 0.02",
+        (_PENDULUM_SIM, {"g": 7.0, "m": 0.75, "obs_noise": 0.02}, {}),
+        "as PendulumMF; then gravity 30 % weaker, mass 25 % lower, sensor noise 0.02",
+    ),
+    "LunarLanderMF": SuiteChain(
+        "LunarLander-v3",
+        ({"gravity": -6.0}, {}),
+        "gravity 40 % weaker",
     ),
     "HalfCheetahMF": SuiteChain(
         "HalfCheetah-v5",
@@ -87,8 +109,8 @@ SUITE: dict[str, SuiteChain] = {
     ),
     "HopperMF": SuiteChain(
         "Hopper-v5",
-        ({"mass": 1.5}, {}),
-        "every body 1.5x heavier",
+        ({"gravity": -4.905}, {}),
+        "half the gravity",
     ),
 }
 

@@ -15,7 +15,13 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import mf_gym
 from mf_gym import ChainError, MultiFidelityEnv
-from mf_gym.shift import ClassicControlState, Shift, ShiftedLevel, shifted_chain
+from mf_gym.shift import (
+    ClassicControlState,
+    LunarLanderState,
+    Shift,
+    ShiftedLevel,
+    shifted_chain,
+)
 from mf_gym.wrappers import AgentSwitchingWrapper
 
 FAMILIES = {
@@ -24,6 +30,7 @@ FAMILIES = {
     "Acrobot-v1": [{"LINK_MASS_2": 0.7, "frame_skip": 2}, {}],
     "Pendulum-v1": [{"g": 8.0}, {"m": 1.2, "obs_noise": 0.01}, {}],
     "HalfCheetah-v5": [{"friction": 0.5, "gravity": -4.9}, {"transition_noise": 0.01}, {}],
+    "LunarLander-v3": [{"gravity": -6.0}, {}],
 }
 
 
@@ -136,13 +143,57 @@ def test_a_classic_control_state_of_the_wrong_size_is_refused() -> None:
     assert isinstance(level.access, ClassicControlState)
 
 
+def _fly(level: ShiftedLevel, steps: int) -> list[np.ndarray]:
+    """The states of ``level`` over ``steps`` no-op steps (no engine: nothing random)."""
+    out = []
+    for _ in range(steps):
+        level.step(0)
+        out.append(level.get_state())
+    return out
+
+
+def test_a_lunar_lander_is_placed_with_its_bodies_and_its_terrain() -> None:
+    source, target = ShiftedLevel("LunarLander-v3"), ShiftedLevel("LunarLander-v3")
+    source.reset(seed=0)
+    for _ in range(5):
+        source.step(2)  # the main engine: the lander climbs, the legs swing
+    state = source.get_state()
+    target.reset(seed=1)  # another terrain
+    assert not np.allclose(target.get_state()[22:], state[22:])
+    obs, _ = target.reset(seed=1, options={"state": state})
+    np.testing.assert_allclose(target.get_state(), state)
+    assert obs.shape == (8,) and target.observation_space.contains(obs)
+    # placed, it flies as the source flies from there: the lander to Box2D's float32 precision,
+    # the legs to 1 cm (the joints' warm-start impulses are not part of the state)
+    placed, original = np.array(_fly(target, 30)), np.array(_fly(source, 30))
+    np.testing.assert_allclose(placed[:, :6], original[:, :6], atol=1e-3)
+    np.testing.assert_allclose(placed[:, 6:18], original[:, 6:18], atol=1e-2)
+
+
+def test_a_placed_lunar_lander_is_rewarded_for_its_own_progress_only() -> None:
+    level = ShiftedLevel("LunarLander-v3")
+    level.reset(seed=0)
+    state = level.get_state()
+    state[1] -= 3.0  # nearer the pad: the shaping term jumps
+    level.reset(seed=0, options={"state": state})
+    _, reward, *_ = level.step(0)
+    assert abs(float(reward)) < 5.0  # not the jump of the shaping between the two states
+
+
+def test_a_lunar_lander_state_of_the_wrong_size_is_refused() -> None:
+    level = ShiftedLevel("LunarLander-v3")
+    assert isinstance(level.access, LunarLanderState)
+    with pytest.raises(ValueError, match="33 entries, got 3"):
+        level.reset(seed=0, options={"state": [0.0, 0.0, 0.0]})
+
+
 def test_suite_chains_are_registered_with_their_costs() -> None:
     env = gym.make("mf_gym/CartPoleMF3-v0")
     chain = env.unwrapped
     assert isinstance(chain, MultiFidelityEnv)
     assert chain.costs.tolist() == [1.0, 10.0, 100.0]
-    assert chain.envs[0].shift.frame_skip == 2  # type: ignore[attr-defined]
-    assert "mf_gym/HalfCheetahMF-v0" in mf_gym.CHAIN_IDS
+    assert chain.envs[0].shift.params["x_threshold"] == 4.0  # type: ignore[attr-defined]
+    assert {"mf_gym/HalfCheetahMF-v0", "mf_gym/LunarLanderMF-v0"} <= set(mf_gym.CHAIN_IDS)
 
 
 @pytest.mark.parametrize("mode", ["sync", "async"])
