@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from mf_gym.core import MultiFidelityEnv
 from mf_gym.shift import shifted_chain
 
@@ -33,11 +35,15 @@ class SuiteChain(NamedTuple):
         env_id: The Gymnasium environment every level is made from (the top level unchanged).
         levels: One shift per level (see `mf_gym.shift.Shift.of`), lowest fidelity first.
         description: What the lower levels change.
+        reward_range: The bounds of one step's reward at every level, from the environment's
+            reward function (``None`` where it has no finite bounds); learners derive their
+            scales from it instead of probing the chain with random actions.
     """
 
     env_id: str
     levels: tuple[dict[str, Any], ...]
     description: str
+    reward_range: tuple[float, float] | None = None
 
 
 #: The cheap cart-pole: other physics and wider failure limits (CartPole's limits are attributes
@@ -53,6 +59,9 @@ _ACROBOT_SIM = {"dt": 0.4, "LINK_MASS_2": 0.5}
 #: The cheap pendulum: gravity torque below the motor's (3g/2l = 6 against 3u/ml² = 12).
 _PENDULUM_SIM = {"g": 4.0, "m": 0.5}
 
+#: Pendulum's step reward ``-(θ² + 0.1 θ̇² + 0.001 u²)``, ``|θ| <= π``, ``|θ̇| <= 8``, ``|u| <= 2``.
+_PENDULUM_REWARDS = (-(np.pi**2 + 0.1 * 8.0**2 + 0.001 * 2.0**2), 0.0)
+
 #: The suite, by registered name (``mf_gym/<name>-v0``).
 SUITE: dict[str, SuiteChain] = {
     "CartPoleMF": SuiteChain(
@@ -60,42 +69,50 @@ SUITE: dict[str, SuiteChain] = {
         (_CARTPOLE_SIM, {}),
         "pole 2x longer, push 1.5x stronger, in a forgiving simulator: the track 1.7x longer, "
         "the pole may lean 23 degrees before the episode ends (12 at the top)",
+        (1.0, 1.0),
     ),
     "CartPoleMF3": SuiteChain(
         "CartPole-v1",
         (_CARTPOLE_SIM, {"length": 0.75, "force_mag": 12.0}, {}),
         "as CartPoleMF; then the real limits with a pole 1.5x longer, push 1.2x stronger",
+        (1.0, 1.0),
     ),
     "MountainCarMF": SuiteChain(
         "MountainCar-v0",
         ({"force": 0.002}, {}),
         "engine 2x stronger",
+        (-1.0, -1.0),
     ),
     "MountainCarMF3": SuiteChain(
         "MountainCar-v0",
         ({"force": 0.002}, {"force": 0.0015}, {}),
         "engine 2x stronger; then 1.5x stronger",
+        (-1.0, -1.0),
     ),
     "AcrobotMF": SuiteChain(
         "Acrobot-v1",
         (_ACROBOT_SIM, {}),
         "a 2x coarser time step (each action acts twice as long) and the second link half as heavy",
+        (-1.0, 0.0),
     ),
     "AcrobotMF3": SuiteChain(
         "Acrobot-v1",
         (_ACROBOT_SIM, {"LINK_MASS_2": 0.75}, {}),
         "as AcrobotMF; then the real time step with the second link 25 % lighter",
+        (-1.0, 0.0),
     ),
     "PendulumMF": SuiteChain(
         "Pendulum-v1",
         (_PENDULUM_SIM, {}),
         "gravity 60 % weaker and half the mass: the motor lifts the pendulum straight up, where "
         "at the top it must swing it up",
+        _PENDULUM_REWARDS,
     ),
     "PendulumMF3": SuiteChain(
         "Pendulum-v1",
         (_PENDULUM_SIM, {"g": 7.0, "m": 0.75, "obs_noise": 0.02}, {}),
         "as PendulumMF; then gravity 30 % weaker, mass 25 % lower, sensor noise 0.02",
+        _PENDULUM_REWARDS,
     ),
     "LunarLanderMF": SuiteChain(
         "LunarLander-v3",
@@ -129,4 +146,6 @@ def make_suite_chain(suite_name: str, **chain_kwargs: Any) -> MultiFidelityEnv:
         raise KeyError(f"no suite chain {suite_name!r}; the suite has: {', '.join(SUITE)}")
     entry = SUITE[suite_name]
     chain_kwargs.setdefault("costs", (1.0, 100.0) if len(entry.levels) == 2 else (1.0, 10.0, 100.0))
+    if entry.reward_range is not None:
+        chain_kwargs.setdefault("reward_range", entry.reward_range)
     return shifted_chain(entry.env_id, entry.levels, **chain_kwargs)
