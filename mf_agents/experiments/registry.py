@@ -334,6 +334,7 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "vi_vs_q",
     "cross_fidelity",
     "sparse",
+    "deep",
 )
 
 
