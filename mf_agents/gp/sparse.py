@@ -246,10 +246,13 @@ class SparseGP(PicklesByStateDict):
 
     # ------------------------------------------------------------ capacity
     def _reserve_n(self, n: int) -> None:
+        if self._X.shape[0] >= n:
+            return
+        n += n // 4  # headroom: a batch followed by single samples does not copy at once
         self._X = grow_rows(self._X, n)
         self._Y = grow_rows(self._Y, n)
         self._res = grow_rows(self._res, n)
-        if self._A.shape[0] < n:
+        if self._A.shape[0] < self._X.shape[0]:
             grown = np.zeros((self._X.shape[0], self._A.shape[1]))
             grown[: self._A.shape[0]] = self._A
             self._A = grown
