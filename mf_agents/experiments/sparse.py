@@ -162,7 +162,8 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
     axes[0, 0].set_ylabel("cumulative reward in the middle level")
     axes[0, 1].set_xlabel("samples, all levels")
     axes[0, 1].set_ylabel("wall-clock of the run (s)")
-    axes[0, 0].legend(fontsize=7)
+    if axes[0, 1].get_legend_handles_labels()[0]:
+        axes[0, 1].legend(fontsize=7)
     fig.suptitle("LaserNav180, GPQ-MFRL: sparse GPs against the full GP")
     save(fig, out / "sparse.png")
     write_csv(out / "sparse.csv", reward_rows)
