@@ -47,12 +47,13 @@ class SuiteChain(NamedTuple):
 
 
 #: The cheap cart-pole: other physics and wider failure limits (CartPole's limits are attributes
-#: read at every step; the observation space keeps the top's bounds, which these stay inside).
+#: read at every step; the observation space keeps the top's bounds, 4.8 and 0.42, which the
+#: last observation of an episode stays inside: it overshoots a limit by one step at most).
 _CARTPOLE_SIM = {
     "length": 1.0,
     "force_mag": 15.0,
     "x_threshold": 4.0,
-    "theta_threshold_radians": 0.4,
+    "theta_threshold_radians": 0.35,
 }
 #: The cheap acrobot: Acrobot integrates each step over ``dt`` (0.2 s).
 _ACROBOT_SIM = {"dt": 0.4, "LINK_MASS_2": 0.5}
@@ -68,7 +69,7 @@ SUITE: dict[str, SuiteChain] = {
         "CartPole-v1",
         (_CARTPOLE_SIM, {}),
         "pole 2x longer, push 1.5x stronger, in a forgiving simulator: the track 1.7x longer, "
-        "the pole may lean 23 degrees before the episode ends (12 at the top)",
+        "the pole may lean 20 degrees before the episode ends (12 at the top)",
         (1.0, 1.0),
     ),
     "CartPoleMF3": SuiteChain(

@@ -335,6 +335,7 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "cross_fidelity",
     "sparse",
     "deep",
+    "suite",
 )
 
 
