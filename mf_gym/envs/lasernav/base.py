@@ -20,13 +20,15 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from mf_gym.envs.lasernav.arena import (
+    DEFAULT_ARENA,
     DEFAULT_FAN,
     MAX_RANGE,
     MIN_RANGE,
+    ROBOT_RADIUS,
     ROOM_SIZE,
+    Arena,
     beam_angles,
-    blocking_obstacle,
-    render_arena,
+    get_arena,
 )
 
 __all__ = [
@@ -36,6 +38,7 @@ __all__ = [
     "LINEAR_SPEED",
     "N_ACTIONS",
     "OMEGA_MAX",
+    "POSE_TOLERANCE",
     "LaserNavBase",
 ]
 
@@ -51,6 +54,12 @@ CONTROL_PERIOD = 0.5
 COLLISION_REWARD = -50.0
 #: Default start pose ``(x, y, θ)``: the middle of the room, facing east (+x).
 DEFAULT_START = (5.0, 5.0, 0.0)
+#: How far [m] a placed robot may overlap an edge and still count as free. The physics levels
+#: report a collision only past their contact slop, so a pose they reach without colliding can
+#: lie a fraction of a millimetre inside the robot's radius from an edge (measured: 0.3 mm
+#: against a box on LaserNav's pybullet level); switching carries it to the next level, which
+#: must accept it.
+POSE_TOLERANCE = 5e-3
 
 
 def wrap_angle(theta: float) -> float:
@@ -63,9 +72,14 @@ class LaserNavBase(gym.Env[NDArray[np.float32], np.int64]):
 
     A subclass implements `_place` (put the robot at a pose, at rest), `_advance`
     (hold an angular velocity for one control period, return whether it collided), `_pose`
-    and `_ranges`.
+    and `_ranges`, simulating in ``self.arena`` (set before the subclass builds its simulator).
+    Each level holds its own arena, so one process can hold chains in different arenas
+    (``mf_gym/LaserNav-v0`` and ``mf_gym/LaserNavOpen-v0``). A pose is free when the robot's
+    disc overlaps no edge by more than `POSE_TOLERANCE`.
 
     Args:
+        arena: An [`Arena`][mf_gym.envs.lasernav.arena.Arena] or the name of a shipped one
+            (``"cluttered"``, the default, or ``"open"``).
         n_beams: Number of laser beams.
         fan: Angle between the first and the last beam [rad]; the beams are spread evenly over
             it, centred on the heading (default 6·π/8: 7 beams are π/8 apart).
@@ -76,13 +90,15 @@ class LaserNavBase(gym.Env[NDArray[np.float32], np.int64]):
         render_mode: ``None`` or ``"rgb_array"``.
 
     Raises:
-        ValueError: When an argument is invalid or the start pose is blocked.
+        ValueError: When an argument is invalid (an unknown arena name among them) or the
+            start pose is blocked in the arena.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012
 
     def __init__(
         self,
+        arena: str | Arena = DEFAULT_ARENA,
         n_beams: int = 7,
         fan: float = DEFAULT_FAN,
         start: tuple[float, float, float] = DEFAULT_START,
@@ -95,6 +111,7 @@ class LaserNavBase(gym.Env[NDArray[np.float32], np.int64]):
             raise ValueError(f"fan must be in [0, 2π], got {fan}")
         if start_noise[0] < 0 or start_noise[1] < 0:
             raise ValueError(f"start_noise must be non-negative, got {start_noise}")
+        self.arena = get_arena(arena)
         self.n_beams = int(n_beams)
         self.fan = float(fan)
         self.beam_offsets = beam_angles(self.n_beams, self.fan)
@@ -186,15 +203,16 @@ class LaserNavBase(gym.Env[NDArray[np.float32], np.int64]):
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
-        return render_arena(self._pose(), self._obs.astype(np.float64), self.beam_offsets)
+        return self.arena.render(self._pose(), self._obs.astype(np.float64), self.beam_offsets)
 
     # ------------------------------------------------------------------ helpers
     def _observe(self) -> NDArray[np.float32]:
         return np.clip(self._ranges(), MIN_RANGE, MAX_RANGE).astype(np.float32)
 
-    @staticmethod
-    def _check_pose(pose: NDArray[np.float64]) -> None:
-        blocker = blocking_obstacle(float(pose[0]), float(pose[1]))
+    def _check_pose(self, pose: NDArray[np.float64]) -> None:
+        blocker = self.arena.blocking_obstacle(
+            float(pose[0]), float(pose[1]), ROBOT_RADIUS - POSE_TOLERANCE
+        )
         if blocker is not None:
             raise ValueError(
                 f"LaserNav pose ({pose[0]:.3f}, {pose[1]:.3f}) is blocked by {blocker}"

@@ -24,8 +24,7 @@ import pybullet as p
 from numpy.typing import NDArray
 
 from mf_gym.envs.lasernav.arena import MAX_RANGE, ROBOT_RADIUS, ROOM_SIZE
-from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, wrap_angle
-from mf_gym.envs.lasernav.level import ArenaLevel
+from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, LaserNavBase, wrap_angle
 
 __all__ = ["LaserNavBullet"]
 
@@ -45,7 +44,7 @@ _ROBOT_GROUP = 0b10
 _CONTACT_DISTANCE = 1e-3
 
 
-class LaserNavBullet(ArenaLevel):
+class LaserNavBullet(LaserNavBase):
     """LaserNav in pybullet: ground friction, actuation lag and range noise.
 
     Args:
@@ -54,8 +53,7 @@ class LaserNavBullet(ArenaLevel):
             0 applies the command at once. The lag state starts at 0 after each reset.
         friction: Lateral friction coefficient of the ground and the robot.
         time_step: Physics step [s]; ``CONTROL_PERIOD`` must be a multiple of it.
-        **kwargs: Those of `ArenaLevel` (`mf_gym.envs.lasernav.level`) (``arena``) and
-            [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
+        **kwargs: Those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 
     Raises:
         ValueError: When an argument is invalid.

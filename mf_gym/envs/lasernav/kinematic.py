@@ -12,17 +12,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, wrap_angle
-from mf_gym.envs.lasernav.level import ArenaLevel
+from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, LaserNavBase, wrap_angle
 
 __all__ = ["LaserNavKinematic"]
 
 
-class LaserNavKinematic(ArenaLevel):
+class LaserNavKinematic(LaserNavBase):
     """LaserNav on an ideal unicycle: no dynamics, no noise, exact ranges.
 
-    Args are those of `ArenaLevel` (`mf_gym.envs.lasernav.level`) (the arena) and
-    [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
+    Args are those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
 
     Example:
         >>> env = LaserNavKinematic()

@@ -20,8 +20,7 @@ import pymunk
 from numpy.typing import NDArray
 
 from mf_gym.envs.lasernav.arena import MAX_RANGE, ROBOT_RADIUS
-from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, wrap_angle
-from mf_gym.envs.lasernav.level import ArenaLevel
+from mf_gym.envs.lasernav.base import CONTROL_PERIOD, LINEAR_SPEED, LaserNavBase, wrap_angle
 
 __all__ = ["LaserNavPhysics"]
 
@@ -35,7 +34,7 @@ def _on_contact(arbiter: pymunk.Arbiter, space: pymunk.Space, data: dict[str, An
     data["contact"] = True
 
 
-class LaserNavPhysics(ArenaLevel):
+class LaserNavPhysics(LaserNavBase):
     """LaserNav on a pymunk rigid body with bounded traction and real contacts.
 
     Args:
@@ -43,8 +42,7 @@ class LaserNavPhysics(ArenaLevel):
         mass: Mass of the robot [kg].
         max_force: Traction of the linear joint [N]; bounds the robot's acceleration.
         max_torque: Traction of the angular joint [N·m].
-        **kwargs: Those of `ArenaLevel` (`mf_gym.envs.lasernav.level`) (``arena``) and
-            [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
+        **kwargs: Those of [`LaserNavBase`][mf_gym.envs.lasernav.base.LaserNavBase].
     """
 
     def __init__(
