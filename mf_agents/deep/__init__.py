@@ -10,11 +10,14 @@ from mf_agents.deep.ensemble import (
     thresholds_from_spread,
 )
 from mf_agents.deep.mfdqn import MFDQN, QLevel
+from mf_agents.deep.mfsac import MFSAC, CriticLevel
 
 __all__ = [
     "MFDQN",
+    "MFSAC",
     "SIGMA_SUM_TH_RATIO",
     "SIGMA_TH_RATIO",
+    "CriticLevel",
     "DeepMultiFidelity",
     "EnsembleMLP",
     "LevelBuffer",
