@@ -214,6 +214,12 @@ LEARNERS: dict[str, LearnerSpec] = {
             False,
             "MF-DQN: randomised-prior Q ensembles per level, the paper's switching rule",
         ),
+        LearnerSpec(
+            "mf-sac",
+            "mf_agents.deep:MFSAC",
+            False,
+            "MF-SAC: SAC with randomised-prior critic ensembles per level (Box actions)",
+        ),
     )
 }
 
