@@ -46,7 +46,7 @@ def _learners() -> dict[str, tuple[Callable[..., Any], Any]]:
 
     from mf_agents import GPQ, GPQMFRL, GPVI, GPVIMFRL, RMax, RMaxMFRL
     from mf_agents.baselines import AgentSwitching, Direct, Frozen, Transferred
-    from mf_agents.deep import MFDQN
+    from mf_agents.deep import MFDQN, MFSAC
 
     return {
         "gpvi-mfrl": (lambda env, seed: GPVIMFRL(env, seed=seed), GPVIMFRL),
@@ -73,6 +73,7 @@ def _learners() -> dict[str, tuple[Callable[..., Any], Any]]:
             AgentSwitching,
         ),
         "mf-dqn": (lambda env, seed: MFDQN(env, seed=seed, **DEEP_KWARGS), MFDQN),
+        "mf-sac": (lambda env, seed: MFSAC(env, seed=seed, **DEEP_KWARGS), MFSAC),
     }
 
 
@@ -97,6 +98,8 @@ CASES: tuple[str, ...] = tuple(
         "mf_gym/GridNav-v0" if name in MODEL_BASED else "mf_gym/LaserNav-v0",
     )
 )
+#: Box-action learners on the suite's Box-action chains (two and three levels).
+CASES += ("mf-sac@mf_gym/PendulumMF-v0", "mf-sac@mf_gym/PendulumMF3-v0")
 
 
 def split(case: str) -> tuple[str, str]:
