@@ -16,6 +16,9 @@ chain's one grid; ``cell_maps[i-1]`` sends a cell of level ``i`` to its cell at 
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
@@ -23,7 +26,14 @@ from scipy.special import ndtr
 
 from mf_gym import Grid
 
-__all__ = ["MultiFidelityValueIteration", "gaussian_cell_probabilities"]
+__all__ = [
+    "DEFAULT_PLANNER",
+    "PLANNERS",
+    "MultiFidelityValueIteration",
+    "PrioritisedSweeping",
+    "gaussian_cell_probabilities",
+    "planner_class",
+]
 
 
 def gaussian_cell_probabilities(
@@ -139,9 +149,9 @@ class MultiFidelityValueIteration:
 
     def plan(
         self,
-        P: list[NDArray[np.float64]],
-        known: list[NDArray[np.bool_]],
-        changed: dict[int, list[int] | None] | None = None,
+        P: Sequence[NDArray[np.float64]],
+        known: Sequence[NDArray[np.bool_]],
+        changed: Mapping[int, list[int] | None] | None = None,
     ) -> list[NDArray[np.float64]]:
         """Recompute ``Q_i`` for every level from the levels' models.
 
@@ -155,6 +165,7 @@ class MultiFidelityValueIteration:
             ``Q_i`` per level, shape ``(n_cells, n_actions)``.
         """
         n, A = self.grid.n_cells, self.n_actions
+        todo: Mapping[int, list[int] | None]
         todo = {k: None for k in range(self.d)} if changed is None else changed
         for k, actions in todo.items():
             for a in range(A) if actions is None else actions:
@@ -192,3 +203,389 @@ class MultiFidelityValueIteration:
     def values(self, level: int) -> NDArray[np.float64]:
         """``V_level(c)`` for every cell, shape ``(n_cells,)`` (zero at terminal cells)."""
         return self.Q[level].max(axis=1) * (~self.terminal)
+
+
+def _segments(starts: NDArray[np.int64], lengths: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Positions ``starts[j], …, starts[j] + lengths[j] - 1`` for every ``j``, concatenated."""
+    if lengths.size == 0:
+        return np.empty(0, dtype=np.int64)
+    offsets = np.cumsum(lengths) - lengths
+    return np.repeat(starts - offsets, lengths) + np.arange(int(offsets[-1] + lengths[-1]))
+
+
+def _ranks(lengths: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``0, …, lengths[j] - 1`` for every ``j``, concatenated."""
+    if lengths.size == 0:
+        return np.empty(0, dtype=np.int64)
+    offsets = np.cumsum(lengths) - lengths
+    return np.arange(int(offsets[-1] + lengths[-1])) - np.repeat(offsets, lengths)
+
+
+class PrioritisedSweeping(MultiFidelityValueIteration):
+    """Multi-fidelity value iteration that backs up only the pairs whose backup moved.
+
+    Prioritised sweeping (Moore & Atkeson, 1993) over every level of the chain: the planner
+    keeps, per level ``i``, the backup ``B_i Q_i`` of every pair beside ``Q_i``, so each pair's
+    priority is its Bellman residual ``|B_i Q_i - Q_i|``. After a sample it recompiles only the
+    rows of the (level, action) whose model moved, backs those pairs up exactly, and then, in
+    rounds, sets every pair whose residual exceeds ``γ · tol`` to its backup and adds
+    ``γ P(c' | c, a) ΔV(c')`` to the backups of the predecessors ``(c, a)`` of every cell
+    ``c'`` whose value moved. Levels are planned lowest first: the pairs that no level
+    ``k >= i`` knows take ``Q_{i-1}(ρ_i(c), a) + β_i`` exactly, so a change at level ``i - 1``
+    reaches level ``i`` through the cells where ``Q_{i-1}`` moved.
+
+    **The same answer as value iteration.** On return every pair's residual is at most
+    ``γ · tol``, as after a sweep of
+    [`MultiFidelityValueIteration`][mf_agents.model_based.planner.MultiFidelityValueIteration]
+    that moved no value by more than ``tol``, for the same compiled model (probabilities below
+    ``sparsity`` dropped, rows renormalised): so ``|Q_i - Q_i*| <= γ · tol / (1 - γ)`` at every
+    level, ``Q*`` the exact fixed point. A pair's row is recompiled exactly, not approximated:
+    besides the compiled entries the planner watches, per row, the next cells whose
+    probability was above ``sparsity · watch`` at the row's last full read; while the mass
+    outside them stays below ``sparsity / 2`` no other next cell can reach ``sparsity``, so
+    reading the watched cells gives the recompiled row, and the row is read in full again
+    otherwise (or when its probabilities did not sum to one, or when the pair became known).
+    With ``max_iter`` rounds spent (a large grid's few sweeps per step) the remaining residuals
+    stay queued for the next call instead of being forgotten.
+
+    ``Q`` may be replaced or edited from outside (a loaded learner restores its saved values):
+    the next call notices and recomputes that level's backups from the new values.
+
+    Args:
+        grid: The discretisation shared by every level.
+        n_actions: Number of discrete actions.
+        reward: ``R(c, a, c')``, shape ``(n_cells, n_actions, n_cells)``, or ``R(c')``, shape
+            ``(n_cells,)``.
+        terminal: ``T(c')``, shape ``(n_cells,)``.
+        gamma: Discount γ.
+        beta: β_i per level (``beta[0]`` unused), length ``d``.
+        v_max: Optimistic value of a pair no level knows, at the lowest level.
+        cell_maps: ``cell_maps[i-1][c]`` is the level-``i-1`` cell of level-``i`` cell ``c``.
+        tol: Every residual ends at most ``γ · tol`` (value iteration's stopping rule).
+        max_iter: At most this many rounds of backups per level per call.
+        sparsity: Transition probabilities below this are dropped.
+        watch: Next cells above ``sparsity · watch`` are watched (see above), in ``(0, 1]``.
+        refresh_every: Recompute every backup from scratch every so many calls, so rounding
+            in the incremental updates cannot build up.
+
+    Raises:
+        ValueError: On a ``watch`` outside ``(0, 1]`` or a ``refresh_every`` below 1, or the
+            shape errors of ``MultiFidelityValueIteration``.
+    """
+
+    def __init__(
+        self,
+        grid: Grid,
+        n_actions: int,
+        reward: NDArray[np.float64],
+        terminal: NDArray[np.bool_],
+        gamma: float,
+        beta: NDArray[np.float64],
+        v_max: float,
+        cell_maps: list[NDArray[np.int64]] | None = None,
+        tol: float = 1e-3,
+        max_iter: int = 1000,
+        sparsity: float = 1e-6,
+        watch: float = 1e-3,
+        refresh_every: int = 1000,
+    ) -> None:
+        super().__init__(
+            grid,
+            n_actions,
+            reward,
+            terminal,
+            gamma,
+            beta,
+            v_max,
+            cell_maps,
+            tol,
+            max_iter,
+            sparsity,
+        )
+        if not 0.0 < watch <= 1.0:
+            raise ValueError(f"watch must be in (0, 1], got {watch}")
+        if refresh_every < 1:
+            raise ValueError(f"refresh_every must be >= 1, got {refresh_every}")
+        self.watch, self.refresh_every = float(watch), int(refresh_every)
+        n, A, d = grid.n_cells, n_actions, self.d
+        self._alive = ~self.terminal
+        self._reward_flat = np.asarray(reward, dtype=np.float64).reshape(-1)
+        # per level: the rows compiled, and whether each summed to one at its last full read
+        self._compiled = [np.zeros((n, A), dtype=bool) for _ in range(d)]
+        self._normalised = [np.zeros((n, A), dtype=bool) for _ in range(d)]
+        # per level and action: the watched next cells of every row (CSR pattern over cells)
+        self._watch_ptr = [[np.zeros(n + 1, dtype=np.int64) for _ in range(A)] for _ in range(d)]
+        self._watch_cols = [[np.empty(0, dtype=np.int64) for _ in range(A)] for _ in range(d)]
+        # per level: every action's rows end to end (row a·n + c), and every action's transpose
+        # end to end, its columns numbered as pairs c·A + a (the predecessors of a next cell)
+        none = (np.zeros(A * n + 1, dtype=np.int64), np.empty(0, np.int64), np.empty(0))
+        self._fwd = [none for _ in range(d)]
+        self._pred = [(np.zeros((A, n + 1), dtype=np.int64), none[1], none[2]) for _ in range(d)]
+        self._transposes = [[(np.zeros(n + 1, np.int64), none[1], none[2])] * A for _ in range(d)]
+        # per planned level: the source of every pair, its backup, V, and the Q last returned
+        self._src = [np.full(n * A, -1, dtype=np.int64) for _ in range(d)]
+        self._b = [np.full(n * A, v_max, dtype=np.float64) for _ in range(d)]
+        self._V = [self.values(i) for i in range(d)]
+        self._seen = [q.copy() for q in self.Q]
+        self._calls = 0
+        self.backups = self.rows_read = 0
+
+    # ------------------------------------------------------------------ compiling rows
+    def _recompile(self, k: int, a: int, P: NDArray[Any], known: NDArray[np.bool_]) -> None:
+        """Recompile level ``k``'s rows for action ``a`` from ``P`` (shape ``(n, A, n)``),
+        reading in full only the rows whose watched cells no longer bound the row."""
+        n, A, s = self.grid.n_cells, self.n_actions, self.sparsity
+        now, before = known[:, a], self._compiled[k][:, a]
+        if not now.any() and not before.any():
+            return
+        flat = P.reshape(-1)
+        ptr, wcols = self._watch_ptr[k][a], self._watch_cols[k][a]
+        # rows that can be read through their watched cells
+        rows = np.flatnonzero(now & before & self._normalised[k][:, a])
+        lens = ptr[rows + 1] - ptr[rows]
+        rows, lens = rows[lens > 0], lens[lens > 0]
+        if rows.size:
+            idx = _segments(ptr[rows], lens)
+            cols = wcols[idx]
+            seg = np.repeat(np.arange(rows.size), lens)
+            raw = flat[(np.repeat(rows, lens) * A + a) * n + cols].astype(np.float64)
+            outside = 1.0 - np.bincount(seg, weights=raw, minlength=rows.size)
+            bounded = outside < 0.5 * s
+            ok = bounded[seg]
+            rows, lens, cols, raw = rows[bounded], lens[bounded], cols[ok], raw[ok]
+            seg = np.repeat(np.arange(rows.size), lens)
+        else:
+            cols = seg = np.empty(0, dtype=np.int64)
+            raw = np.empty(0)
+        unread = now.copy()
+        unread[rows] = False
+        full = np.flatnonzero(unread)
+        self.rows_read += full.size
+        block = np.asarray(P[full, a, :], dtype=np.float64)
+        totals = block.sum(axis=1)
+        self._normalised[k][full, a] = np.abs(totals - 1.0) <= 0.25 * s
+        # the new watch pattern: kept rows keep theirs, rows read in full get a new one
+        wmask = block >= s * self.watch
+        wlen = np.zeros(n, dtype=np.int64)
+        wlen[rows], wlen[full] = lens, wmask.sum(axis=1)
+        new_ptr = np.concatenate(([0], np.cumsum(wlen)))
+        new_cols = np.empty(int(new_ptr[-1]), dtype=np.int64)
+        new_cols[np.repeat(new_ptr[rows], lens) + _ranks(lens)] = cols
+        fc = np.nonzero(wmask)[1]
+        flen = wlen[full]
+        new_cols[np.repeat(new_ptr[full], flen) + _ranks(flen)] = fc
+        self._watch_ptr[k][a], self._watch_cols[k][a] = new_ptr, new_cols
+        # the compiled rows: entries at or above the sparsity, renormalised
+        keep = raw >= s
+        kseg, kcols, kval = seg[keep], cols[keep], raw[keep]
+        klen = np.bincount(kseg, minlength=rows.size)
+        kval = kval / np.bincount(kseg, weights=kval, minlength=rows.size)[kseg]
+        cmask = block >= s
+        cr, cc = np.nonzero(cmask)
+        cval = block[cmask]
+        clen = cmask.sum(axis=1)
+        csum = np.bincount(cr, weights=cval, minlength=full.size)
+        cval = cval / csum[cr]
+        tlen = np.zeros(n, dtype=np.int64)
+        tlen[rows], tlen[full] = klen, clen
+        indptr = np.concatenate(([0], np.cumsum(tlen)))
+        indices = np.empty(int(indptr[-1]), dtype=np.int64)
+        data = np.empty(int(indptr[-1]))
+        at = np.repeat(indptr[rows], klen) + _ranks(klen)
+        indices[at], data[at] = kcols, kval
+        at = np.repeat(indptr[full], clen) + _ranks(clen)
+        indices[at], data[at] = cc, cval
+        self._T[k][a] = sparse.csr_matrix((data, indices, indptr), shape=(n, n))
+        # expected immediate reward of every compiled row
+        owner = np.repeat(np.arange(n), tlen)
+        if self.reward.ndim == 1:
+            r = self._reward_flat[indices]
+        else:
+            r = self._reward_flat[(owner * A + a) * n + indices]
+        self._R[k, :, a] = np.bincount(owner, weights=data * r, minlength=n)
+        self._compiled[k][:, a] = now
+        by_cell = self._T[k][a].tocsc()
+        self._transposes[k][a] = (by_cell.indptr, by_cell.indices * A + a, by_cell.data)
+
+    def _concatenate(self, k: int) -> None:
+        """Level ``k``'s rows and their transposes, every action's end to end."""
+        rows, by_cell = self._T[k], self._transposes[k]
+        sizes = np.cumsum([0] + [T.nnz for T in rows])
+        ptr = np.concatenate([T.indptr[:-1] + off for T, off in zip(rows, sizes[:-1], strict=True)])
+        self._fwd[k] = (
+            np.append(ptr, sizes[-1]).astype(np.int64),
+            np.concatenate([T.indices for T in rows]),
+            np.concatenate([T.data for T in rows]),
+        )
+        offsets = zip(by_cell, sizes[:-1], strict=True)
+        self._pred[k] = (
+            np.stack([part[0] + off for part, off in offsets]).astype(np.int64),
+            np.concatenate([part[1] for part in by_cell]),
+            np.concatenate([part[2] for part in by_cell]),
+        )
+
+    # ------------------------------------------------------------------ backups
+    def _backup(
+        self,
+        i: int,
+        pairs: NDArray[np.int64],
+        src: NDArray[np.int64],
+        b: NDArray[np.float64],
+        V: NDArray[np.float64],
+    ) -> None:
+        """``b[p] = R(p) + γ Σ P(c' | p) V(c')`` at level ``i`` for the known ``pairs``."""
+        n, A = self.grid.n_cells, self.n_actions
+        for k in range(i, self.d):
+            sel = pairs[src[pairs] == k]
+            if not sel.size:
+                continue
+            ptr, cols, data = self._fwd[k]
+            c, a = np.divmod(sel, A)
+            row = a * n + c
+            starts = ptr[row]
+            lens = ptr[row + 1] - starts
+            at = _segments(starts, lens)
+            owner = np.repeat(np.arange(sel.size), lens)
+            expected = np.bincount(owner, weights=data[at] * V[cols[at]], minlength=sel.size)
+            b[sel] = self._R[k].reshape(-1)[sel] + self.gamma * expected
+
+    def _propagate(
+        self,
+        i: int,
+        pairs: NDArray[np.int64],
+        src: NDArray[np.int64],
+        exact: list[bool],
+        q: NDArray[np.float64],
+        b: NDArray[np.float64],
+        V: NDArray[np.float64],
+    ) -> None:
+        """After ``q[pairs]`` moved: update ``V`` at their cells and add ``γ P ΔV`` to the
+        backups of the predecessors of every cell whose value moved (``exact[k]``: every
+        compiled row of level ``k`` is the source of its pair at level ``i``)."""
+        n, A = self.grid.n_cells, self.n_actions
+        cells = np.unique(pairs // A)
+        new = q.reshape(n, A)[cells].max(axis=1)
+        delta = (new - V[cells]) * self._alive[cells]
+        moved = np.flatnonzero(delta)
+        if not moved.size:
+            return
+        cells, delta = cells[moved], delta[moved]
+        V[cells] += delta
+        for k in range(i, self.d):
+            ptr, preds, weights = self._pred[k]
+            starts = ptr[:, cells].reshape(-1)
+            lens = ptr[:, cells + 1].reshape(-1) - starts
+            at = _segments(starts, lens)
+            if not at.size:
+                continue
+            p = preds[at]
+            change = self.gamma * weights[at] * np.repeat(np.tile(delta, A), lens)
+            if exact[k]:
+                np.add.at(b, p, change)
+            else:
+                mine = src[p] == k
+                np.add.at(b, p[mine], change[mine])
+
+    # ------------------------------------------------------------------ planning
+    def plan(
+        self,
+        P: Sequence[NDArray[np.float64]],
+        known: Sequence[NDArray[np.bool_]],
+        changed: Mapping[int, list[int] | None] | None = None,
+    ) -> list[NDArray[np.float64]]:
+        """Bring ``Q_i`` of every level back within tolerance after the models moved.
+
+        Args:
+            P: Per level, shape ``(n_cells, n_actions, n_cells)``; rows are next-cell
+                distributions (a row that does not sum to one is read in full every time).
+            known: Per level, shape ``(n_cells, n_actions)``.
+            changed: The levels whose ``P`` changed since the last call, each with the actions
+                whose rows changed (``None``: all actions); default every level.
+
+        Returns:
+            ``Q_i`` per level, shape ``(n_cells, n_actions)``.
+        """
+        n, A, d = self.grid.n_cells, self.n_actions, self.d
+        self._calls += 1
+        self.rows_read = 0
+        todo: Mapping[int, list[int] | None]
+        todo = {k: None for k in range(d)} if changed is None else changed
+        moved_rows = [np.zeros((n, A), dtype=bool) for _ in range(d)]
+        touched = [False] * d
+        for k, actions in todo.items():
+            acts = list(range(A)) if actions is None else [int(a) for a in actions]
+            for a in acts:
+                self._recompile(k, a, P[k], known[k])
+                moved_rows[k][:, a] = True
+            if acts:
+                self._concatenate(k)
+                touched[k] = True
+        fresh = changed is None or self._calls % self.refresh_every == 0
+        source = np.full(n * A, -1, dtype=np.int64)
+        sources: list[NDArray[np.int64]] = [source] * d
+        for i in range(d - 1, -1, -1):
+            source = np.where((source < 0) & known[i].reshape(-1), i, source)
+            sources[i] = source
+        # a top-level row is its pair's source at every level when the rows are the known ones
+        exact = [k == d - 1 and np.array_equal(self._compiled[k], known[k]) for k in range(d)]
+        thr = self.gamma * self.tol
+        self.sweeps = self.backups = 0
+        for i in range(d):
+            if self.Q[i].dtype != np.float64 or not self.Q[i].flags.c_contiguous:
+                self.Q[i] = np.ascontiguousarray(self.Q[i], dtype=np.float64)
+            q, b, V, src = self.Q[i].reshape(-1), self._b[i], self._V[i], sources[i]
+            if fresh or not np.array_equal(self.Q[i], self._seen[i]):
+                # first call, a refresh, or values set from outside: back every pair up afresh
+                V[:] = self.values(i)
+                redo = np.flatnonzero(src >= 0)
+            else:
+                stale = src != self._src[i]
+                for k in range(i, d):
+                    if touched[k]:
+                        stale |= (src == k) & moved_rows[k].reshape(-1)
+                redo = np.flatnonzero(stale & (src >= 0))
+            if redo.size:
+                self._backup(i, redo, src, b, V)
+                self.backups += redo.size
+            unknown = src < 0
+            if i == 0:
+                b[unknown] = self.v_max
+            else:
+                prior = (self.Q[i - 1][self.cell_maps[i - 1]] + self.beta[i]).reshape(-1)
+                b[unknown] = prior[unknown]
+            # unknown pairs take their prior exactly, known ones their backup within γ·tol
+            jump = np.flatnonzero(unknown & (q != b))
+            if jump.size:
+                q[jump] = b[jump]
+                self._propagate(i, jump, src, exact, q, b, V)
+            for _ in range(self.max_iter):
+                act = np.flatnonzero(np.abs(b - q) > thr)
+                if not act.size:
+                    break
+                q[act] = b[act]
+                self.sweeps += 1
+                self.backups += act.size
+                self._propagate(i, act, src, exact, q, b, V)
+            self._src[i] = src
+        self._seen = [q.copy() for q in self.Q]
+        return self.Q
+
+
+#: The planners a model-based learner's ``planner=`` option can name.
+PLANNERS: dict[str, type[MultiFidelityValueIteration]] = {
+    "prioritised": PrioritisedSweeping,
+    "value-iteration": MultiFidelityValueIteration,
+}
+#: The planner a model-based learner uses unless told otherwise.
+DEFAULT_PLANNER = "prioritised"
+
+
+def planner_class(name: str) -> type[MultiFidelityValueIteration]:
+    """The planner class called ``name`` in `PLANNERS`.
+
+    Raises:
+        ValueError: When no planner has that name (the message lists the names).
+    """
+    if name not in PLANNERS:
+        raise ValueError(f"unknown planner {name!r}: use one of {sorted(PLANNERS)}")
+    return PLANNERS[name]
