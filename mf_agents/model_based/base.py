@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from mf_agents.common.base import MultiFidelityAlgorithm
 from mf_agents.common.protocols import PlannerFactory, TransitionModel, TransitionModelFactory
 from mf_agents.common.validation import check_finite, check_integer
-from mf_agents.model_based.planner import MultiFidelityValueIteration
+from mf_agents.model_based.planner import DEFAULT_PLANNER, planner_class
 from mf_gym import Grid
 
 __all__ = [
@@ -71,9 +71,14 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         transition_model: ``transition_model(level, grid, n_actions)`` returns an empty
             [`TransitionModel`][mf_agents.common.protocols.TransitionModel] for a level: your
             own model in place of the learner's default (GP or table).
-        planner: ``planner(grid, n_actions, reward, terminal, gamma, beta, v_max)`` returns a
-            [`Planner`][mf_agents.common.protocols.Planner] (default
-            [`MultiFidelityValueIteration`][mf_agents.model_based.planner.MultiFidelityValueIteration]).
+        planner: A name in [`PLANNERS`][mf_agents.model_based.planner.PLANNERS]:
+            ``"prioritised"`` (the default,
+            [`PrioritisedSweeping`][mf_agents.model_based.planner.PrioritisedSweeping]: after a
+            sample only the pairs whose backup moved are backed up) or ``"value-iteration"``
+            ([`MultiFidelityValueIteration`][mf_agents.model_based.planner.MultiFidelityValueIteration],
+            full sweeps), both with the options below; or your own factory
+            ``planner(grid, n_actions, reward, terminal, gamma, beta, v_max)`` returning a
+            [`Planner`][mf_agents.common.protocols.Planner].
         max_sweeps: Most value-iteration sweeps per level each time the default planner
             replans (after every sample). Default: 1000 (to convergence) on grids of at most
             `LARGE_GRID_PAIRS` (cell, action) pairs, else `LARGE_GRID_SWEEPS`: the values are
@@ -102,7 +107,7 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         convergence_tol: float | None = None,
         check_every: int = 50,
         transition_model: TransitionModelFactory | None = None,
-        planner: PlannerFactory | None = None,
+        planner: PlannerFactory | str | None = None,
         max_sweeps: int | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
@@ -119,7 +124,13 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         )
         self.check_every = check_integer("check_every", check_every, minimum=1)
         self.transition_model = transition_model
-        self.planner_factory = planner
+        self.planner_name: str | None = None
+        self.planner_factory: PlannerFactory | None = None
+        if isinstance(planner, str):
+            planner_class(planner)  # an unknown name fails here, naming the known ones
+            self.planner_name = planner
+        else:
+            self.planner_factory = planner
         self.max_sweeps = (
             None if max_sweeps is None else check_integer("max_sweeps", max_sweeps, minimum=1)
         )
@@ -241,17 +252,21 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
             v_max = max(r_terminal, r_going_on / (1.0 - self.gamma), 0.0)
         self.v_max = float(v_max)
         beta = self.beta[self.levels]
-        sweeps, sparsity = self._planner_options(A)
-        make_planner = self.planner_factory or functools.partial(
-            MultiFidelityValueIteration, max_iter=sweeps, sparsity=sparsity
-        )
-        self.planner = make_planner(
+        self.planner = self._planner_factory(A)(
             grid, A, self._reward_table, self._terminal, self.gamma, beta, self.v_max
         )
         self._last_check: float | None = None
         self._top_since_check = 0
         self._converged = False
         self._replan()
+
+    def _planner_factory(self, n_actions: int) -> PlannerFactory:
+        """``planner=`` as a factory: a named planner gets this grid's `_planner_options`."""
+        if self.planner_factory is not None:
+            return self.planner_factory
+        sweeps, sparsity = self._planner_options(n_actions)
+        cls = planner_class(getattr(self, "planner_name", None) or DEFAULT_PLANNER)
+        return functools.partial(cls, max_iter=sweeps, sparsity=sparsity)
 
     def _planner_options(self, n_actions: int) -> tuple[int, float]:
         """The default planner's sweeps per replanning and sparsity, for this grid: on a large
