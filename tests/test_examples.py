@@ -22,6 +22,7 @@ CASES: dict[str, tuple[list[str], list[str]]] = {
     "gpq_lasernav.py": ([], []),
     "agent_switching_ppo.py": ([], []),
     "sparse_lasernav180.py": ([], []),
+    "mf_dqn.py": ([], []),
 }
 
 
