@@ -122,10 +122,11 @@ class DeepBudget:
 
 #: The DQN family's chains (measured choices: docs/results.md, "deep").
 BUDGETS: dict[str, DeepBudget] = {
-    "mf_gym/Highway-v0": DeepBudget(150, 450, 600, "reward", 25, 10_000, 20, 3),
     "mf_gym/LaserNav-v0": DeepBudget(1500, 1500, 12_000, "reward", 100, 10_000, 100),
     "mf_gym/AcrobotMF-v0": DeepBudget(4000, 2000, 8000, "return", 3, 500),
     "mf_gym/MountainCarMF-v0": DeepBudget(4000, 2000, 8000, "return", 3, 500),
+    # about 1 s a real sample on the shared machine: the fewest samples and seeds
+    "mf_gym/Highway-v0": DeepBudget(60, 200, 300, "reward", 20, 10_000, 10, 2),
 }
 _SMOKE: dict[str, DeepBudget] = {
     "mf_gym/LaserNav-v0": DeepBudget(40, 30, 120, "reward", 10, 10_000, 10),
