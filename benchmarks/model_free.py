@@ -5,7 +5,7 @@ Two parts (Suryan, Gondhalekar & Tokekar, arXiv 1712.06489, §5.2):
 * ``step-time``: one level's GPQ step (absorb a transition, retrain all targets, value the 19
   actions of the next observation) at ``n`` samples, exact GP against 5/15/25 % inducing
   points, 7 laser beams. The first ``n`` samples are loaded in one block; the next
-  ``--steps`` are timed one by one.
+  ``--steps`` are timed one by one (median and mean).
 * ``reward``: average cumulative reward against real (top-level) samples on LaserNav for
   GPQ-MFRL and for Direct, Frozen and Transferred with DQN and with GPQ inside, over seeds.
 
@@ -79,6 +79,8 @@ def step_time(sizes: list[int], fractions: list[float | None], steps: int) -> li
                 "gp": gp_kind,
                 "n": n,
                 "ms_per_step": 1e3 * float(np.median(times)),
+                # the mean, with whatever a step pays now and then (a new inducing point)
+                "ms_mean": 1e3 * float(np.mean(times)),
                 "load_s": load,
                 "inducing": getattr(q.gp, "num_inducing", n),
             }
