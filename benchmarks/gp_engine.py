@@ -372,32 +372,27 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     os.environ.setdefault("MPLBACKEND", "Agg")
     import matplotlib.pyplot as plt
 
+    colours = {"exact": "black", "5%": "tab:orange", "15%": "tab:green", "25%": "tab:red"}
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
     for label in dict.fromkeys(r["gp"] for r in rows):
         rs = [r for r in rows if r["gp"] == label]
+        colour = colours.get(label.split()[-1], "grey")
         style = "--" if label.startswith("SGPR") else "-"
-        axes[0].plot(
-            [r["n"] for r in rs],
-            [r["ms_per_step"] for r in rs],
-            style,
-            marker="o",
-            ms=3,
-            label=label,
-        )
+        x = [r["n"] for r in rs]
+        axes[0].plot(x, [r["ms_per_step"] for r in rs], style, color=colour, marker="o", ms=3,
+                     label=label)  # fmt: skip
         if not label.startswith("SGPR"):
-            axes[1].plot(
-                [r["n"] for r in rs], [r["memory_gib"] for r in rs], marker="o", ms=3, label=label
-            )
-    for ax, ylabel in zip(
-        axes, ["ms per step (add + predict at 1764 points)", "peak GiB"], strict=True
-    ):
+            axes[1].plot(x, [r["memory_gib"] for r in rs], color=colour, marker="o", ms=3,
+                         label=label)  # fmt: skip
+    ylabels = ["CPU ms per step (add + predict at 1764 points)", "peak GiB"]
+    for ax, ylabel in zip(axes, ylabels, strict=True):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("n (samples)")
         ax.set_ylabel(ylabel)
+        ax.legend(fontsize=6, ncol=2)
     axes[0].axhline(5.0, color="grey", lw=0.5)
     axes[1].axhline(2.0, color="grey", lw=0.5)
-    axes[0].legend(fontsize=6, ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
