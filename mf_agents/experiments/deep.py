@@ -134,7 +134,7 @@ _SMOKE: dict[str, DeepBudget] = {
 }
 #: The SAC family's chain (``python -m mf_agents.experiments.deep sac``).
 SAC_BUDGETS: dict[str, DeepBudget] = {
-    "mf_gym/PendulumMF-v0": DeepBudget(2000, 2000, 5000, "reward", 200, 10**9, None, 3),
+    "mf_gym/PendulumMF-v0": DeepBudget(2000, 2000, 4000, "reward", 200, 10**9, None, 3),
 }
 _SAC_SMOKE: dict[str, DeepBudget] = {
     "mf_gym/PendulumMF-v0": DeepBudget(40, 30, 120, "reward", 10, 10**9, None),
