@@ -356,13 +356,18 @@ def _chain_tables(
             other = sum(not ok for _, ok in reached[k])
             bound = {(True, False): "≥ ", (False, True): "≤ ", (True, True): "unbounded: "}
             prefix = bound.get((missed > 0, other > 0), "")
+            never_up = not any(num) and missed == len(num)  # no real sample, no level
             ratios.append(
                 {
                     "chain": _label(env_id),
                     "learner": mf_label,
                     "baseline": _row_name(k) + (" (best)" if k == best_baseline else ""),
-                    "ratio of real samples to the level": prefix + fmt(ratio, 2),
-                    "95% CI (seeds resampled)": f"[{fmt(low, 2)}, {fmt(high, 2)}]",
+                    "ratio of real samples to the level": "n/a: no real sample in any run"
+                    if never_up
+                    else prefix + fmt(ratio, 2),
+                    "95% CI (seeds resampled)": "n/a"
+                    if never_up
+                    else f"[{fmt(low, 2)}, {fmt(high, 2)}]",
                     "runs that never reached it (learner, baseline)": f"{missed}, {other}",
                 }
             )
