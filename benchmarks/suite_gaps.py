@@ -4,9 +4,11 @@ For each chain of `mf_gym.suite.SUITE` named on the command line, an SB3 learner
 `GAP_BUDGETS`: PPO for the discrete chains and the MuJoCo ones, SAC for Pendulum, with SB3's
 default settings) is trained at every level alone for a fixed number of samples, then its
 deterministic policy is evaluated for ``--episodes`` episodes at its own level and at the top
-level; the top-trained policy is also evaluated at every lower level. The gap of a level is the
-top-level return of the top-trained policy minus that of the level-trained one: positive when
-the cheap level's policy is wrong at the top.
+level; the top-trained policy is also evaluated at every lower level. Two numbers say how wrong
+the cheap level is: what its policy loses by moving to the top (``lost_at_top``: its return at
+its own level minus at the top), and the *gap*, the top-level return of the top-trained policy
+minus that of the level-trained one (negative where the cheap level's policy does better at the
+top than a policy trained there with the same budget: the cheap level is useful).
 
 Levels that two chains share (the same environment and shift, e.g. the unchanged top) are
 trained once, and trained policies are kept under ``--cache``, so a rerun or a second chain of
@@ -160,6 +162,10 @@ def _read_rows(path: Path) -> list[dict[str, Any]]:
 
 def write_outputs(out: Path, rows: list[dict[str, Any]], episodes: int) -> None:
     """``gaps.csv``, ``gaps.md`` (the table and the command of each chain) and ``gaps.png``."""
+    for row in rows:  # what the level's own policy loses by moving to the top
+        row["lost_at_top"] = round(
+            float(row["return_at_own_level"]) - float(row["return_at_top"]), 2
+        )
     _write_csv(out / "gaps.csv", rows)
     keys = [
         "chain",
@@ -168,6 +174,7 @@ def write_outputs(out: Path, rows: list[dict[str, Any]], episodes: int) -> None:
         "steps",
         "return_at_own_level",
         "return_at_top",
+        "lost_at_top",
         "top_trained_at_this_level",
         "gap_to_top_trained",
         "train_seconds",

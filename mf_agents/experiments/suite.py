@@ -1,7 +1,7 @@
 """Both families on chains made from Gymnasium environments, and on Highway: ``suite``, ``highway``.
 
-``suite`` runs the discrete-action two-level chains of `mf_gym.suite.SUITE` (CartPole, Acrobot,
-MountainCar, LunarLander); ``highway`` runs ``mf_gym/Highway-v0``. On every chain: GPQ-MFRL and
+``suite`` runs discrete-action two-level chains of `mf_gym.suite.SUITE` (`SUITE_BUDGETS`:
+CartPole and Acrobot); ``highway`` runs ``mf_gym/Highway-v0``. On every chain: GPQ-MFRL and
 GPQ (the GP Q learner at the top only) where the budget lets a GP learner run, Direct, Frozen
 and Transferred around SB3's DQN and PPO, and AgentSwitching around DQN. (The continuous-action
 chains need the greedy evaluation of :mod:`mf_agents.experiments.callbacks` to pass a
@@ -78,14 +78,16 @@ class ChainBudgets:
     eval_max_steps: int | None = None
 
 
-#: Budgets per chain of ``suite``, sized for a two-core machine (docs/chains-from-gymnasium.md
-#: gives the wall-clock): PPO and DQN take about 1000 samples a second there, a GP Q learner
-#: about 100 at a thousand samples.
+#: Budgets per chain of ``suite``, sized for a two-core machine shared with other jobs (PPO and
+#: DQN about 400 samples a second there, a GP Q learner about 50 at a thousand samples): the
+#: run in docs/chains-from-gymnasium.md took the wall-clock it gives. More chains of the suite
+#: run by adding them here (``mf_gym/MountainCarMF-v0``, whose top no learner solves in a
+#: budget this size; ``mf_gym/LunarLanderMF-v0`` with ``gp_real=0``: a GP Q function over its 8
+#: dimensions needs more samples than it affords). CartPole: a chain without a gap; Acrobot: a
+#: cheap level whose policy is useful at the top but wrong (docs/chains-from-gymnasium.md).
 SUITE_BUDGETS: dict[str, ChainBudgets] = {
-    "mf_gym/CartPoleMF-v0": ChainBudgets(4_000, 10_000, 12_000, 1_000, 3_000, 1_000),
-    "mf_gym/AcrobotMF-v0": ChainBudgets(4_000, 10_000, 12_000, 1_000, 3_000, 1_000),
-    "mf_gym/MountainCarMF-v0": ChainBudgets(4_000, 10_000, 12_000, 1_000, 3_000, 1_000),
-    "mf_gym/LunarLanderMF-v0": ChainBudgets(4_000, 10_000, 12_000, 0, 0, 1_000),
+    "mf_gym/CartPoleMF-v0": ChainBudgets(2_000, 5_000, 6_000, 500, 1_500, 500),
+    "mf_gym/AcrobotMF-v0": ChainBudgets(2_000, 5_000, 6_000, 500, 1_500, 500),
 }
 #: ``--smoke``: one chain, a few dozen samples.
 _SMOKE_SUITE: dict[str, ChainBudgets] = {
@@ -473,8 +475,8 @@ def _highway_analyse(results: Sequence[Result], out: Path) -> list[str]:
 EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "suite",
-        "both families on the discrete two-level suite chains (CartPole, Acrobot, MountainCar, "
-        "LunarLander): real samples and total cost to a greedy-return level",
+        "both families on suite chains (CartPoleMF, AcrobotMF): real samples and total cost to "
+        "a greedy-return level",
         _suite_trials,
         _suite_analyse,
         5,
