@@ -3,14 +3,19 @@
 Times a full run of each model-based learner on ``mf_gym/GridNav-v0`` (the paper reports about
 10 minutes of GP time for GP-VI-MFRL's run) and splits every step of GP-VI-MFRL into the model
 update (the GP absorbing the sample and refreshing its cached predictions at every cell) and the
-planning (multi-fidelity value iteration). Prints a table and writes ``model_based.csv``.
+planning (everything the learner does to replan after the sample: reading the models' tables
+and the planner). GP-VI-MFRL runs once with each planner of ``--planners`` (default both: the
+incremental ``prioritised`` one, the learners' default, and full ``value-iteration``), one after
+the other for every seed in the same process, so the two splits are measured under the same
+load; the other learners run with the default planner. Prints a table and writes
+``model_based.csv``.
 
 With ``--readings`` it measures instead what planning on LaserNav's laser readings costs
 (`mf_gym.envs.lasernav.readings`: 3 bins per beam, 3^7 = 2187 cells × 19 actions): the memory
 of GP-VI-MFRL's tables (the peak resident memory of the process and the size of each table)
-and its time per step split the same way, and how often the collision region of the readings
-agrees with the levels' collisions on real transitions of a random policy (``readings.csv``,
-``collisions.csv``).
+and its time per step split the same way, with each planner of ``--planners``, and how often
+the collision region of the readings agrees with the levels' collisions on real transitions of
+a random policy (``readings.csv``, ``collisions.csv``; ``--collision-samples 0`` skips it).
 
 This measures; it asserts nothing. Top-level samples to convergence over seeds are the
 ``value`` experiment's job (``mfrl reproduce value``).
@@ -18,6 +23,7 @@ This measures; it asserts nothing. Top-level samples to convergence over seeds a
 Example:
     python benchmarks/model_based.py --steps 3000 --seeds 0 1 2
     python benchmarks/model_based.py --readings --steps 300 --seeds 0
+    python benchmarks/model_based.py --steps 3000 --planners prioritised --learners GPVIMFRL
 """
 
 from __future__ import annotations
@@ -39,32 +45,51 @@ import numpy as np
 import mf_gym  # noqa: F401  (registers the chains)
 from mf_agents.model_based import GPVI, GPVIMFRL, RMax, RMaxMFRL
 from mf_agents.model_based.base import ModelBasedAlgorithm
+from mf_agents.model_based.planner import DEFAULT_PLANNER, PLANNERS
+
+LEARNERS: dict[str, type[ModelBasedAlgorithm]] = {
+    c.__name__: c for c in (GPVIMFRL, RMaxMFRL, GPVI, RMax)
+}
 
 
 class _Timed:
-    """Wraps a learner's model updates and planning with timers (monkey-patching one object)."""
+    """Wraps a learner's model updates and replanning with timers (monkey-patching one object).
+
+    The planning time is the learner's whole ``_replan`` after a sample (reading the models'
+    tables and every planner it runs), not only ``planner.plan``.
+    """
 
     def __init__(self, model: ModelBasedAlgorithm) -> None:
         self.update_s = 0.0
         self.plan_s = 0.0
         self.model = model
-        for level, m in model.models.items():
+        for m in model.models.values():
             m.add = self._timed_add(m.add)  # type: ignore[method-assign]
-            del level
-        plan = model.planner.plan
+        replan = model._replan
 
-        def timed_plan(*args: Any, **kwargs: Any) -> Any:
+        def timed_replan(*args: Any, **kwargs: Any) -> Any:
             t = time.perf_counter()
-            out = plan(*args, **kwargs)
+            out = replan(*args, **kwargs)
             self.plan_s += time.perf_counter() - t
             return out
 
-        model.planner.plan = timed_plan  # type: ignore[method-assign]
+        model._replan = timed_replan  # type: ignore[method-assign]
 
     def per_step(self, total: float, steps: int, digits: int) -> dict[str, float]:
-        """Milliseconds per step in the model updates, the planning and the rest of ``total``."""
-        parts = (self.update_s, self.plan_s, total - self.update_s - self.plan_s)
-        keys = ("update_ms_per_step", "plan_ms_per_step", "other_ms_per_step")
+        """Milliseconds per step in the model updates, the planning, both together and the rest
+        of ``total``."""
+        parts = (
+            self.update_s,
+            self.plan_s,
+            self.update_s + self.plan_s,
+            total - self.update_s - self.plan_s,
+        )
+        keys = (
+            "update_ms_per_step",
+            "plan_ms_per_step",
+            "update_plus_plan_ms",
+            "other_ms_per_step",
+        )
         return {k: round(1e3 * v / steps, digits) for k, v in zip(keys, parts, strict=True)}
 
     def _timed_add(self, add: Any) -> Any:
@@ -77,10 +102,10 @@ class _Timed:
         return timed
 
 
-def run(cls: type[ModelBasedAlgorithm], steps: int, seed: int) -> dict[str, Any]:
+def run(cls: type[ModelBasedAlgorithm], steps: int, seed: int, planner: str) -> dict[str, Any]:
     env = gym.make("mf_gym/GridNav-v0")
     t0 = time.perf_counter()
-    model = cls(env, seed=seed)
+    model = cls(env, seed=seed, planner=planner)
     setup = time.perf_counter() - t0
     timer = _Timed(model)
     t0 = time.perf_counter()
@@ -89,6 +114,7 @@ def run(cls: type[ModelBasedAlgorithm], steps: int, seed: int) -> dict[str, Any]
     env.close()
     return {
         "learner": cls.__name__,
+        "planner": planner,
         "seed": seed,
         "steps": model.num_timesteps,
         "setup_s": round(setup, 2),
@@ -104,12 +130,31 @@ def _peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def run_readings(steps: int, seed: int, env_id: str) -> dict[str, Any]:
+def _planner_mb(planner: Any) -> float:
+    """Memory of the planner's arrays (its sparse tables and whatever it keeps beside) [MB]."""
+    seen: set[int] = set()
+
+    def size(x: Any) -> int:
+        if id(x) in seen:
+            return 0
+        seen.add(id(x))
+        if isinstance(x, np.ndarray):
+            return int(x.nbytes) if x.base is None else 0
+        if hasattr(x, "indptr"):  # a scipy sparse matrix
+            return sum(size(a) for a in (x.data, x.indices, x.indptr))
+        if isinstance(x, (list, tuple)):
+            return sum(size(v) for v in x)
+        return 0
+
+    return size(list(vars(planner).values())) / 2**20
+
+
+def run_readings(steps: int, seed: int, env_id: str, planner: str) -> dict[str, Any]:
     """GP-VI-MFRL on ``env_id`` with the chain's reading grid: memory and time per step."""
     env = gym.make(env_id)
     before = _peak_mb()
     t0 = time.perf_counter()
-    model = GPVIMFRL(env, seed=seed)
+    model = GPVIMFRL(env, seed=seed, planner=planner)
     setup = time.perf_counter() - t0
     after_setup = _peak_mb()
     timer = _Timed(model)
@@ -119,13 +164,15 @@ def run_readings(steps: int, seed: int, env_id: str) -> dict[str, Any]:
     grid = model.grid
     assert grid is not None
     tables = sum(m.probabilities().nbytes for m in model.models.values())
+    built: Any = model.planner  # both planners keep their sparse rows in _T
     sparse_bytes = sum(
-        T.data.nbytes + T.indices.nbytes + T.indptr.nbytes for Ts in model.planner._T for T in Ts
+        T.data.nbytes + T.indices.nbytes + T.indptr.nbytes for Ts in built._T for T in Ts
     )
-    nnz = [sum(T.nnz for T in Ts) for Ts in model.planner._T]
+    nnz = [sum(T.nnz for T in Ts) for Ts in built._T]
     env.close()
     return {
         "chain": env_id,
+        "planner": planner,
         "seed": seed,
         "cells": grid.n_cells,
         "actions": int(model.action_space.n),  # type: ignore[attr-defined]
@@ -136,6 +183,7 @@ def run_readings(steps: int, seed: int, env_id: str) -> dict[str, Any]:
         **timer.per_step(total, model.num_timesteps, 1),
         "next_cell_tables_MB": round(tables / 2**20, 1),
         "planner_sparse_MB": round(sparse_bytes / 2**20, 1),
+        "planner_all_MB": round(_planner_mb(model.planner), 1),
         "planner_nnz_per_level": "/".join(str(n) for n in nnz),
         "peak_rss_before_MB": round(before),
         "peak_rss_after_setup_MB": round(after_setup),
@@ -198,21 +246,46 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--out", type=Path, default=Path("."))
     parser.add_argument(
+        "--planners",
+        nargs="+",
+        choices=sorted(PLANNERS),
+        default=[DEFAULT_PLANNER, *sorted(set(PLANNERS) - {DEFAULT_PLANNER})],
+        help="GP-VI-MFRL's planners to time, one run each per seed (default: all)",
+    )
+    parser.add_argument(
+        "--learners",
+        nargs="+",
+        choices=list(LEARNERS),
+        default=list(LEARNERS),
+        help="learners to time on GridNav (the baselines with the default planner)",
+    )
+    parser.add_argument(
         "--readings", action="store_true", help="GP-VI-MFRL on LaserNav's laser readings"
     )
     parser.add_argument(
-        "--collision-samples", type=int, default=3000, help="random transitions per level"
+        "--collision-samples",
+        type=int,
+        default=3000,
+        help="random transitions per level (0: skip the collision check)",
     )
     args = parser.parse_args(argv)
     if args.readings:
         chains = ("mf_gym/LaserNav-v0", "mf_gym/LaserNavOpen-v0")
-        agreement = [r for c in chains for r in collision_agreement(c, args.collision_samples, 0)]
-        _write(agreement, args.out / "collisions.csv")
-        _write(
-            [run_readings(args.steps, s, chains[0]) for s in args.seeds], args.out / "readings.csv"
-        )
+        if args.collision_samples > 0:
+            agreement = [
+                r for c in chains for r in collision_agreement(c, args.collision_samples, 0)
+            ]
+            _write(agreement, args.out / "collisions.csv")
+        readings = [
+            run_readings(args.steps, s, chains[0], p) for s in args.seeds for p in args.planners
+        ]
+        _write(readings, args.out / "readings.csv")
         return
-    rows = [run(cls, args.steps, s) for s in args.seeds for cls in (GPVIMFRL, RMaxMFRL, GPVI, RMax)]
+    rows = []
+    for seed in args.seeds:
+        for name in args.learners:
+            planners = args.planners if name == "GPVIMFRL" else [DEFAULT_PLANNER]
+            rows += [run(LEARNERS[name], args.steps, seed, p) for p in planners]
     _write(rows, args.out / "model_based.csv")
 
 

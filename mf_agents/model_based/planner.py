@@ -229,10 +229,11 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
     priority is its Bellman residual ``|B_i Q_i - Q_i|``. After a sample it recompiles only the
     rows of the (level, action) whose model moved, backs those pairs up exactly, and then, in
     rounds, sets every pair whose residual exceeds ``γ · tol`` to its backup and adds
-    ``γ P(c' | c, a) ΔV(c')`` to the backups of the predecessors ``(c, a)`` of every cell
-    ``c'`` whose value moved. Levels are planned lowest first: the pairs that no level
-    ``k >= i`` knows take ``Q_{i-1}(ρ_i(c), a) + β_i`` exactly, so a change at level ``i - 1``
-    reaches level ``i`` through the cells where ``Q_{i-1}`` moved.
+    ``γ Σ_c' P(c' | c, a) ΔV(c')`` to every backup, ``ΔV`` the change of ``V`` at the cells of
+    those pairs (one sparse product per level whose model is used: non-zero only at the
+    predecessors of the cells whose value moved). Levels are planned lowest first: the pairs
+    that no level ``k >= i`` knows take ``Q_{i-1}(ρ_i(c), a) + β_i`` exactly, so a change at
+    level ``i - 1`` reaches level ``i`` through the cells where ``Q_{i-1}`` moved.
 
     **The same answer as value iteration.** On return every pair's residual is at most
     ``γ · tol``, as after a sweep of
@@ -308,6 +309,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
             raise ValueError(f"refresh_every must be >= 1, got {refresh_every}")
         self.watch, self.refresh_every = float(watch), int(refresh_every)
         n, A, d = grid.n_cells, n_actions, self.d
+        self._n = n
         self._alive = ~self.terminal
         self._reward_flat = np.asarray(reward, dtype=np.float64).reshape(-1)
         # per level: the rows compiled, and whether each summed to one at its last full read
@@ -316,12 +318,8 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         # per level and action: the watched next cells of every row (CSR pattern over cells)
         self._watch_ptr = [[np.zeros(n + 1, dtype=np.int64) for _ in range(A)] for _ in range(d)]
         self._watch_cols = [[np.empty(0, dtype=np.int64) for _ in range(A)] for _ in range(d)]
-        # per level: every action's rows end to end (row a·n + c), and every action's transpose
-        # end to end, its columns numbered as pairs c·A + a (the predecessors of a next cell)
-        none = (np.zeros(A * n + 1, dtype=np.int64), np.empty(0, np.int64), np.empty(0))
-        self._fwd = [none for _ in range(d)]
-        self._pred = [(np.zeros((A, n + 1), dtype=np.int64), none[1], none[2]) for _ in range(d)]
-        self._transposes = [[(np.zeros(n + 1, np.int64), none[1], none[2])] * A for _ in range(d)]
+        # per level: every action's rows stacked, row a·n + c (one product updates every pair)
+        self._stacked = [sparse.csr_matrix((A * n, n)) for _ in range(d)]
         # per planned level: the source of every pair, its backup, V, and the Q last returned
         self._src = [np.full(n * A, -1, dtype=np.int64) for _ in range(d)]
         self._b = [np.full(n * A, v_max, dtype=np.float64) for _ in range(d)]
@@ -334,7 +332,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
     def _recompile(self, k: int, a: int, P: NDArray[Any], known: NDArray[np.bool_]) -> None:
         """Recompile level ``k``'s rows for action ``a`` from ``P`` (shape ``(n, A, n)``),
         reading in full only the rows whose watched cells no longer bound the row."""
-        n, A, s = self.grid.n_cells, self.n_actions, self.sparsity
+        n, A, s = self._n, self.n_actions, self.sparsity
         now, before = known[:, a], self._compiled[k][:, a]
         if not now.any() and not before.any():
             return
@@ -404,24 +402,17 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
             r = self._reward_flat[(owner * A + a) * n + indices]
         self._R[k, :, a] = np.bincount(owner, weights=data * r, minlength=n)
         self._compiled[k][:, a] = now
-        by_cell = self._T[k][a].tocsc()
-        self._transposes[k][a] = (by_cell.indptr, by_cell.indices * A + a, by_cell.data)
 
     def _concatenate(self, k: int) -> None:
-        """Level ``k``'s rows and their transposes, every action's end to end."""
-        rows, by_cell = self._T[k], self._transposes[k]
+        """Stack level ``k``'s rows of every action, row ``a·n + c``."""
+        rows = self._T[k]
         sizes = np.cumsum([0] + [T.nnz for T in rows])
         ptr = np.concatenate([T.indptr[:-1] + off for T, off in zip(rows, sizes[:-1], strict=True)])
-        self._fwd[k] = (
-            np.append(ptr, sizes[-1]).astype(np.int64),
-            np.concatenate([T.indices for T in rows]),
-            np.concatenate([T.data for T in rows]),
-        )
-        offsets = zip(by_cell, sizes[:-1], strict=True)
-        self._pred[k] = (
-            np.stack([part[0] + off for part, off in offsets]).astype(np.int64),
-            np.concatenate([part[1] for part in by_cell]),
-            np.concatenate([part[2] for part in by_cell]),
+        ptr = np.append(ptr, sizes[-1])
+        cols = np.concatenate([T.indices for T in rows])
+        data = np.concatenate([T.data for T in rows])
+        self._stacked[k] = sparse.csr_matrix(
+            (data, cols, ptr), shape=(self.n_actions * self._n, self._n)
         )
 
     # ------------------------------------------------------------------ backups
@@ -434,12 +425,13 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         V: NDArray[np.float64],
     ) -> None:
         """``b[p] = R(p) + γ Σ P(c' | p) V(c')`` at level ``i`` for the known ``pairs``."""
-        n, A = self.grid.n_cells, self.n_actions
+        n, A = self._n, self.n_actions
         for k in range(i, self.d):
             sel = pairs[src[pairs] == k]
             if not sel.size:
                 continue
-            ptr, cols, data = self._fwd[k]
+            M = self._stacked[k]
+            ptr, cols, data = M.indptr, M.indices, M.data
             c, a = np.divmod(sel, A)
             row = a * n + c
             starts = ptr[row]
@@ -453,38 +445,31 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         self,
         i: int,
         pairs: NDArray[np.int64],
-        src: NDArray[np.int64],
-        exact: list[bool],
+        sources: list[NDArray[np.bool_] | None],
         q: NDArray[np.float64],
         b: NDArray[np.float64],
         V: NDArray[np.float64],
     ) -> None:
         """After ``q[pairs]`` moved: update ``V`` at their cells and add ``γ P ΔV`` to the
-        backups of the predecessors of every cell whose value moved (``exact[k]``: every
-        compiled row of level ``k`` is the source of its pair at level ``i``)."""
-        n, A = self.grid.n_cells, self.n_actions
-        cells = np.unique(pairs // A)
+        backups of every pair (``sources[k]``: the pairs whose source at level ``i`` is level
+        ``k``, ``None`` for all the rows level ``k`` has)."""
+        n, A = self._n, self.n_actions
+        mark = np.zeros(n, dtype=bool)
+        mark[pairs // A] = True
+        cells = np.flatnonzero(mark)
         new = q.reshape(n, A)[cells].max(axis=1)
         delta = (new - V[cells]) * self._alive[cells]
-        moved = np.flatnonzero(delta)
-        if not moved.size:
+        if not np.any(delta):
             return
-        cells, delta = cells[moved], delta[moved]
         V[cells] += delta
+        change = np.zeros(n)
+        change[cells] = delta
         for k in range(i, self.d):
-            ptr, preds, weights = self._pred[k]
-            starts = ptr[:, cells].reshape(-1)
-            lens = ptr[:, cells + 1].reshape(-1) - starts
-            at = _segments(starts, lens)
-            if not at.size:
+            if self._stacked[k].nnz == 0:
                 continue
-            p = preds[at]
-            change = self.gamma * weights[at] * np.repeat(np.tile(delta, A), lens)
-            if exact[k]:
-                np.add.at(b, p, change)
-            else:
-                mine = src[p] == k
-                np.add.at(b, p[mine], change[mine])
+            moved = (self._stacked[k] @ change).reshape(A, n).T.reshape(-1)
+            mine = sources[k]
+            b += self.gamma * (moved if mine is None else moved * mine)
 
     # ------------------------------------------------------------------ planning
     def plan(
@@ -505,7 +490,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         Returns:
             ``Q_i`` per level, shape ``(n_cells, n_actions)``.
         """
-        n, A, d = self.grid.n_cells, self.n_actions, self.d
+        n, A, d = self._n, self.n_actions, self.d
         self._calls += 1
         self.rows_read = 0
         todo: Mapping[int, list[int] | None]
@@ -555,9 +540,10 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
                 b[unknown] = prior[unknown]
             # unknown pairs take their prior exactly, known ones their backup within γ·tol
             jump = np.flatnonzero(unknown & (q != b))
+            mine = [None if exact[k] else src == k for k in range(d)]
             if jump.size:
                 q[jump] = b[jump]
-                self._propagate(i, jump, src, exact, q, b, V)
+                self._propagate(i, jump, mine, q, b, V)
             for _ in range(self.max_iter):
                 act = np.flatnonzero(np.abs(b - q) > thr)
                 if not act.size:
@@ -565,7 +551,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
                 q[act] = b[act]
                 self.sweeps += 1
                 self.backups += act.size
-                self._propagate(i, act, src, exact, q, b, V)
+                self._propagate(i, act, mine, q, b, V)
             self._src[i] = src
         self._seen = [q.copy() for q in self.Q]
         return self.Q
