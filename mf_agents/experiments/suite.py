@@ -86,8 +86,8 @@ class ChainBudgets:
 #: dimensions needs more samples than it affords). CartPole: a chain without a gap; Acrobot: a
 #: cheap level whose policy is useful at the top but wrong (docs/chains-from-gymnasium.md).
 SUITE_BUDGETS: dict[str, ChainBudgets] = {
-    "mf_gym/CartPoleMF-v0": ChainBudgets(2_000, 5_000, 6_000, 500, 1_500, 500),
-    "mf_gym/AcrobotMF-v0": ChainBudgets(2_000, 5_000, 6_000, 500, 1_500, 500),
+    "mf_gym/CartPoleMF-v0": ChainBudgets(2_000, 5_000, 6_000, 1_000, 3_000, 250),
+    "mf_gym/AcrobotMF-v0": ChainBudgets(2_000, 5_000, 6_000, 1_000, 3_000, 250),
 }
 #: ``--smoke``: one chain, a few dozen samples.
 _SMOKE_SUITE: dict[str, ChainBudgets] = {
