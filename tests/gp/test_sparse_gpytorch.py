@@ -184,3 +184,23 @@ def test_bad_options_and_unknown_query_set() -> None:
         gp.predict_registered(7)
     with pytest.raises(ValueError, match="Y"):
         gp.set_targets(np.zeros(3))
+
+
+def test_gpq_pattern_add_extend_predict_every_step() -> None:
+    """GPQ's step: add a sample, register its next-state points, read every point's posterior;
+    the deferred variance downdates agree with predicting from scratch at every step."""
+    X, y = _data(260, seed=8)
+    gp = SparseGP(3, 1, KERNEL, inducing_fraction=0.15, mean=0.2)
+    gp.add(X[:200], y[:200])
+    qid = gp.register_queries(X[:200] + 0.05)
+    for i in range(200, 260):
+        gp.add(X[i], y[i])
+        gp.extend_queries(qid, X[i : i + 1] + 0.05)
+        if i % 7 == 0:
+            mean, std = gp.predict_registered(qid)
+            m_ref, s_ref = gp.predict(X[: i + 1] + 0.05)
+            np.testing.assert_allclose(mean, m_ref, rtol=1e-9, atol=1e-10)
+            np.testing.assert_allclose(std, s_ref, rtol=1e-8, atol=1e-10)
+        if i % 11 == 0:
+            gp.set_targets(gp.Y * 0.9)
+    assert gp.num_inducing > 30
