@@ -38,7 +38,10 @@ REFIT_EVERY = 10
 #: The level whose reward the paper plots: the middle of the three.
 MIDDLE = 1
 #: Samples over all levels, top-level samples, samples between evaluations; ``smoke`` and full.
-BUDGET = {True: (300, 20, 100), False: (3000, 300, 250)}
+#: The full budget is what 20 trials fit in about 10 CPU minutes on the shared two-core
+#: machine: the full GP refits on all of a level's data every 10 samples (O(n³) each), 300
+#: samples of it took 15 s CPU with the refits, the 5 % sparse GP 5 s.
+BUDGET = {True: (300, 20, 100), False: (600, 100, 200)}
 #: Bootstrap resamples of the seed-level differences.
 BOOTSTRAP = 2000
 
@@ -66,7 +69,7 @@ def _trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
             label=label_of(f),
             top_steps=top,
             eval_every=every,
-            eval_max_steps=30 if smoke else 100,
+            eval_max_steps=30 if smoke else 50,
         )
         for f in FRACTIONS
         for s in seeds
