@@ -13,10 +13,12 @@ running reward per real sample over ``window`` samples, as the ``reward`` experi
 ([`samples_to_level`][mf_agents.experiments.tables.samples_to_level]); on the episodic suite
 chains, whose step reward is the same whatever the policy (Acrobot, MountainCar: -1), the greedy
 return at the top (evaluated every ``eval_every`` samples, not counted), as the running mean of
-``window`` consecutive evaluations. The level is :data:`LEVEL_SHARE` of the best row's final
-level (``best - 0.1 |best|``). A run that never reaches it counts all its real samples (a lower
-bound). The ratio of MF-DQN's real samples to each baseline's comes with a paired percentile
-bootstrap CI over seeds ([`bootstrap_ratio`][mf_agents.experiments.tables.bootstrap_ratio]).
+``window`` consecutive evaluations. The level is :data:`LEVEL_SHARE` of the way from where the
+runs start (the mean first running value of every run) to the best row's final level; a chain
+where no row ends above the start gets no level (nothing was learned). A run that never reaches
+it counts all its real samples (a lower bound). The ratio of MF-DQN's real samples to each
+baseline's comes with a paired percentile bootstrap CI over seeds
+([`bootstrap_ratio`][mf_agents.experiments.tables.bootstrap_ratio]).
 
 **MF-SAC** (Box actions, PendulumMF) runs outside ``mfrl reproduce``: the greedy evaluation of
 [`GreedyEvaluation`][mf_agents.experiments.callbacks.GreedyEvaluation] casts an action to an
@@ -64,7 +66,8 @@ __all__ = [
     "samples_to_return_level",
 ]
 
-#: The level every row is timed to: this share of the best row's final level.
+#: The level every row is timed to: this share of the way from the runs' start to the best
+#: row's final level.
 LEVEL_SHARE = 0.9
 
 #: DQN settings of every DQN row and of MF-DQN (whose defaults they are): 64x64 networks,
@@ -312,15 +315,23 @@ def _row_name(label: str) -> str:
 
 def _chain_tables(
     env_id: str, rs: list[Result], b: DeepBudget, mf_label: str
-) -> tuple[list[dict[str, str]], list[dict[str, str]], float]:
-    """The per-learner rows and MF / baseline ratio rows of one chain, and its target level."""
+) -> tuple[list[dict[str, str]], list[dict[str, str]], float, float]:
+    """The per-learner rows and MF / baseline ratio rows of one chain, its target level and
+    where the runs start."""
     groups = by_label(rs)
     finals = {k: float(np.nanmean([_final(r, b) for r in v])) for k, v in groups.items()}
     finals = {k: v for k, v in finals.items() if np.isfinite(v)}
     best = max(finals.values()) if finals else float("nan")
-    target = best - (1.0 - LEVEL_SHARE) * abs(best)
+    starts = [float(y[0]) for r in rs if len(y := _level_series(r, b)[1])]
+    start = float(np.mean(starts)) if starts else float("nan")
+    # LEVEL_SHARE of the way from where the runs start to the best final level; none when no
+    # row ends above the start (nothing was learned: every run would "reach" it at once)
+    target = start + LEVEL_SHARE * (best - start) if best > start else float("nan")
     costs = _costs(env_id)
-    reached = {k: [_to_level(r, b, target) for r in v] for k, v in groups.items()}
+    reached = {
+        k: [_to_level(r, b, target) if np.isfinite(target) else (np.nan, False) for r in v]
+        for k, v in groups.items()
+    }
     rows = []
     for label, runs in groups.items():
         spf = [np.asarray(r["samples_per_fidelity"]) for r in runs]
@@ -340,7 +351,7 @@ def _chain_tables(
         )
     ratios = []
     key = f"{_label(env_id)}: {mf_label}"
-    if key in reached:
+    if key in reached and np.isfinite(target):
         baselines = [k for k in reached if k != key]
 
         def rank(k: str) -> tuple[int, float]:
@@ -371,7 +382,7 @@ def _chain_tables(
                     "runs that never reached it (learner, baseline)": f"{missed}, {other}",
                 }
             )
-    return rows, ratios, target
+    return rows, ratios, target, start
 
 
 def _analyse(
@@ -392,7 +403,7 @@ def _analyse(
     notes: list[str] = []
     for ax, (env_id, rs) in zip(axes[0], by_chain.items(), strict=False):
         b = _budget_of(env_id, rs, budgets)
-        rows, ratios, target = _chain_tables(env_id, rs, b, mf_label)
+        rows, ratios, target, start = _chain_tables(env_id, rs, b, mf_label)
         all_rows += rows
         all_ratios += ratios
         what = (
@@ -400,7 +411,13 @@ def _analyse(
             if b.measure == "reward"
             else f"greedy return at the top, running mean of {b.window} evaluations"
         )
-        notes.append(f"**{_label(env_id)}**: level {fmt(target, 2)} ({what}).")
+        notes.append(
+            f"**{_label(env_id)}**: level {fmt(target, 2)} ({what}; the runs start at "
+            f"{fmt(start, 2)} on average)."
+            if np.isfinite(target)
+            else f"**{_label(env_id)}**: no row ends above where the runs start ({what}): "
+            "nothing was learned within the budget, no level and no ratio."
+        )
         for label, runs in by_label(rs).items():
             series = [_level_series(r, b) for r in runs]
             grid = np.linspace(0, max(float(s[0][-1]) if len(s[0]) else 0 for s in series), 100)

@@ -111,3 +111,17 @@ def test_the_smoke_run_writes_its_tables(tmp_path: Path) -> None:
     files = reproduce("deep", tmp_path, seeds=1, smoke=True, progress=False)
     assert "summary.md" in files and (tmp_path / "deep.png").stat().st_size > 0
     assert deep.reproduce_sac(1, tmp_path / "sac", smoke=True)
+
+
+def test_a_chain_where_nothing_is_learned_gets_no_level_and_no_ratio(tmp_path: Path) -> None:
+    env = "mf_gym/MountainCarMF-v0"
+    results = [
+        _result(f"MountainCarMF: {label}", learner, env, s, [0, 100, 200], [-200.0] * 3, [0, 200])
+        for s in range(2)
+        for label, learner in (("MF-DQN", "mf-dqn"), ("Direct DQN", "direct"))
+    ]
+    deep._deep_analyse(results, tmp_path)
+    text = (tmp_path / "summary.md").read_text()
+    assert "nothing was learned within the budget" in text
+    with (tmp_path / "ratios.csv").open() as f:
+        assert not list(csv.DictReader(f))
