@@ -138,8 +138,8 @@ def _planner_mb(planner: Any) -> float:
         if id(x) in seen:
             return 0
         seen.add(id(x))
-        if isinstance(x, np.ndarray):
-            return int(x.nbytes) if x.base is None else 0
+        if isinstance(x, np.ndarray):  # a view counts its base, once
+            return int(x.nbytes) if x.base is None else size(x.base)
         if hasattr(x, "indptr"):  # a scipy sparse matrix
             return sum(size(a) for a in (x.data, x.indices, x.indptr))
         if isinstance(x, (list, tuple)):

@@ -221,6 +221,10 @@ def _ranks(lengths: NDArray[np.int64]) -> NDArray[np.int64]:
     return np.arange(int(offsets[-1] + lengths[-1])) - np.repeat(offsets, lengths)
 
 
+#: Grids of at most this many (cell, action) pairs keep every action's rows in one matrix.
+STACK_PAIRS = 10**4
+
+
 class PrioritisedSweeping(MultiFidelityValueIteration):
     """Multi-fidelity value iteration that backs up only the pairs whose backup moved.
 
@@ -317,8 +321,9 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         self._normalised = [np.zeros((n, A), dtype=bool) for _ in range(d)]
         # per level and action: the watched next cells of every row (CSR pattern over cells)
         self._watch_ptr = [[np.zeros(n + 1, dtype=np.int64) for _ in range(A)] for _ in range(d)]
-        self._watch_cols = [[np.empty(0, dtype=np.int64) for _ in range(A)] for _ in range(d)]
+        self._watch_cols = [[np.empty(0, dtype=np.int32) for _ in range(A)] for _ in range(d)]
         # per level: every action's rows stacked, row a·n + c (one product updates every pair)
+        self._stack = n * A <= STACK_PAIRS
         self._stacked = [sparse.csr_matrix((A * n, n)) for _ in range(d)]
         # per planned level: the source of every pair, its backup, V, and the Q last returned
         self._src = [np.full(n * A, -1, dtype=np.int64) for _ in range(d)]
@@ -353,7 +358,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
             rows, lens, cols, raw = rows[bounded], lens[bounded], cols[ok], raw[ok]
             seg = np.repeat(np.arange(rows.size), lens)
         else:
-            cols = seg = np.empty(0, dtype=np.int64)
+            cols, seg = np.empty(0, dtype=np.int32), np.empty(0, dtype=np.int64)
             raw = np.empty(0)
         unread = now.copy()
         unread[rows] = False
@@ -367,7 +372,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         wlen = np.zeros(n, dtype=np.int64)
         wlen[rows], wlen[full] = lens, wmask.sum(axis=1)
         new_ptr = np.concatenate(([0], np.cumsum(wlen)))
-        new_cols = np.empty(int(new_ptr[-1]), dtype=np.int64)
+        new_cols = np.empty(int(new_ptr[-1]), dtype=np.int32)
         new_cols[np.repeat(new_ptr[rows], lens) + _ranks(lens)] = cols
         fc = np.nonzero(wmask)[1]
         flen = wlen[full]
@@ -386,8 +391,8 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         cval = cval / csum[cr]
         tlen = np.zeros(n, dtype=np.int64)
         tlen[rows], tlen[full] = klen, clen
-        indptr = np.concatenate(([0], np.cumsum(tlen)))
-        indices = np.empty(int(indptr[-1]), dtype=np.int64)
+        indptr = np.concatenate(([0], np.cumsum(tlen))).astype(np.int32)
+        indices = np.empty(int(indptr[-1]), dtype=np.int32)
         data = np.empty(int(indptr[-1]))
         at = np.repeat(indptr[rows], klen) + _ranks(klen)
         indices[at], data[at] = kcols, kval
@@ -404,7 +409,11 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         self._compiled[k][:, a] = now
 
     def _concatenate(self, k: int) -> None:
-        """Stack level ``k``'s rows of every action, row ``a·n + c``."""
+        """Stack level ``k``'s rows of every action, row ``a·n + c`` (small grids only: on a
+        large one copying every action's rows after each sample costs more than a product per
+        action)."""
+        if not self._stack:
+            return
         rows = self._T[k]
         sizes = np.cumsum([0] + [T.nnz for T in rows])
         ptr = np.concatenate([T.indptr[:-1] + off for T, off in zip(rows, sizes[:-1], strict=True)])
@@ -430,16 +439,19 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
             sel = pairs[src[pairs] == k]
             if not sel.size:
                 continue
-            M = self._stacked[k]
-            ptr, cols, data = M.indptr, M.indices, M.data
             c, a = np.divmod(sel, A)
-            row = a * n + c
-            starts = ptr[row]
-            lens = ptr[row + 1] - starts
-            at = _segments(starts, lens)
-            owner = np.repeat(np.arange(sel.size), lens)
-            expected = np.bincount(owner, weights=data[at] * V[cols[at]], minlength=sel.size)
-            b[sel] = self._R[k].reshape(-1)[sel] + self.gamma * expected
+            if self._stack:
+                parts = [(self._stacked[k], sel, a * n + c)]
+            else:
+                parts = [(self._T[k][j], sel[a == j], c[a == j]) for j in np.unique(a)]
+            for M, these, row in parts:
+                starts = M.indptr[row]
+                lens = M.indptr[row + 1] - starts
+                at = _segments(starts, lens)
+                owner = np.repeat(np.arange(these.size), lens)
+                values = M.data[at] * V[M.indices[at]]
+                expected = np.bincount(owner, weights=values, minlength=these.size)
+                b[these] = self._R[k].reshape(-1)[these] + self.gamma * expected
 
     def _propagate(
         self,
@@ -465,9 +477,15 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         change = np.zeros(n)
         change[cells] = delta
         for k in range(i, self.d):
-            if self._stacked[k].nnz == 0:
-                continue
-            moved = (self._stacked[k] @ change).reshape(A, n).T.reshape(-1)
+            if self._stack:
+                if self._stacked[k].nnz == 0:
+                    continue
+                moved = (self._stacked[k] @ change).reshape(A, n).T.reshape(-1)
+            else:
+                moved = np.zeros(n * A)
+                for a, T in enumerate(self._T[k]):
+                    if T.nnz:
+                        moved[a::A] = T @ change
             mine = sources[k]
             b += self.gamma * (moved if mine is None else moved * mine)
 
