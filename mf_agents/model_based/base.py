@@ -71,7 +71,7 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         transition_model: ``transition_model(level, grid, n_actions)`` returns an empty
             [`TransitionModel`][mf_agents.common.protocols.TransitionModel] for a level: your
             own model in place of the learner's default (GP or table).
-        planner: A name in [`PLANNERS`][mf_agents.model_based.planner.PLANNERS]:
+        planner: A name in ``mf_agents.model_based.planner.PLANNERS``:
             ``"prioritised"`` (the default,
             [`PrioritisedSweeping`][mf_agents.model_based.planner.PrioritisedSweeping]: after a
             sample only the pairs whose backup moved are backed up) or ``"value-iteration"``
