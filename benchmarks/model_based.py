@@ -60,43 +60,42 @@ class _Timed:
     """
 
     def __init__(self, model: ModelBasedAlgorithm) -> None:
-        self.update_s = 0.0
-        self.plan_s = 0.0
+        self.update_s = self.plan_s = 0.0
+        self.update_cpu_s = self.plan_cpu_s = 0.0
         self.model = model
         for m in model.models.values():
             m.add = self._timed_add(m.add)  # type: ignore[method-assign]
         replan = model._replan
 
         def timed_replan(*args: Any, **kwargs: Any) -> Any:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             out = replan(*args, **kwargs)
             self.plan_s += time.perf_counter() - t
+            self.plan_cpu_s += time.process_time() - c
             return out
 
         model._replan = timed_replan  # type: ignore[method-assign]
 
     def per_step(self, total: float, steps: int, digits: int) -> dict[str, float]:
         """Milliseconds per step in the model updates, the planning, both together and the rest
-        of ``total``."""
-        parts = (
-            self.update_s,
-            self.plan_s,
-            self.update_s + self.plan_s,
-            total - self.update_s - self.plan_s,
-        )
-        keys = (
-            "update_ms_per_step",
-            "plan_ms_per_step",
-            "update_plus_plan_ms",
-            "other_ms_per_step",
-        )
-        return {k: round(1e3 * v / steps, digits) for k, v in zip(keys, parts, strict=True)}
+        of ``total`` (wall-clock), then the update and the planning in this process's CPU time
+        (on a loaded machine the wall-clock also counts the time other processes ran)."""
+        parts = {
+            "update_ms_per_step": self.update_s,
+            "plan_ms_per_step": self.plan_s,
+            "update_plus_plan_ms": self.update_s + self.plan_s,
+            "other_ms_per_step": total - self.update_s - self.plan_s,
+            "update_cpu_ms": self.update_cpu_s,
+            "plan_cpu_ms": self.plan_cpu_s,
+        }
+        return {k: round(1e3 * v / steps, digits) for k, v in parts.items()}
 
     def _timed_add(self, add: Any) -> Any:
         def timed(*args: Any, **kwargs: Any) -> Any:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             out = add(*args, **kwargs)
             self.update_s += time.perf_counter() - t
+            self.update_cpu_s += time.process_time() - c
             return out
 
         return timed
@@ -108,9 +107,9 @@ def run(cls: type[ModelBasedAlgorithm], steps: int, seed: int, planner: str) -> 
     model = cls(env, seed=seed, planner=planner)
     setup = time.perf_counter() - t0
     timer = _Timed(model)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(steps)
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     env.close()
     return {
         "learner": cls.__name__,
@@ -119,6 +118,7 @@ def run(cls: type[ModelBasedAlgorithm], steps: int, seed: int, planner: str) -> 
         "steps": model.num_timesteps,
         "setup_s": round(setup, 2),
         "learn_s": round(total, 2),
+        "learn_cpu_s": round(cpu, 2),
         **timer.per_step(total, model.num_timesteps, 3),
         "top_samples": int(model.samples_per_fidelity[-1]),
         "V_s0": round(model.value(np.array([1.5, 1.5])), 3),

@@ -322,8 +322,9 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         # per level and action: the watched next cells of every row (CSR pattern over cells)
         self._watch_ptr = [[np.zeros(n + 1, dtype=np.int64) for _ in range(A)] for _ in range(d)]
         self._watch_cols = [[np.empty(0, dtype=np.int32) for _ in range(A)] for _ in range(d)]
-        # per level: every action's rows stacked, row a·n + c (one product updates every pair)
+        # per level: every action's rows stacked, row c·A + a (one product updates every pair)
         self._stack = n * A <= STACK_PAIRS
+        self._pair_rows = (np.arange(n * A) % A) * n + np.arange(n * A) // A
         self._stacked = [sparse.csr_matrix((A * n, n)) for _ in range(d)]
         # per planned level: the source of every pair, its backup, V, and the Q last returned
         self._src = [np.full(n * A, -1, dtype=np.int64) for _ in range(d)]
@@ -368,16 +369,17 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         totals = block.sum(axis=1)
         self._normalised[k][full, a] = np.abs(totals - 1.0) <= 0.25 * s
         # the new watch pattern: kept rows keep theirs, rows read in full get a new one
-        wmask = block >= s * self.watch
-        wlen = np.zeros(n, dtype=np.int64)
-        wlen[rows], wlen[full] = lens, wmask.sum(axis=1)
-        new_ptr = np.concatenate(([0], np.cumsum(wlen)))
-        new_cols = np.empty(int(new_ptr[-1]), dtype=np.int32)
-        new_cols[np.repeat(new_ptr[rows], lens) + _ranks(lens)] = cols
-        fc = np.nonzero(wmask)[1]
-        flen = wlen[full]
-        new_cols[np.repeat(new_ptr[full], flen) + _ranks(flen)] = fc
-        self._watch_ptr[k][a], self._watch_cols[k][a] = new_ptr, new_cols
+        if full.size or rows.size < np.count_nonzero(np.diff(ptr)):
+            wmask = block >= s * self.watch
+            wlen = np.zeros(n, dtype=np.int64)
+            wlen[rows], wlen[full] = lens, wmask.sum(axis=1)
+            new_ptr = np.concatenate(([0], np.cumsum(wlen)))
+            new_cols = np.empty(int(new_ptr[-1]), dtype=np.int32)
+            new_cols[np.repeat(new_ptr[rows], lens) + _ranks(lens)] = cols
+            fc = np.nonzero(wmask)[1]
+            flen = wlen[full]
+            new_cols[np.repeat(new_ptr[full], flen) + _ranks(flen)] = fc
+            self._watch_ptr[k][a], self._watch_cols[k][a] = new_ptr, new_cols
         # the compiled rows: entries at or above the sparsity, renormalised
         keep = raw >= s
         kseg, kcols, kval = seg[keep], cols[keep], raw[keep]
@@ -409,7 +411,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         self._compiled[k][:, a] = now
 
     def _concatenate(self, k: int) -> None:
-        """Stack level ``k``'s rows of every action, row ``a·n + c`` (small grids only: on a
+        """Stack level ``k``'s rows of every action, row ``c·A + a`` (small grids only: on a
         large one copying every action's rows after each sample costs more than a product per
         action)."""
         if not self._stack:
@@ -420,9 +422,8 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         ptr = np.append(ptr, sizes[-1])
         cols = np.concatenate([T.indices for T in rows])
         data = np.concatenate([T.data for T in rows])
-        self._stacked[k] = sparse.csr_matrix(
-            (data, cols, ptr), shape=(self.n_actions * self._n, self._n)
-        )
+        by_action = sparse.csr_matrix((data, cols, ptr), shape=(self.n_actions * self._n, self._n))
+        self._stacked[k] = by_action[self._pair_rows]
 
     # ------------------------------------------------------------------ backups
     def _backup(
@@ -434,14 +435,14 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         V: NDArray[np.float64],
     ) -> None:
         """``b[p] = R(p) + γ Σ P(c' | p) V(c')`` at level ``i`` for the known ``pairs``."""
-        n, A = self._n, self.n_actions
+        A = self.n_actions
         for k in range(i, self.d):
             sel = pairs[src[pairs] == k]
             if not sel.size:
                 continue
             c, a = np.divmod(sel, A)
             if self._stack:
-                parts = [(self._stacked[k], sel, a * n + c)]
+                parts = [(self._stacked[k], sel, sel)]
             else:
                 parts = [(self._T[k][j], sel[a == j], c[a == j]) for j in np.unique(a)]
             for M, these, row in parts:
@@ -456,38 +457,34 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
     def _propagate(
         self,
         i: int,
-        pairs: NDArray[np.int64],
         sources: list[NDArray[np.bool_] | None],
         q: NDArray[np.float64],
         b: NDArray[np.float64],
         V: NDArray[np.float64],
-    ) -> None:
-        """After ``q[pairs]`` moved: update ``V`` at their cells and add ``γ P ΔV`` to the
-        backups of every pair (``sources[k]``: the pairs whose source at level ``i`` is level
-        ``k``, ``None`` for all the rows level ``k`` has)."""
+    ) -> bool:
+        """After some of ``q`` moved: bring ``V`` up to date and add ``γ Σ_c' P(c' | p) ΔV(c')``
+        to every backup (``sources[k]``: the pairs whose source at level ``i`` is level ``k``,
+        ``None`` for all the rows level ``k`` has). False when no value moved."""
         n, A = self._n, self.n_actions
-        mark = np.zeros(n, dtype=bool)
-        mark[pairs // A] = True
-        cells = np.flatnonzero(mark)
-        new = q.reshape(n, A)[cells].max(axis=1)
-        delta = (new - V[cells]) * self._alive[cells]
-        if not np.any(delta):
-            return
-        V[cells] += delta
-        change = np.zeros(n)
-        change[cells] = delta
+        new = q.reshape(n, A).max(axis=1) * self._alive
+        change = new - V
+        if not change.any():
+            return False
+        V[:] = new
+        change *= self.gamma
         for k in range(i, self.d):
             if self._stack:
                 if self._stacked[k].nnz == 0:
                     continue
-                moved = (self._stacked[k] @ change).reshape(A, n).T.reshape(-1)
+                moved = self._stacked[k] @ change
             else:
                 moved = np.zeros(n * A)
                 for a, T in enumerate(self._T[k]):
                     if T.nnz:
                         moved[a::A] = T @ change
             mine = sources[k]
-            b += self.gamma * (moved if mine is None else moved * mine)
+            b += moved if mine is None else moved * mine
+        return True
 
     # ------------------------------------------------------------------ planning
     def plan(
@@ -561,7 +558,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
             mine = [None if exact[k] else src == k for k in range(d)]
             if jump.size:
                 q[jump] = b[jump]
-                self._propagate(i, jump, mine, q, b, V)
+                self._propagate(i, mine, q, b, V)
             for _ in range(self.max_iter):
                 act = np.flatnonzero(np.abs(b - q) > thr)
                 if not act.size:
@@ -569,7 +566,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
                 q[act] = b[act]
                 self.sweeps += 1
                 self.backups += act.size
-                self._propagate(i, act, mine, q, b, V)
+                self._propagate(i, mine, q, b, V)
             self._src[i] = src
         self._seen = [q.copy() for q in self.Q]
         return self.Q
