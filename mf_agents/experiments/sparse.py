@@ -17,15 +17,13 @@ from typing import Any
 import numpy as np
 
 from mf_agents.experiments.plotting import (
-    on_grid,
     save,
-    shaded,
     shaded_ragged,
     subplots,
     write_csv,
     write_summary,
 )
-from mf_agents.experiments.tables import Result, by_label, fmt, markdown_table, mean_std
+from mf_agents.experiments.tables import Result, by_label, fmt, mean_std
 from mf_agents.experiments.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS", "FRACTIONS", "LASERNAV180", "MIDDLE", "REFIT_EVERY"]
@@ -84,6 +82,20 @@ def middle_rewards(result: Result) -> np.ndarray:
     return np.asarray(levels[MIDDLE], dtype=np.float64)
 
 
+def _top(result: Result) -> int:
+    return int(np.asarray(result["samples_per_fidelity"])[-1])
+
+
+def _wall_at(result: Result, step: int) -> float | None:
+    """The run's wall-clock at the evaluation after ``step`` samples (``None`` if it stopped
+    before)."""
+    curve = result["curve"]
+    for s, w in zip(curve["step"], curve["wall"], strict=True):
+        if int(s) == step:
+            return float(w)
+    return None
+
+
 def _bootstrap_diff(a: Sequence[float], b: Sequence[float], seed: int = 0) -> tuple[float, ...]:
     """Mean of ``b`` minus mean of ``a`` with a 95 % bootstrap interval (seeds resampled)."""
     a_, b_ = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
@@ -118,14 +130,15 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
     at = min([n for n in lengths if n], default=0)
     table: list[dict[str, str]] = []
     cum_at: dict[str, list[float]] = {}
-    for label, rs in groups.items():
+    for k, (label, rs) in enumerate(groups.items()):
+        colour = f"C{k}"
         cums = [np.cumsum(middle_rewards(r)) for r in rs]
-        shaded_ragged(axes[0, 0], cums, label)
-        x, wall = on_grid(
-            [np.asarray(r["curve"]["step"]) for r in rs],
-            [np.asarray(r["curve"]["wall"]) for r in rs],
-        )
-        shaded(axes[0, 1], x, wall, label)
+        shaded_ragged(axes[0, 0], cums, label, color=colour)
+        for j, r in enumerate(rs):  # every run: its evaluations are few and runs stop early
+            axes[0, 1].plot(
+                r["curve"]["step"], r["curve"]["wall"], color=colour, marker="o", ms=2.5,
+                lw=0.8, alpha=0.7, label=f"{label} (n={len(rs)})" if j == 0 else None,
+            )  # fmt: skip
         for r, c in zip(rs, cums, strict=True):
             every = max(1, len(c) // 200)
             reward_rows += [
@@ -149,18 +162,24 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
                 for s, sl, w in zip(curve["step"], curve["samples"], curve["wall"], strict=True)
             ]
         cum_at[label] = [float(c[at - 1]) for c in cums if at and len(c) >= at]
-        table.append(
-            {
-                "GP": label,
-                "middle-level samples": mean_std([len(c) for c in cums], 0),
-                f"cumulative middle reward, first {at} middle samples": (
-                    mean_std(cum_at[label], 1) if cum_at[label] else "nan"
-                ),
-                "samples": mean_std([int(np.sum(r["samples_per_fidelity"])) for r in rs], 0),
-                "wall-clock (s)": mean_std([float(r["wall_time"]) for r in rs], 1),
-                "seeds": str(len(rs)),
-            }
-        )
+        row = {
+            "GP": label,
+            "runs reaching the middle level": f"{sum(len(c) > 0 for c in cums)}/{len(rs)}",
+            "runs reaching the top": f"{sum(_top(r) > 0 for r in rs)}/{len(rs)}",
+            "middle-level samples": mean_std([len(c) for c in cums], 0),
+            f"cumulative middle reward, first {at} middle samples": (
+                mean_std(cum_at[label], 1) if cum_at[label] else "nan"
+            ),
+            "samples": mean_std([int(np.sum(r["samples_per_fidelity"])) for r in rs], 0),
+            "wall-clock (s)": mean_std([float(r["wall_time"]) for r in rs], 1),
+        }
+        for step in sorted({int(x) for r in rs for x in r["curve"]["step"] if int(x) > 0}):
+            walls = [_wall_at(r, step) for r in rs]
+            got = [w for w in walls if w is not None]
+            if len(got) > 1 or len(rs) == 1:
+                note = "" if len(got) == len(rs) else f" ({len(got)} runs)"
+                row[f"wall-clock at {step} samples (s)"] = mean_std(got, 1) + note
+        table.append(row)
     axes[0, 0].set_xlabel("middle-level samples")
     axes[0, 0].set_ylabel("cumulative reward in the middle level")
     axes[0, 1].set_xlabel("samples, all levels")
@@ -180,6 +199,13 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
         "took. Right: the run's wall-clock against samples (GP updates, refits and queries, "
         "the simulators and the greedy evaluations).",
     ]
+    stuck = [label for label, rs in groups.items() if not any(len(middle_rewards(r)) for r in rs)]
+    if stuck:
+        notes.append(
+            f"{', '.join(stuck)}: no run left the lowest level within {BUDGET[False][0]} "
+            "samples (the window's sum of posterior stds never fell to σ_th^sum), so the "
+            "paper's middle-level comparison cannot be made for them."
+        )
     labels = [label_of(f) for f in FRACTIONS]
     if all(lb in cum_at for lb in labels[:3]):
         notes.append(
@@ -189,7 +215,6 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
             _gain_line("15 % → 25 %", _bootstrap_diff(cum_at[labels[1]], cum_at[labels[2]]), at)
         )
         notes.append("The paper finds a clear gain from 5 % to 15 % and little from 15 % to 25 %.")
-    notes.append(markdown_table(table))
     return write_summary(
         out,
         "sparse: inducing points vs the full GP (LaserNav180)",
