@@ -3,6 +3,12 @@
 All run GP-VI-MFRL (and, for ``value``, its baselines) on ``mf_gym/GridNav-v0``, the paper's
 21 × 21 grid world below a pymunk simulator. Budgets count samples at every level; the x-axes
 show top-level (real-world) samples unless they say otherwise.
+
+**Which variant.** ``switching``, ``heatmap`` and ``thresholds`` reproduce the paper's figures
+with the paper's Algorithm 1 (`PAPER`: no self-correction, the fixed 2.5-cell kernel).
+``fidelity`` and ``value`` run it beside the default learner (self-correcting, kernels fitted
+from the data) in the same run, labelled ``paper``; ``kernel`` adds the fitted kernel to its
+sweep of fixed ones.
 """
 
 from __future__ import annotations
@@ -30,9 +36,15 @@ from mf_agents.experiments.tables import (
 )
 from mf_agents.experiments.trials import Experiment, Trial
 
-__all__ = ["EXPERIMENTS", "GRIDNAV", "value_analyse", "value_trials"]
+__all__ = ["EXPERIMENTS", "GRIDNAV", "PAPER", "value_analyse", "value_trials"]
 
 GRIDNAV = "mf_gym/GridNav-v0"
+
+#: GP-VI-MFRL's options for the paper's Algorithm 1 (`mf_agents.model_based.gpvi.PAPER_ALGORITHM`,
+#: written out here so that listing the experiments imports no learner).
+PAPER: dict[str, Any] = {"self_correcting": False, "fit_kernel": False}
+#: The label suffix of the paper's variant where an experiment runs both.
+PAPER_LABEL = "paper"
 
 #: The paper's headline for the model-based learner (Suryan et al., abstract).
 PAPER_MODEL_BASED = "up to 40% fewer real samples than the baselines"
@@ -41,7 +53,7 @@ PAPER_MODEL_BASED = "up to 40% fewer real samples than the baselines"
 # ---------------------------------------------------------------------- switching
 def _switching_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     steps = 150 if smoke else 3000
-    return [Trial("switching", "gpvi-mfrl", GRIDNAV, steps, seeds[0], eval_every=50)]
+    return [Trial("switching", "gpvi-mfrl", GRIDNAV, steps, seeds[0], params=PAPER, eval_every=50)]
 
 
 def _switching_analyse(results: Sequence[Result], out: Path) -> list[str]:
@@ -103,7 +115,16 @@ def _switching_analyse(results: Sequence[Result], out: Path) -> list[str]:
 def _heatmap_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     steps = 150 if smoke else 3000
     return [
-        Trial("heatmap", "gpvi-mfrl", GRIDNAV, steps, seeds[0], eval_every=50, extras=("std_map",))
+        Trial(
+            "heatmap",
+            "gpvi-mfrl",
+            GRIDNAV,
+            steps,
+            seeds[0],
+            params=PAPER,
+            eval_every=50,
+            extras=("std_map",),
+        )
     ]
 
 
@@ -171,6 +192,8 @@ def _heatmap_analyse(results: Sequence[Result], out: Path) -> list[str]:
 
 # ---------------------------------------------------------------------- fidelity
 NOISES = (0.0, 0.25, 0.5, 0.75, 1.0)
+#: A final greedy return at least this reaches GridNav's goal (+100, discounted never).
+GOAL_RETURN = 95.0
 
 
 def _fidelity_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
@@ -184,9 +207,11 @@ def _fidelity_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
             steps,
             s,
             env_kwargs={"noise": x},
-            label=f"noise={x}",
+            params=params,
+            label=f"{prefix}noise={x}",
             eval_every=50 if smoke else 100,
         )
+        for prefix, params in (("", {}), (f"{PAPER_LABEL}, ", PAPER))
         for x in noises
         for s in seeds
     ]
@@ -215,40 +240,59 @@ def _sweep_figure(
     save(fig, path)
 
 
+def _variant(r: Result) -> str:
+    """``"paper"`` for the paper's Algorithm 1, ``"default"`` for the default learner."""
+    params = r["trial"]["params"]
+    return PAPER_LABEL if all(params.get(k) == v for k, v in PAPER.items()) else "default"
+
+
 def _fidelity_analyse(results: Sequence[Result], out: Path) -> list[str]:
     groups = by_label(results)
-    noises, total, share, rows, csv_rows = [], [], [], [], []
+    rows, csv_rows = [], []
+    series: dict[str, dict[str, tuple[list[float], list[list[float]]]]] = {
+        "samples to convergence": {},
+        "top-level share (%)": {},
+        "runs at the goal": {},
+    }
     for rs in groups.values():
         x = float(rs[0]["trial"]["env_kwargs"]["noise"])
+        variant = _variant(rs[0])
         conv = [trial_convergence(r) for r in rs]
-        noises.append(x)
-        total.append([c["total"] for c in conv])
-        share.append([100.0 * c["top_share"] for c in conv])
+        total = [c["total"] for c in conv]
+        share = [100.0 * c["top_share"] for c in conv]
+        goal = [float(c["final_return"] >= GOAL_RETURN) for c in conv]
+        for key, values in zip(series, (total, share, goal), strict=True):
+            xs, ys = series[key].setdefault(variant, ([], []))
+            xs.append(x)
+            ys.append([sum(values)] if key == "runs at the goal" else values)
         for r, c in zip(rs, conv, strict=True):
-            csv_rows.append({"noise": x, "seed": r["trial"]["seed"], **c})
+            csv_rows.append({"variant": variant, "noise": x, "seed": r["trial"]["seed"], **c})
         rows.append(
             {
+                "variant": variant,
                 "noise (cells)": fmt(x, 2),
                 "seeds": str(len(rs)),
-                "samples to convergence": mean_std(total[-1], 0),
-                "top-level share (%)": mean_std(share[-1], 1),
+                "runs at the goal": f"{int(sum(goal))}/{len(rs)}",
+                "samples to convergence": mean_std(total, 0),
+                "top-level share (%)": mean_std(share, 1),
             }
         )
     _sweep_figure(
         out / "fidelity.png",
         "GP-VI-MFRL on GridNav: samples against the noise in Σ1",
         "noise added to Σ1 (cells)",
-        {
-            "samples to convergence": {"all levels": (noises, total)},
-            "top-level share (%)": {"top level": (noises, share)},
-        },
+        series,
         width=3.8,
+        legend=True,
     )
     write_csv(out / "fidelity.csv", csv_rows)
     notes = [
         "Samples to convergence (all levels) and the top-level share of them, against the "
         "standard deviation of the displacement noise added to the grid level "
-        "(`gym.make('mf_gym/GridNav-v0', noise=x)`). Mean ± std over seeds."
+        "(`gym.make('mf_gym/GridNav-v0', noise=x)`). Mean ± std over seeds. Runs at the goal: "
+        f"final greedy return ≥ {GOAL_RETURN:g}. `default`: GP-VI-MFRL's defaults "
+        "(self-correcting, kernels fitted from the data); `paper`: the paper's Algorithm 1 "
+        "(`self_correcting=False, fit_kernel=False`: the fixed 2.5-cell kernel)."
     ]
     return write_summary(
         out, "fidelity: samples vs simulator noise", rows, notes, ["fidelity.png"], ["fidelity.csv"]
@@ -271,7 +315,7 @@ def _thresholds_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
             GRIDNAV,
             steps,
             s,
-            params={"sigma_th": a, "sigma_sum_th": b},
+            params={**PAPER, "sigma_th": a, "sigma_sum_th": b},
             label=f"sigma_th={a},sigma_sum_th={b}",
             eval_every=100,
         )
@@ -285,7 +329,7 @@ def _thresholds_analyse(results: Sequence[Result], out: Path) -> list[str]:
     series: dict[str, tuple[list[float], list[list[float]]]] = {}
     rows, csv_rows = [], []
     for rs in by_label(results).values():
-        p = rs[0]["trial"]["params"]
+        p = {k: v for k, v in rs[0]["trial"]["params"].items() if k not in PAPER}
         shares = []
         for r in rs:
             spf = np.asarray(r["samples_per_fidelity"], dtype=np.float64)
@@ -341,6 +385,9 @@ def value_trials(
     trials = []
     runs: list[tuple[str, dict[str, Any], str]] = [(learner, {}, "") for learner in VALUE_LEARNERS]
     runs.insert(2, ("rmax-mfrl", {"m": 2}, "rmax-mfrl m=2"))  # is a pair known after one visit?
+    # the paper's Algorithm 1 and GP-VI with the fixed kernel, beside the defaults
+    runs.insert(1, ("gpvi-mfrl", PAPER, f"gpvi-mfrl {PAPER_LABEL}"))
+    runs.insert(5, ("gpvi", {"fit_kernel": False}, "gpvi fixed kernel"))
     for learner, params, label in runs:
         mf = learner.endswith("-mfrl")
         for s in seeds:
@@ -392,13 +439,14 @@ def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> 
     save(fig, out / f"{name}.png")
     write_csv(out / f"{name}.csv", csv_rows)
     rows, means = convergence_rows(groups)
+    paper = f"gpvi-mfrl {PAPER_LABEL}"
     pairs = [
-        ("gpvi-mfrl", "gpvi"),
-        ("gpvi-mfrl", "rmax"),
-        ("gpvi-mfrl", "rmax-mfrl"),
-        ("gpvi-mfrl", "rmax-mfrl m=2"),
-        ("rmax-mfrl", "rmax"),
+        (learner, baseline)
+        for learner in ("gpvi-mfrl", paper)
+        for baseline in ("gpvi", "rmax", "rmax-mfrl", "rmax-mfrl m=2")
     ]
+    pairs += [("gpvi-mfrl", paper), (paper, "gpvi fixed kernel"), ("rmax-mfrl", "rmax")]
+    pairs = [(a, b) for a, b in pairs if a in groups and b in groups]
     ratios = ratio_rows(means, pairs, PAPER_MODEL_BASED)
     to_best = ratio_rows(mean_samples_to_best(groups), pairs, PAPER_MODEL_BASED)
     write_csv(
@@ -435,14 +483,19 @@ def _kernel_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     from mf_agents.gp import SEKernel
 
     top, total, kernels = (60, 200, KERNELS[::2]) if smoke else (1500, 6000, KERNELS)
-    return [
+    fixed = [
         Trial(
             "kernel",
             "gpvi-mfrl",
             GRIDNAV,
             total,
             s,
-            params={"kernel": SEKernel(ls, 1.0, 1e-2), "sigma_th": th, "sigma_sum_th": th_sum},
+            params={
+                **PAPER,
+                "kernel": SEKernel(ls, 1.0, 1e-2),
+                "sigma_th": th,
+                "sigma_sum_th": th_sum,
+            },
             label=f"length scale {ls}, sigma_th {th}",
             top_steps=top,
             eval_every=20 if smoke else 100,
@@ -450,15 +503,62 @@ def _kernel_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
         for ls, th, th_sum in kernels
         for s in seeds
     ]
+    # the fitted kernel, with and without self-correction
+    fitted = [
+        Trial(
+            "kernel",
+            "gpvi-mfrl",
+            GRIDNAV,
+            total,
+            s,
+            params=params,
+            label=label,
+            top_steps=top,
+            eval_every=20 if smoke else 100,
+        )
+        for label, params in (
+            ("fitted, sigma_th 0.5", {"self_correcting": False}),
+            ("fitted, self-correcting (default)", {}),
+        )
+        for s in seeds
+    ]
+    return fixed + fitted
+
+
+def _kernel_csv_rows(
+    csv_rows: list[dict[str, Any]],
+    label: str,
+    rs: Sequence[Result],
+    to_best: Sequence[tuple[float, bool]],
+) -> None:
+    """The fitted-kernel runs' CSV rows (length scale "fitted")."""
+    for r, (n, reached) in zip(rs, to_best, strict=True):
+        conv = trial_convergence(r)
+        csv_rows.append(
+            {
+                "lengthscale": label,
+                "sigma_th": 0.5,
+                "seed": r["trial"]["seed"],
+                "top_to_best": n,
+                "reached_best": reached,
+                "final_return": conv["final_return"],
+                "all_samples_to_convergence": conv["total"],
+            }
+        )
 
 
 def _kernel_analyse(results: Sequence[Result], out: Path) -> list[str]:
     groups = by_label(results)
     rows, _ = convergence_rows(groups)
     to_best = top_samples_to_best(groups)
-    lengths, top_runs, csv_rows = [], [], []
+    lengths: list[float] = []
+    top_runs: list[list[float]] = []
+    csv_rows: list[dict[str, Any]] = []
     for label, rs in groups.items():
         # a recorded trial holds its parameters as plain data: the kernel is a dict
+        if "kernel" not in rs[0]["trial"]["params"]:
+            _kernel_csv_rows(csv_rows, label, rs, to_best[label])
+            continue
         ls = float(np.atleast_1d(rs[0]["trial"]["params"]["kernel"]["lengthscale"])[0])
         lengths.append(ls)
         top_runs.append([n for n, _ in to_best[label]])
@@ -488,7 +588,10 @@ def _kernel_analyse(results: Sequence[Result], out: Path) -> list[str]:
         "goal) and stays there; a run that never does counts the top-level samples it took, a "
         "lower bound. SE kernels in cell units, output scale 1, noise 1e-2; the shortest one "
         "comes with the thresholds it was used with (σ_th = 0.3, σ_th^sum = 1), the others with "
-        "σ_th = 0.5, σ_th^sum = 1.5. Mean ± std over seeds."
+        "σ_th = 0.5, σ_th^sum = 1.5, all without self-correction (the paper's Algorithm 1). "
+        "The `fitted` rows fit each action's length scales and noise by marginal likelihood "
+        "from the grid level's samples up (starting from 1 cell; σ_th = 0.5, σ_th^sum = 1.5), "
+        "without and with self-correction (the default learner). Mean ± std over seeds."
     ]
     return write_summary(
         out, "kernel: samples vs the GP's length scale", rows, notes, ["kernel.png"], ["kernel.csv"]

@@ -21,6 +21,10 @@ def fit_se_kernel(
     init: SEKernel | None = None,
     max_iter: int = 200,
     min_noise: float = 1e-6,
+    lengthscale_bounds: tuple[float, float] | None = None,
+    outputscale_bounds: tuple[float, float] | None = None,
+    max_noise: float | None = None,
+    fit_outputscale: bool = True,
 ) -> SEKernel:
     """Fit an `SEKernel` by maximising the exact marginal likelihood.
 
@@ -36,9 +40,21 @@ def fit_se_kernel(
         init: starting hyperparameters (default: GPyTorch's defaults).
         max_iter: L-BFGS-B iterations.
         min_noise: lower bound on the noise variance.
+        lengthscale_bounds: ``(low, high)`` for every length scale (default: unbounded). A few
+            nearly constant targets otherwise drive the length scale to 1e5 and the noise to
+            its floor.
+        outputscale_bounds: ``(low, high)`` for the output scale (default: unbounded).
+        max_noise: upper bound on the noise variance (default: unbounded).
+        fit_outputscale: ``False`` keeps ``init``'s output scale (the prior std, which sets
+            what a "known" posterior std means) and fits the length scales and noise only.
 
     Returns:
         The fitted kernel.
+
+    Raises:
+        ValueError: When a bound is not positive or ``low > high`` (an ``init`` outside the
+            bounds starts at the nearest bound).
+        botorch.exceptions.ModelFittingError: When every optimisation attempt failed.
     """
     import gpytorch
     import torch
@@ -53,12 +69,34 @@ def fit_se_kernel(
     else:
         ty = ty[0]
 
+    def interval(name: str, bounds: tuple[float, float] | None) -> Any:
+        if bounds is None:
+            return None
+        low, high = (float(b) for b in bounds)
+        if not (0.0 < low <= high < np.inf):
+            raise ValueError(f"{name} must be (low, high) with 0 < low <= high, got {bounds}")
+        return gpytorch.constraints.Interval(low, high)
+
+    ls_constraint = interval("lengthscale_bounds", lengthscale_bounds)
+    os_constraint = interval("outputscale_bounds", outputscale_bounds)
+    if max_noise is None:
+        noise_constraint: Any = gpytorch.constraints.GreaterThan(min_noise)
+    else:
+        noise_constraint = interval("noise bounds", (min_noise, max_noise))
+
+    def inside(values: Any, bounds: tuple[float, float] | None) -> Any:
+        # an interval constraint cannot start on its edge: start just inside it
+        if bounds is None:
+            return values
+        return np.clip(values, bounds[0] * (1 + 1e-3), bounds[1] * (1 - 1e-3))
+
     class _Model(gpytorch.models.ExactGP):
         def __init__(self, train_x: Any, train_y: Any, likelihood: Any) -> None:
             super().__init__(train_x, train_y, likelihood)
             self.mean_module = gpytorch.means.ZeroMean()
             self.covar_module = gpytorch.kernels.ScaleKernel(
-                gpytorch.kernels.RBFKernel(ard_num_dims=d)
+                gpytorch.kernels.RBFKernel(ard_num_dims=d, lengthscale_constraint=ls_constraint),
+                outputscale_constraint=os_constraint,
             )
 
         def transform_inputs(self, X: Any, input_transform: Any = None) -> Any:
@@ -69,16 +107,23 @@ def fit_se_kernel(
                 self.mean_module(x), self.covar_module(x)
             )
 
-    likelihood = gpytorch.likelihoods.GaussianLikelihood(
-        noise_constraint=gpytorch.constraints.GreaterThan(min_noise)
-    ).double()
+    likelihood = gpytorch.likelihoods.GaussianLikelihood(noise_constraint=noise_constraint).double()
     model = _Model(tx, ty, likelihood).double()
     if init is not None:
         model.covar_module.base_kernel.lengthscale = torch.as_tensor(
-            init.lengthscales(d), dtype=torch.float64
+            inside(init.lengthscales(d), lengthscale_bounds), dtype=torch.float64
         )
-        model.covar_module.outputscale = torch.tensor(init.outputscale, dtype=torch.float64)
-        likelihood.noise = torch.tensor(max(init.noise, 2 * min_noise), dtype=torch.float64)
+        model.covar_module.outputscale = torch.tensor(
+            float(inside(init.outputscale, outputscale_bounds)), dtype=torch.float64
+        )
+        noise = max(init.noise, 2 * min_noise)
+        if max_noise is not None:
+            noise = min(noise, 0.9 * max_noise)
+        likelihood.noise = torch.tensor(noise, dtype=torch.float64)
+    if not fit_outputscale:
+        if init is None:
+            raise ValueError("fit_outputscale=False needs init (whose output scale is kept)")
+        model.covar_module.raw_outputscale.requires_grad_(False)
     mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
     with (
         gpytorch.settings.max_cholesky_size(10**7),
@@ -88,7 +133,11 @@ def fit_se_kernel(
     ls = model.covar_module.base_kernel.lengthscale.detach().numpy().reshape(-1)
     return SEKernel(
         lengthscale=ls.copy(),
-        outputscale=float(model.covar_module.outputscale.detach()),
+        outputscale=(
+            float(model.covar_module.outputscale.detach())
+            if fit_outputscale or init is None
+            else init.outputscale
+        ),
         noise=float(likelihood.noise.detach().reshape(-1)[0]),
     )
 

@@ -7,6 +7,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import NDArray
 
 from mf_agents.gp import SEKernel
 from mf_agents.gp.ar1 import check_cross_fidelity_options
@@ -15,9 +16,42 @@ from mf_agents.model_based.cross_fidelity import (
     CrossFidelityTransitionModel,
     CrossFidelityTransitionModels,
 )
-from mf_agents.model_based.models import GPTransitionModel
+from mf_agents.model_based.models import PLAN_NOISE, GPTransitionModel
+from mf_agents.model_based.planner import gaussian_cell_probabilities
 
-__all__ = ["GPVI", "GPVIMFRL"]
+__all__ = ["GPVI", "GPVIMFRL", "PAPER_ALGORITHM"]
+
+#: The options that make `GPVIMFRL` the paper's Algorithm 1 as first shipped: no self-correction
+#: and the fixed kernel of `default_transition_kernel` (GridNav's sweep winner).
+PAPER_ALGORITHM: dict[str, Any] = {"self_correcting": False, "fit_kernel": False}
+
+Changed = dict[int, list[int] | None] | None
+
+
+def _merge_changed(todo: Changed, extra: dict[int, set[int]]) -> Changed:
+    """``todo`` (levels → actions to recompile, ``None``: all) with ``extra``'s actions added."""
+    if todo is None:
+        return None
+    out: dict[int, list[int] | None] = dict(todo)
+    for k, acts in extra.items():
+        if not acts:
+            continue
+        if k in out and out[k] is None:
+            continue
+        out[k] = sorted(set(out.get(k) or []) | acts)
+    return out
+
+
+def _mask_changes(
+    new: list[NDArray[np.bool_]], old: list[NDArray[np.bool_]] | None
+) -> dict[int, set[int]]:
+    """Per level, the actions whose column of the known mask differs from ``old``."""
+    if old is None:
+        return {k: set(range(m.shape[1])) for k, m in enumerate(new)}
+    return {
+        k: {int(a) for a in np.flatnonzero(np.any(m != o, axis=0))}
+        for k, (m, o) in enumerate(zip(new, old, strict=True))
+    }
 
 
 class GPVIMFRL(ModelBasedAlgorithm):
@@ -48,6 +82,30 @@ class GPVIMFRL(ModelBasedAlgorithm):
     next reading of every beam (one output per beam, sharing the inputs and the Cholesky
     factor). A grid too large to plan on (LaserNav180: 3^180 cells) is refused with its size.
 
+    **Knowledge that corrects itself** (``self_correcting=True``, the default; beyond the
+    paper). A GP knows a pair from its own samples or from its neighbours'. A pair that a level
+    knows only from its neighbours (no sample of its own in that cell) is *doubted* when its
+    predicted mean move
+    is more than σ_th cells from the action's typical move (the mean displacement of the
+    action's samples at every level) and worth less than that move would be: the planner gives
+    it the value of an unknown pair (``Q̂_{i-1} + β_i``, or ``v_max`` at the lowest level) and
+    the switching rules count it as unknown. A wall hit that a long kernel spreads over the
+    pairs around it, or a noisy "no move", therefore cannot make an untried pair look blocked:
+    the learner tries it, at that level or, by the down rule, below, and the pair's own sample
+    settles it. Generalised predictions close to the typical move, or better, are used as in the
+    paper (they are where the GP saves samples). Doubts are decided on the previous plan's
+    values.
+
+    **Kernels fitted from data** (``fit_kernel=True``, the default). Each level's action GPs
+    fit their length scales and noise by marginal likelihood as their data grow, the lowest
+    level's first; a level above starts from the fit below it until it has data for its own
+    (`GPTransitionModel`). The first kernel, before any fit, is
+    [`start_transition_kernel`][mf_agents.model_based.models.start_transition_kernel]
+    (length scale one cell). ``fit_kernel=False`` keeps ``kernel`` fixed (default
+    [`default_transition_kernel`][mf_agents.model_based.models.default_transition_kernel], the
+    2.5-cell winner of the `kernel` sweep on GridNav). ``PAPER_ALGORITHM`` holds the options of
+    the paper's Algorithm 1 as first shipped (``self_correcting=False, fit_kernel=False``).
+
     With ``cross_fidelity=True`` (beyond the paper) level ``k``'s model is instead the
     autoregressive GP ``f_k = ρ_k f_{k-1} + δ_k`` over the samples of levels ``0 … k``
     ([`CrossFidelityTransitionModels`][mf_agents.model_based.cross_fidelity.CrossFidelityTransitionModels]):
@@ -61,9 +119,11 @@ class GPVIMFRL(ModelBasedAlgorithm):
         window: L.
         beta: β_i (one float or one per level).
         gamma: Discount γ.
-        kernel: Kernel of the transition GPs in cell units (default
-            [`default_transition_kernel`][mf_agents.model_based.models.default_transition_kernel]:
-            length scale 2.5, output scale 1, noise 1e-2).
+        kernel: Kernel of the transition GPs in cell units: the fixed kernel, or with
+            ``fit_kernel`` the start of the fits (defaults above).
+        self_correcting: Do not let a generalised prediction lower a pair's value below what
+            the pair is worth without it, at every level above the lowest (see above).
+        fit_kernel: Fit the kernels by marginal likelihood as the data grow (see above).
         convergence_tol: Stop when the mean top-level value changes by less than this fraction
             between checks (the paper uses 10%). Default ``None``, the whole budget: while
             unknown pairs keep their optimistic value the mean can stall long before the policy
@@ -100,6 +160,8 @@ class GPVIMFRL(ModelBasedAlgorithm):
         beta: float | Sequence[float] = 0.0,
         gamma: float = 0.95,
         kernel: SEKernel | None = None,
+        self_correcting: bool = True,
+        fit_kernel: bool = True,
         convergence_tol: float | None = None,
         cross_fidelity: bool = False,
         delta_kernel: SEKernel | None = None,
@@ -108,6 +170,8 @@ class GPVIMFRL(ModelBasedAlgorithm):
         **kwargs: Any,
     ) -> None:
         self.kernel = kernel
+        self.self_correcting = bool(self_correcting)
+        self.fit_kernel = bool(fit_kernel)
         self.cross_fidelity = bool(cross_fidelity)
         if not self.cross_fidelity and (
             delta_kernel is not None or fit_every is not None or np.any(np.asarray(rho) != 1.0)
@@ -141,7 +205,7 @@ class GPVIMFRL(ModelBasedAlgorithm):
         assert self.grid is not None
         n_actions = int(self.action_space.n)  # type: ignore[attr-defined]
         if not self.cross_fidelity:
-            return GPTransitionModel(self.grid, n_actions, kernel=self.kernel)
+            return GPTransitionModel(self.grid, n_actions, kernel=self.kernel, fit=self.fit_kernel)
         if level == 0:
             self._joint = CrossFidelityTransitionModels(
                 self.grid,
@@ -155,6 +219,117 @@ class GPVIMFRL(ModelBasedAlgorithm):
         assert self._joint is not None
         return self._joint.view(level)
 
+    def _build_models(self) -> None:
+        self._mask: list[NDArray[np.bool_]] | None = None
+        self._untrusted: list[NDArray[np.bool_]] | None = None
+        super()._build_models()
+        _chain_models(self)
+
+    def _correcting(self) -> bool:
+        """Self-correction applies: asked for, and models that count their own samples."""
+        return self.self_correcting and all(
+            hasattr(self.models[k], "own_counts") for k in self.levels
+        )
+
+    def _replan(
+        self, changed: int | Sequence[int] | None = None, action: int | None = None
+    ) -> None:
+        """Plan with the paper's known pairs, less those known only from neighbours whose
+        prediction is worse than the action's typical move (they plan as unknown)."""
+        if not getattr(self, "models", None) or not self._correcting():
+            super()._replan(changed, action)
+            return
+        models = [self.models[k] for k in self.levels]
+        P = [m.probabilities() for m in models]
+        todo: Changed = None
+        if changed is not None:
+            rows = None if action is None else [int(action)]
+            levels = [changed] if isinstance(changed, int) else list(changed)
+            todo = {self._plan_index(k): rows for k in levels if k in self.models}
+        moves = self._typical_moves(models)
+        mask, untrusted = [], []
+        for i, m in enumerate(models):
+            known = m.std() <= self.sigma_th
+            cells, acts = np.nonzero(known & (m.own_counts() == 0))  # type: ignore[attr-defined]
+            # doubt a prediction whose mean leaves the typical move by over σ_th cells (a hit
+            # where the action moves a cell) and is worth less
+            apart = np.abs(m.means()[cells, acts] - moves[acts]).max(axis=1) > self.sigma_th  # type: ignore[attr-defined]
+            cells, acts = cells[apart], acts[apart]
+            doubt = np.zeros_like(known)
+            if len(cells):
+                V = self.planner.values(i)
+                predicted = self._backup(P[i], cells, acts, V)
+                typical = self._typical_value(moves, m.std()[cells, acts], cells, acts, V)
+                worse = predicted < typical - 1e-6 * max(1.0, abs(self.v_max))
+                doubt[cells[worse], acts[worse]] = True
+            mask.append(known & ~doubt)
+            untrusted.append(doubt)
+        self.planner.plan(P, mask, _merge_changed(todo, _mask_changes(mask, self._mask)))
+        self._mask, self._untrusted = mask, untrusted
+
+    def _uncertainty(self, obs: Any, action: int, level: int) -> float:
+        """The pair's std, or just above σ_th where its generalised prediction is doubted: the
+        switching rules then treat it as unknown there, so it is retried at that level (or
+        below, by the down rule)."""
+        std = super()._uncertainty(obs, action, level)
+        doubts = getattr(self, "_untrusted", None)
+        if doubts is not None and doubts[self._plan_index(level)][self._cell(obs), int(action)]:
+            return max(std, float(np.nextafter(self.sigma_th, np.inf)))
+        return std
+
+    @staticmethod
+    def _typical_moves(models: Sequence[Any]) -> NDArray[np.float64]:
+        """Each action's mean displacement over the samples of every level, in cells,
+        ``(n_actions, d)``: the chain's typical move for that action."""
+        total, count = 0.0, 0
+        for m in models:
+            mean, n = m.typical_moves()
+            total = total + mean * n[:, None]
+            count = count + n
+        return np.asarray(total / np.maximum(count, 1)[:, None], dtype=np.float64)
+
+    def _typical_value(
+        self,
+        moves: NDArray[np.float64],
+        std: NDArray[np.float64],
+        cells: NDArray[np.int64],
+        acts: NDArray[np.int64],
+        V: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """The pairs' backups had they the action's typical move (``moves``, in cells) as
+        mean, with their own predictive spread (latent ``std`` and `PLAN_NOISE`, in cells):
+        so a doubt compares means, not the risk an uncertain prediction carries."""
+        assert self.grid is not None
+        R, alive = self._reward_table, ~self._terminal
+        future = self.gamma * V * alive
+        centers, width = self.grid.centers(), self.grid.width
+        out = np.empty(len(cells))
+        for j in range(0, len(cells), 1024):
+            c, a = cells[j : j + 1024], acts[j : j + 1024]
+            spread = np.sqrt(std[j : j + 1024] ** 2 + PLAN_NOISE)[:, None] * width
+            rows = gaussian_cell_probabilities(self.grid, centers[c] + moves[a] * width, spread)
+            target = (R[None, :] if R.ndim == 1 else R[c, a, :]) + future[None, :]
+            out[j : j + 1024] = np.einsum("mc,mc->m", rows, target)
+        return out
+
+    def _backup(
+        self,
+        P: NDArray[np.float64],
+        cells: NDArray[np.int64],
+        acts: NDArray[np.int64],
+        V: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """``Σ_c' P(c' | c, a) [R(c, a, c') + γ V(c')]`` for each listed pair, in chunks."""
+        R, alive = self._reward_table, ~self._terminal
+        future = self.gamma * V * alive
+        out = np.empty(len(cells))
+        for j in range(0, len(cells), 1024):
+            c, a = cells[j : j + 1024], acts[j : j + 1024]
+            rows = np.asarray(P[c, a, :], dtype=np.float64)
+            target = (R[None, :] if R.ndim == 1 else R[c, a, :]) + future[None, :]
+            out[j : j + 1024] = np.einsum("mc,mc->m", rows, target)
+        return out
+
 
 class GPVI(ModelBasedAlgorithm):
     """GP-VI: GP-VI-MFRL's transition GPs and planner at the top level only (a baseline).
@@ -166,8 +341,9 @@ class GPVI(ModelBasedAlgorithm):
         env: The chain; only its top level is used.
         sigma_th: σ_th, in cells (which pairs the greedy policy counts as known).
         gamma: Discount γ.
-        kernel: Kernel of the transition GPs in cell units (default
-            [`default_transition_kernel`][mf_agents.model_based.models.default_transition_kernel]).
+        kernel: Kernel of the transition GPs in cell units: fixed, or the start of the fits
+            (as GP-VI-MFRL's).
+        fit_kernel: Fit the kernels by marginal likelihood as the data grow (as GP-VI-MFRL).
         **kwargs: See [`ModelBasedAlgorithm`][mf_agents.model_based.base.ModelBasedAlgorithm].
 
     Raises:
@@ -181,6 +357,7 @@ class GPVI(ModelBasedAlgorithm):
         sigma_th: float = 0.5,
         gamma: float = 0.95,
         kernel: SEKernel | None = None,
+        fit_kernel: bool = True,
         **kwargs: Any,
     ) -> None:
         if not kwargs.pop("top_only", True):
@@ -191,6 +368,7 @@ class GPVI(ModelBasedAlgorithm):
                 "top level only (use GPVIMFRL(cross_fidelity=True))"
             )
         self.kernel = kernel
+        self.fit_kernel = bool(fit_kernel)
         kwargs.setdefault("sigma_sum_th", 1.5)
         kwargs.setdefault("window", 5)
         super().__init__(env, sigma_th=sigma_th, gamma=gamma, top_only=True, **kwargs)
@@ -198,4 +376,22 @@ class GPVI(ModelBasedAlgorithm):
     def _default_model(self, level: int) -> GPTransitionModel:
         assert self.grid is not None
         n_actions = int(self.action_space.n)  # type: ignore[attr-defined]
-        return GPTransitionModel(self.grid, n_actions, kernel=self.kernel)
+        return GPTransitionModel(self.grid, n_actions, kernel=self.kernel, fit=self.fit_kernel)
+
+    def _build_models(self) -> None:
+        super()._build_models()
+        _chain_models(self)
+
+
+def _chain_models(learner: ModelBasedAlgorithm) -> None:
+    """Tell each GP model its level and the model above it (which starts from its fits)."""
+    below: GPTransitionModel | None = None
+    for k in learner.levels:
+        model = learner.models[k]
+        if not isinstance(model, GPTransitionModel):
+            below = None
+            continue
+        model.level, model.changed_levels = k, [k]
+        if below is not None:
+            below.above = model
+        below = model

@@ -18,14 +18,25 @@ from mf_agents.model_based.planner import gaussian_cell_probabilities
 from mf_gym import Grid
 
 __all__ = [
+    "FIT_FROM",
+    "FIT_POINTS",
     "FLOAT64_ENTRIES",
+    "PLAN_NOISE",
     "GPTransitionModel",
     "TabularTransitionModel",
     "default_transition_kernel",
+    "start_transition_kernel",
 ]
 
 #: Largest next-cell table (``n_cells² × n_actions`` numbers) a GP model keeps in float64.
 FLOAT64_ENTRIES = 2**25
+#: A fitting model fits an action's kernel once it has this many samples, then each time they
+#: double (20, 40, 80, ...): refitted as the data grows, about log2(n / 20) fits in all.
+FIT_FROM = 20
+#: Most samples one fit uses (evenly spaced through the action's data, oldest to newest).
+FIT_POINTS = 200
+#: Largest noise variance (cells²) the next-cell distribution spreads besides the latent std.
+PLAN_NOISE = 1e-2
 
 
 def default_transition_kernel() -> SEKernel:
@@ -39,6 +50,16 @@ def default_transition_kernel() -> SEKernel:
     reach the goal (docs/results.md, "Choosing the kernel").
     """
     return SEKernel(2.5, 1.0, 1e-2)
+
+
+def start_transition_kernel() -> SEKernel:
+    """Where a fitting model starts, before its first fit: length scale 1 cell (the grid's own
+    resolution), output scale 1 (prior std one cell), noise 1e-2 (0.1 cells std).
+
+    Nothing in it comes from a chain's sweep: with σ_th = 0.5 one sample leaves the pairs one
+    cell away unknown (posterior std 0.80), so until its first fit a level learns pair by pair.
+    """
+    return SEKernel(1.0, 1.0, 1e-2)
 
 
 class GPTransitionModel:
@@ -56,15 +77,35 @@ class GPTransitionModel:
     The next-cell table holds ``n_cells² × n_actions`` numbers: float64 up to
     `FLOAT64_ENTRIES`, float32 above (3 bins over 7 laser beams, 19 actions: 363 MB).
 
+    **Fitted kernels** (``fit=True``). Each action's GP fits its length scales and noise by
+    maximum marginal likelihood (BoTorch, `mf_agents.gp.fitting.fit_se_kernel`) once it holds
+    `FIT_FROM` samples and again each time they double, on at most `FIT_POINTS` of them; the
+    output scale stays the kernel's (the prior std, one cell, is what makes a pair *unknown*).
+    Length scales are bounded to [0.5, half the grid's longest side] cells and the noise
+    variance to [1e-4, 4] cells². A model placed above another (``below.above = model``) starts
+    each action from the length scales the level below last fitted for it, until it fits its
+    own; it keeps its own noise (a noisy cheap simulator says nothing of the next level's).
+    The next-cell distribution then spreads the latent std and at most `PLAN_NOISE` of the
+    fitted noise: the noise says how much a noisy simulator's samples must be averaged, and
+    charging it in the plan would make that level's values a pessimistic prior for the level
+    above, which has no such noise.
+
     Args:
         grid: The planner's grid.
         n_actions: Number of discrete actions.
-        kernel: Kernel in cell units (default: `default_transition_kernel`).
+        kernel: Kernel in cell units (default: `default_transition_kernel`, or
+            `start_transition_kernel` with ``fit=True``).
+        fit: Fit each action's kernel from its data as it grows.
     """
 
-    def __init__(self, grid: Grid, n_actions: int, kernel: SEKernel | None = None) -> None:
+    def __init__(
+        self, grid: Grid, n_actions: int, kernel: SEKernel | None = None, fit: bool = False
+    ) -> None:
         self.grid, self.n_actions = grid, int(n_actions)
-        self.kernel = kernel if kernel is not None else default_transition_kernel()
+        self.fit = bool(fit)
+        if kernel is None:
+            kernel = start_transition_kernel() if self.fit else default_transition_kernel()
+        self.kernel = kernel
         d = grid.ndim
         self._centers = grid.centers()
         self._query = (self._centers - grid.low) / grid.width
@@ -74,22 +115,101 @@ class GPTransitionModel:
         self._std = np.full((n, self.n_actions), np.sqrt(self.kernel.outputscale))
         dtype = np.float64 if n * self.n_actions * n <= FLOAT64_ENTRIES else np.float32
         self._P = np.zeros((n, self.n_actions, n), dtype=dtype)
+        self._own = np.zeros((n, self.n_actions), dtype=np.int64)
+        self._mean = np.zeros((n, self.n_actions, d))
+        #: Samples each action had at its last fit (0: not fitted on its own data yet).
+        self.fitted_at = np.zeros(self.n_actions, dtype=np.int64)
+        #: The model of the level above, which starts from this one's fitted kernels.
+        self.above: GPTransitionModel | None = None
+        #: Levels whose model the last ``add`` changed (this one's, and those above that took
+        #: its new kernel); the learner replans them. Set by the learner.
+        self.level = 0
+        self.changed_levels: list[int] = [0]
         self._refresh_all()
 
     def _scaled(self, states: NDArray[np.float64]) -> NDArray[np.float64]:
         return (np.asarray(states, dtype=np.float64) - self.grid.low) / self.grid.width
 
     def add(self, state: NDArray[np.float64], action: int, next_state: NDArray[np.float64]) -> None:
-        """Absorb one transition ``(s, a, s')``."""
+        """Absorb one transition ``(s, a, s')`` (and, with ``fit``, refit on schedule)."""
         a = int(action)
         x = self._scaled(state)
         self.gps[a].add(x, self._scaled(next_state) - x)
+        self._own[int(self.grid.cell_of(np.asarray(state, dtype=np.float64))), a] += 1
+        self.changed_levels = [self.level]
+        n = self.gps[a].n
+        if self.fit and n >= FIT_FROM and n >= 2 * self.fitted_at[a]:
+            self._fit(a)
         self._refresh(a)
+
+    def _fit(self, a: int) -> None:
+        """Fit action ``a``'s length scales and noise on (at most `FIT_POINTS` of) its data and
+        hand the kernel to the level above, if it has not fitted that action itself."""
+        from botorch.exceptions import ModelFittingError
+
+        from mf_agents.gp.fitting import fit_se_kernel
+
+        gp = self.gps[a]
+        pick = np.unique(np.linspace(0, gp.n - 1, min(gp.n, FIT_POINTS)).astype(np.int64))
+        top = max(0.5, 0.5 * max(self.grid.shape))
+        self.fitted_at[a] = gp.n
+        try:
+            kernel = fit_se_kernel(
+                gp.X[pick],
+                gp.Y[pick],
+                init=gp.kernel,
+                max_iter=50,
+                min_noise=1e-4,
+                lengthscale_bounds=(min(0.5, top), top),
+                max_noise=4.0,
+                fit_outputscale=False,
+            )
+            gp.set_kernel(kernel)
+        except (ModelFittingError, RuntimeError, ValueError):
+            return  # keep the kernel it had (a failed factorisation is a RuntimeError)
+        above = self.above
+        while above is not None and above.fitted_at[a] == 0:
+            # the length scales (the world's geometry) go up; the noise is each level's own
+            above.adopt_kernel(a, kernel.copy(noise=above.gps[a].kernel.noise))
+            self.changed_levels.append(above.level)
+            above = above.above
+
+    def adopt_kernel(self, action: int, kernel: SEKernel) -> None:
+        """Use ``kernel`` for ``action`` (the level below's fit) until this level fits its own."""
+        a = int(action)
+        try:
+            self.gps[a].set_kernel(kernel)
+        except RuntimeError:  # not factorisable: set_kernel kept the old kernel
+            return
+        self._refresh(a)
+
+    def means(self) -> NDArray[np.float64]:
+        """Posterior mean displacement per pair, in cells, ``(n_cells, n_actions, d)``."""
+        return self._mean
+
+    def own_counts(self) -> NDArray[np.int64]:
+        """Samples taken in each (cell, action) pair itself, shape ``(n_cells, n_actions)``."""
+        return self._own
+
+    def typical_moves(self) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Each action's mean displacement over its samples, in cells, ``(n_actions, d)`` (zero
+        for an action without samples), and the samples it averages, ``(n_actions,)``."""
+        out = np.zeros((self.n_actions, self.grid.ndim))
+        for a, gp in enumerate(self.gps):
+            if gp.n:
+                out[a] = gp.Y.mean(axis=0)
+        return out, np.array([gp.n for gp in self.gps], dtype=np.int64)
+
+    def kernels(self) -> list[SEKernel]:
+        """Each action's current kernel."""
+        return [gp.kernel for gp in self.gps]
 
     def _refresh(self, a: int) -> None:
         mean, std = self.gps[a].predict_registered(self._qids[a])
         self._std[:, a] = std
-        predictive = np.sqrt(std**2 + self.kernel.noise)
+        self._mean[:, a, :] = mean
+        noise = self.gps[a].kernel.noise
+        predictive = np.sqrt(std**2 + (min(noise, PLAN_NOISE) if self.fit else noise))
         next_cells = self._centers + mean * self.grid.width
         scaled_std = predictive[:, None] * self.grid.width
         self._P[:, a, :] = gaussian_cell_probabilities(self.grid, next_cells, scaled_std)
@@ -104,9 +224,12 @@ class GPTransitionModel:
         return self._std
 
     def state_dict(self) -> dict[str, Any]:
-        """The data of every action's GP and the kernel."""
+        """The data of every action's GP, the kernels and the fitting schedule."""
         return {
             "kernel": self.kernel.to_dict(),
+            "kernels": [gp.kernel.to_dict() for gp in self.gps],
+            "fitted_at": self.fitted_at.copy(),
+            "own": self._own.copy(),
             "X": [gp.X for gp in self.gps],
             "Y": [gp.Y for gp in self.gps],
         }
@@ -114,21 +237,36 @@ class GPTransitionModel:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Rebuild every GP from saved data (factors and caches recomputed)."""
         self.kernel = SEKernel.from_dict(state["kernel"])
+        kernels = [SEKernel.from_dict(k) for k in state.get("kernels", [])] or [
+            self.kernel
+        ] * self.n_actions
         d = self.grid.ndim
-        self.gps = [ExactGP(d, d, kernel=self.kernel) for _ in range(self.n_actions)]
+        self.gps = [ExactGP(d, d, kernel=k) for k in kernels]
         for a, (X, Y) in enumerate(zip(state["X"], state["Y"], strict=True)):
             if len(X):
                 self.gps[a].add(X, Y)
         self._qids = [gp.register_queries(self._query) for gp in self.gps]
+        self.fitted_at = np.asarray(
+            state.get("fitted_at", np.zeros(self.n_actions)), dtype=np.int64
+        ).copy()
+        if "own" in state:
+            self._own = np.asarray(state["own"], dtype=np.int64).copy()
+        else:
+            self._own = np.zeros_like(self._own)
+            for a, gp in enumerate(self.gps):
+                for x in gp.X:
+                    self._own[int(self.grid.cell_of(x * self.grid.width + self.grid.low)), a] += 1
         self._refresh_all()
 
     def _refresh_all(self) -> None:
-        """Refresh every action; the actions without data share the prior, computed once."""
-        empty = [a for a in range(self.n_actions) if self.gps[a].n == 0]
+        """Refresh every action; the actions without data share the prior, computed once (not
+        when fitting: their kernels, taken from the level below, may differ)."""
+        empty = [a for a in range(self.n_actions) if self.gps[a].n == 0 and not self.fit]
         for a in range(self.n_actions):
             if a not in empty[1:]:
                 self._refresh(a)
         for a in empty[1:]:
+            self._mean[:, a] = self._mean[:, empty[0]]
             self._std[:, a] = self._std[:, empty[0]]
             self._P[:, a, :] = self._P[:, empty[0], :]
 

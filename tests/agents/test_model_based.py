@@ -12,7 +12,6 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 from mf_agents.common.callbacks import LearningCurveCallback
-from mf_agents.gp import SEKernel
 from mf_agents.model_based import GPVI, GPVIMFRL, RMax, RMaxMFRL
 from mf_gym import Grid
 
@@ -22,9 +21,11 @@ PROBE = np.arange(1, 5, dtype=np.float32)[:, None]
 OPTIMAL = np.zeros(4, dtype=np.int64)
 
 
-# ChainWalk's transitions change from one cell to the next (the obstacle), so its GP gets a short
-# kernel there; GridNav's walls are long and straight, where the default kernel generalises.
-CHAINWALK_GP = {"kernel": SEKernel(0.7, 1.0, 1e-2), "sigma_th": 0.3, "sigma_sum_th": 1.0}
+# ChainWalk's transitions change from one cell to the next (the obstacle). The fixed 2.5-cell
+# kernel needed a short one here (0.7, σ_th = 0.3, σ_th^sum = 1); the default learner fits its
+# kernels from the data and needs none (8 seeds: 3.75 top samples to the optimum against the
+# short fixed kernel's 4.0 and RMax-MFRL's 4.25).
+CHAINWALK_GP: dict[str, Any] = {}
 
 
 def chainwalk() -> gym.Env:
@@ -244,3 +245,109 @@ def test_rmax_parameters_are_checked() -> None:
 def test_needs_a_chain() -> None:
     with pytest.raises(TypeError, match="not a MultiFidelityEnv"):
         GPVIMFRL(gym.make("mf_gym/ChainWalk-Low-v0"))
+
+
+# ---------------------------------------------------------------- issue 17: self-correction, fits
+def gridnav_learner(**kwargs: Any) -> GPVIMFRL:
+    return GPVIMFRL(gym.make("mf_gym/GridNav-v0"), seed=0, fit_kernel=False, **kwargs)
+
+
+def test_a_wall_hit_spread_by_the_kernel_does_not_block_an_untried_pair() -> None:
+    """One hit at the top (east from (10, 10) stays put) makes the long kernel predict hits
+    east of the cells around it. The paper's planner believes them; the self-correcting one
+    keeps their value without that belief until they are tried, and believes the pair's own."""
+    here, beside = np.array([10.5, 10.5]), np.array([10.5, 11.5])
+    q: dict[bool, float] = {}
+    for correcting in (False, True):
+        model = gridnav_learner(self_correcting=correcting)
+        for x in range(2, 16, 2):  # free moves east at the grid level: the typical move
+            model.models[0].add(np.array([x + 0.5, 3.5]), 1, np.array([x + 1.5, 3.5]))
+        top = model.models[model.top]
+        top.add(here, 1, here)  # east, no move: a hit
+        model._replan(changed=model.levels, action=1)
+        model._replan(changed=model.top, action=1)  # doubts are decided on the last plan
+        cell = model._cell(beside)
+        assert top.std()[cell, 1] <= model.sigma_th, "the neighbour is known by generalisation"
+        q[correcting] = float(model.q_values(model.top)[cell, 1])
+        if correcting:
+            # the pair's own hit is believed: its own sample settles it
+            assert model.q_values(model.top)[model._cell(here), 1] < q[True] - 10.0
+            top.add(beside, 1, beside + np.array([1.0, 0.0]))  # tried: it moves after all
+            model._replan(changed=model.top, action=1)
+            model._replan(changed=model.top, action=1)
+            assert model.q_values(model.top)[cell, 1] > q[False] + 10.0
+    assert q[False] < q[True] - 10.0, q
+
+
+def test_generalised_knowledge_at_least_as_good_is_still_used() -> None:
+    """Self-correction keeps the GP's gain: an untried pair that its neighbours predict to
+    move like the action's typical move stays known, and is not doubted."""
+    model = gridnav_learner()
+    for level in model.levels:  # both levels saw the same free moves north
+        for x in (3.5, 4.5, 5.5):
+            model.models[level].add(np.array([x, 10.5]), 0, np.array([x, 11.5]))
+    model._replan(changed=model.levels, action=0)
+    model._replan(changed=model.levels, action=0)
+    assert model._untrusted is not None and model._mask is not None
+    i = model._plan_index(model.top)
+    cell = model._cell(np.array([4.5, 11.5]))  # untried, known from its neighbours
+    assert model.models[model.top].own_counts()[cell, 0] == 0
+    assert model._mask[i][cell, 0] and not model._untrusted[i][cell, 0]
+    assert model._uncertainty(np.array([4.5, 11.5]), 0, model.top) <= model.sigma_th
+
+
+def test_paper_algorithm_plans_once_and_fixes_the_kernel() -> None:
+    from mf_agents.model_based.gpvi import PAPER_ALGORITHM
+    from mf_agents.model_based.models import default_transition_kernel
+
+    model = GPVIMFRL(chainwalk(), seed=0, **PAPER_ALGORITHM).learn(150)
+    assert model._untrusted is None, "the paper's planner doubts nothing"
+    kernel = default_transition_kernel()
+    for gp in model.models[model.top].gps:
+        np.testing.assert_array_equal(gp.kernel.lengthscales(1), kernel.lengthscales(1))
+        assert gp.kernel.noise == kernel.noise
+
+
+def test_kernels_are_fitted_from_the_cheap_level_and_carried_up() -> None:
+    """A noisy level fits a large noise; the level above starts from that fit until it fits
+    its own."""
+    from mf_agents.model_based.models import FIT_FROM, GPTransitionModel
+
+    grid = gym.make("mf_gym/GridNav-v0").unwrapped.grid  # type: ignore[attr-defined]
+    low, high = GPTransitionModel(grid, 4, fit=True), GPTransitionModel(grid, 4, fit=True)
+    low.above, high.level = high, 1
+    rng = np.random.default_rng(0)
+    start = 1e-2
+    for _ in range(FIT_FROM):
+        s = np.floor(rng.uniform(2, 19, size=2)) + 0.5
+        low.add(s, 0, s + np.array([0.0, 1.0]) + np.rint(rng.normal(0.0, 0.7, size=2)))
+    fitted = low.gps[0].kernel
+    assert low.fitted_at[0] == FIT_FROM and fitted.noise > 10 * start
+    assert low.changed_levels == [0, 1], "the level above took the new kernel"
+    np.testing.assert_allclose(high.gps[0].kernel.lengthscales(2), fitted.lengthscales(2))
+    assert high.gps[0].kernel.outputscale == fitted.outputscale == 1.0, "output scale kept"
+    assert high.gps[0].kernel.noise == start, "the noise is each level's own"
+    assert high.gps[1].kernel.lengthscales(2)[0] == 1.0, "other actions keep theirs"
+    assert low.own_counts()[:, 0].sum() == FIT_FROM and low.own_counts()[:, 1:].sum() == 0
+    state = low.state_dict()
+    again = GPTransitionModel(grid, 4, fit=True)
+    again.load_state_dict(state)
+    np.testing.assert_allclose(again.std(), low.std())
+    np.testing.assert_array_equal(again.own_counts(), low.own_counts())
+
+
+@pytest.mark.slow
+def test_noisy_grid_self_correcting_reaches_the_goal_where_the_paper_does_not() -> None:
+    """GridNav with 0.5 cells of noise on the grid level, seed 0, 2500 samples: the paper's
+    Algorithm 1 (fixed 2.5-cell kernel) settles on a policy that never reaches the goal; the
+    default learner reaches it."""
+    from mf_agents.experiments.trials import Trial, run_trial
+    from mf_agents.model_based.gpvi import PAPER_ALGORITHM
+
+    final = {}
+    for name, params in (("paper", PAPER_ALGORITHM), ("default", {})):
+        trial = Trial(
+            "test", "gpvi-mfrl", "mf_gym/GridNav-v0", 2500, 0, {"noise": 0.5}, dict(params)
+        )
+        final[name] = float(run_trial(trial)["curve"]["greedy_return"][-1])
+    assert final == {"paper": 0.0, "default": 100.0}
