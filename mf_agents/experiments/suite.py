@@ -387,6 +387,7 @@ def _figure(
     axes[0, 0].set_xlabel("real (top-level) samples")
     axes[0, 1].set_xlabel("total cost (samples × cost per level)")
     axes[0, 1].set_xscale("symlog", linthresh=100.0)
+    axes[0, 1].set_xlim(left=0.0)
     axes[0, 0].legend(fontsize=5, ncol=2)
     fig.suptitle(f"{name}: both families, greedy return at the top")
     save(fig, out / f"{name.lower()}.png")
