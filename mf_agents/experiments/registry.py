@@ -337,9 +337,9 @@ def parse_params(items: list[str] | None, spec: LearnerSpec) -> dict[str, Any]:
 EXPERIMENT_MODULES: tuple[str, ...] = (
     "model_based",
     "model_free",
+    "sparse",
     "vi_vs_q",
     "cross_fidelity",
-    "sparse",
     "deep",
     "suite",
 )

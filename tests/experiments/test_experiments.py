@@ -170,6 +170,9 @@ def test_registry_collects_each_module_experiments_once() -> None:
         "sparse",
         "vi-vs-q",
         "cross-fidelity",
+        "deep",
+        "suite",
+        "highway",
     ]
     assert all(experiment(n).name == n and experiment(n).description for n in EXPERIMENTS)
 
