@@ -78,6 +78,7 @@ def test_every_chain_gets_both_families_and_gp_rows_only_where_they_run() -> Non
     assert all(0 < t.params["cost_penalty"] < 1 for t in switching)
 
 
+@pytest.mark.slow  # 10-20 s; test_experiments.py smoke-runs every experiment in the default run
 def test_smoke_writes_a_table_a_figure_and_ratios_per_chain(tmp_path: Path) -> None:
     files = reproduce("suite", tmp_path, seeds=1, smoke=True, progress=False)
     assert {"cartpolemf.png", "curves.csv", "ratios.csv", "chains.csv", "summary.md"} <= set(files)
