@@ -213,6 +213,15 @@ def _segments(starts: NDArray[np.int64], lengths: NDArray[np.int64]) -> NDArray[
     return np.repeat(starts - offsets, lengths) + np.arange(int(offsets[-1] + lengths[-1]))
 
 
+def _row_max(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``q.max(axis=1)`` for a table of few columns, a column at a time (numpy reduces a short
+    last axis about ten times slower)."""
+    out = q[:, 0].copy()
+    for a in range(1, q.shape[1]):
+        np.maximum(out, q[:, a], out=out)
+    return out
+
+
 def _ranks(lengths: NDArray[np.int64]) -> NDArray[np.int64]:
     """``0, …, lengths[j] - 1`` for every ``j``, concatenated."""
     if lengths.size == 0:
@@ -324,7 +333,6 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         self._watch_cols = [[np.empty(0, dtype=np.int32) for _ in range(A)] for _ in range(d)]
         # per level: every action's rows stacked, row c·A + a (one product updates every pair)
         self._stack = n * A <= STACK_PAIRS
-        self._pair_rows = (np.arange(n * A) % A) * n + np.arange(n * A) // A
         self._stacked = [sparse.csr_matrix((A * n, n)) for _ in range(d)]
         # per planned level: the source of every pair, its backup, V, and the Q last returned
         self._src = [np.full(n * A, -1, dtype=np.int64) for _ in range(d)]
@@ -416,14 +424,19 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         action)."""
         if not self._stack:
             return
+        n, A = self._n, self.n_actions
         rows = self._T[k]
         sizes = np.cumsum([0] + [T.nnz for T in rows])
-        ptr = np.concatenate([T.indptr[:-1] + off for T, off in zip(rows, sizes[:-1], strict=True)])
-        ptr = np.append(ptr, sizes[-1])
-        cols = np.concatenate([T.indices for T in rows])
-        data = np.concatenate([T.data for T in rows])
-        by_action = sparse.csr_matrix((data, cols, ptr), shape=(self.n_actions * self._n, self._n))
-        self._stacked[k] = by_action[self._pair_rows]
+        starts = np.stack([T.indptr for T in rows]).astype(np.int64)  # (A, n + 1)
+        lens = np.diff(starts, axis=1)
+        ptr = np.concatenate(([0], np.cumsum(lens.T.reshape(-1))))  # rows in pair order
+        shift = ptr[:-1].reshape(n, A).T - (sizes[:-1, None] + starts[:, :-1])
+        at = np.repeat(shift.reshape(-1), lens.reshape(-1)) + np.arange(sizes[-1])
+        cols = np.empty(sizes[-1], dtype=np.int32)
+        data = np.empty(sizes[-1])
+        cols[at] = np.concatenate([T.indices for T in rows])
+        data[at] = np.concatenate([T.data for T in rows])
+        self._stacked[k] = sparse.csr_matrix((data, cols, ptr), shape=(n * A, n))
 
     # ------------------------------------------------------------------ backups
     def _backup(
@@ -466,7 +479,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         to every backup (``sources[k]``: the pairs whose source at level ``i`` is level ``k``,
         ``None`` for all the rows level ``k`` has). False when no value moved."""
         n, A = self._n, self.n_actions
-        new = q.reshape(n, A).max(axis=1) * self._alive
+        new = _row_max(q.reshape(n, A)) * self._alive
         change = new - V
         if not change.any():
             return False
@@ -536,7 +549,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
             q, b, V, src = self.Q[i].reshape(-1), self._b[i], self._V[i], sources[i]
             if fresh or not np.array_equal(self.Q[i], self._seen[i]):
                 # first call, a refresh, or values set from outside: back every pair up afresh
-                V[:] = self.values(i)
+                V[:] = _row_max(self.Q[i]) * self._alive
                 redo = np.flatnonzero(src >= 0)
             else:
                 stale = src != self._src[i]
