@@ -27,7 +27,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from mf_gym import MultiFidelityEnv
+from mf_gym import Grid, MultiFidelityEnv
 
 STEP = 0.1
 START = (0.1, 0.1)
@@ -80,9 +80,32 @@ class PondLevel(gym.Env[NDArray[np.float32], np.int64]):
         return self._pos.astype(np.float32), reward, at_goal, self._t >= self.max_steps, {}
 
 
+def pond_reward(s: Any, a: Any, s_next: Any) -> float:
+    """PondWalk's reward of a step that ends at ``s_next`` (for planners)."""
+    x, y = float(s_next[0]), float(s_next[1])
+    if x >= GOAL and y >= GOAL:
+        return 0.0
+    return -10.0 if float(np.hypot(x - POND_CENTRE[0], y - POND_CENTRE[1])) < POND_RADIUS else -1.0
+
+
+def pond_terminal(s: Any) -> bool:
+    """Whether ``s`` is in the goal square (for planners)."""
+    return bool(float(s[0]) >= GOAL and float(s[1]) >= GOAL)
+
+
+#: The planner's grid for the model-based learners: 10 × 10 cells of one step each.
+POND_GRID = Grid(low=[0.0, 0.0], high=[1.0, 1.0], shape=(10, 10))
+
+
 def make_pond_chain(n_levels: int = 2) -> MultiFidelityEnv:
-    """PondWalk with 2 or 3 levels (costs 1, 10[, 100])."""
-    return MultiFidelityEnv([PondLevel(k) for k in range(n_levels)])
+    """PondWalk with 2 or 3 levels (costs 1, 10[, 100]), with the reward, terminal and grid the
+    model-based learners plan with."""
+    return MultiFidelityEnv(
+        [PondLevel(k) for k in range(n_levels)],
+        reward_fn=pond_reward,
+        terminal_fn=pond_terminal,
+        grid=POND_GRID,
+    )
 
 
 def greedy_reaches_goal(model: Any, n_levels: int, seed: int, max_steps: int = 40) -> bool:
@@ -107,16 +130,21 @@ def top_samples_to_goal(
     top-level samples it took until then (all it took when it does not: a lower bound)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
+    chain = make_pond_chain(n_levels)
+    model = learner_cls(chain, seed=seed)
+
     class Check(BaseCallback):
+        """Checks the learner's greedy policy whenever it has taken new top samples (the chain
+        counts them; inside a baseline ``self.model`` is the wrapped SB3 learner)."""
+
         def __init__(self) -> None:
             super().__init__()
             self.reached: int | None = None
             self.last_top = -1
 
         def _on_step(self) -> bool:
-            model: Any = self.model
-            top = int(model.samples_per_fidelity[-1])
-            if self.num_timesteps % every or top == self.last_top:
+            top = int(chain.samples_per_fidelity[-1])
+            if chain.total_samples % every or top == self.last_top:
                 return True
             self.last_top = top
             if greedy_reaches_goal(model, n_levels, seed):
@@ -125,26 +153,52 @@ def top_samples_to_goal(
             return True
 
     check = Check()
-    model = learner_cls(make_pond_chain(n_levels), seed=seed).learn(budget, callback=check)
+    model.learn(budget, callback=check)
     if check.reached is not None:
         return True, check.reached
-    return False, int(model.samples_per_fidelity[-1])
+    return False, int(chain.samples_per_fidelity[-1])
 
 
-if __name__ == "__main__":  # the measurement: python tests/agents/own_chain.py [seeds] [budget]
+def _families() -> dict[str, tuple[Any, Any]]:
+    """Each family's multi-fidelity learner and its single-level counterpart, default settings."""
+    import functools
+
+    from stable_baselines3 import DQN
+
+    from mf_agents.baselines import Direct
+    from mf_agents.deep import MFDQN
+    from mf_agents.model_based import GPVI, GPVIMFRL
     from mf_agents.model_free import GPQ, GPQMFRL
 
+    return {
+        "gpq": (GPQMFRL, GPQ),
+        "gpvi": (GPVIMFRL, GPVI),
+        "deep": (MFDQN, functools.partial(Direct, DQN)),
+    }
+
+
+def _name(cls: Any) -> str:
+    if hasattr(cls, "func"):  # a partial: Direct around an SB3 learner
+        return f"{cls.func.__name__}({cls.args[0].__name__})"
+    return str(cls.__name__)
+
+
+if __name__ == "__main__":
+    # the measurement: python tests/agents/own_chain.py [seeds] [budget] [family ...]
     seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 5
     budget = int(sys.argv[2]) if len(sys.argv) > 2 else 3000
+    families = _families()
+    chosen = sys.argv[3:] or ["gpq"]
     for levels in (2, 3):
-        for cls in (GPQMFRL, GPQ):
-            start = time.perf_counter()
-            runs = [top_samples_to_goal(cls, levels, s, budget) for s in range(seeds)]
-            tops = [t if ok else f">={t}" for ok, t in runs]
-            reached = sum(ok for ok, _ in runs)
-            print(
-                f"{levels} levels {cls.__name__:8s} top samples to the goal: {tops} "
-                f"({reached}/{seeds} reached; mean {np.mean([t for _, t in runs]):.0f}, a miss "
-                f"counting the top samples it took) {time.perf_counter() - start:.0f} s",
-                flush=True,
-            )
+        for family in chosen:
+            for cls in families[family]:
+                start = time.perf_counter()
+                runs = [top_samples_to_goal(cls, levels, s, budget) for s in range(seeds)]
+                tops = [t if ok else f">={t}" for ok, t in runs]
+                reached = sum(ok for ok, _ in runs)
+                print(
+                    f"{levels} levels {_name(cls):12s} top samples to the goal: {tops} "
+                    f"({reached}/{seeds} reached; mean {np.mean([t for _, t in runs]):.0f}, a "
+                    f"miss counting the top samples it took) {time.perf_counter() - start:.0f} s",
+                    flush=True,
+                )
