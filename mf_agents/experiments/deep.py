@@ -30,6 +30,7 @@ of the real samples, no greedy evaluation) and writes the same tables.
 from __future__ import annotations
 
 import argparse
+import copy
 import pickle
 import time
 from collections.abc import Sequence
@@ -222,7 +223,9 @@ def _trials(
                         env_id,
                         steps,
                         s,
-                        params=params,
+                        # a copy per trial: SB3's SAC adds use_sde to the policy_kwargs it is
+                        # given, which would change the later trials' keys
+                        params=copy.deepcopy(params),
                         label=f"{_label(env_id)}: {label}",
                         top_steps=top,
                         eval_every=b.eval_every,
@@ -285,10 +288,13 @@ def _level_series(r: Result, b: DeepBudget) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _final(r: Result, b: DeepBudget) -> float:
+    """The run's final level: the mean of its last ``window`` real rewards or evaluations; NaN
+    for a run with fewer (its level was never measured over a whole window)."""
     if b.measure == "reward":
         rw = r["top_rewards"]
-        return float(np.mean(rw[-b.window :])) if len(rw) else float("nan")
-    return float(np.mean(np.asarray(r["curve"]["greedy_return"])[-b.window :]))
+        return float(np.mean(rw[-b.window :])) if len(rw) >= b.window else float("nan")
+    y = np.asarray(r["curve"]["greedy_return"])
+    return float(np.mean(y[-b.window :])) if len(y) else float("nan")
 
 
 def _to_level(r: Result, b: DeepBudget, target: float) -> tuple[float, bool]:
@@ -357,7 +363,10 @@ def _chain_tables(
         def rank(k: str) -> tuple[int, float]:
             return (-sum(ok for _, ok in reached[k]), float(np.mean([n for n, _ in reached[k]])))
 
-        best_baseline = min(baselines, key=rank, default=None)
+        # the best baseline reached the level in some run (among runs that all miss it, the
+        # one that took the fewest samples is not the best, only the shortest)
+        reaching = [k for k in baselines if any(ok for _, ok in reached[k])]
+        best_baseline = min(reaching, key=rank, default=None)
         num = [n for n, _ in reached[key]]
         missed = sum(not ok for _, ok in reached[key])
         for k in sorted(baselines, key=rank):
