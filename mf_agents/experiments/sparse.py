@@ -188,8 +188,13 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
         axes[0, 1].legend(fontsize=7)
     fig.suptitle("LaserNav180, GPQ-MFRL: sparse GPs against the full GP")
     save(fig, out / "sparse.png")
-    write_csv(out / "sparse.csv", reward_rows)
-    write_csv(out / "sparse_wall.csv", wall_rows)
+    # with the header even when no run reached the middle level
+    write_csv(
+        out / "sparse.csv", reward_rows, ["gp", "seed", "middle_samples", "cumulative_reward"]
+    )
+    write_csv(
+        out / "sparse_wall.csv", wall_rows, ["gp", "seed", "samples", "samples_per_level", "wall_s"]
+    )
     notes = [
         "GPQ-MFRL on LaserNav180 with sparse GPs (inducing budget 5 / 15 / 25 % of a level's "
         "data; an input becomes an inducing point while under budget and poorly covered) and "

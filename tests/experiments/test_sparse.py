@@ -84,6 +84,8 @@ def test_runs_with_no_middle_samples_are_reported_not_crashed(tmp_path: Path) ->
     results = [_result(label_of(f), 0, []) for f in FRACTIONS]
     SPARSE.analyse(results, tmp_path)
     assert "no middle-level samples" in (tmp_path / "summary.md").read_text()
+    assert "no run left the lowest level" in (tmp_path / "summary.md").read_text()
+    assert (tmp_path / "sparse.csv").read_text().startswith("gp,seed,middle_samples")
 
 
 @pytest.mark.slow
