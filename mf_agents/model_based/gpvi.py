@@ -85,16 +85,16 @@ class GPVIMFRL(ModelBasedAlgorithm):
     **Knowledge that corrects itself** (``self_correcting=True``, the default; beyond the
     paper). A GP knows a pair from its own samples or from its neighbours'. A pair that a level
     knows only from its neighbours (no sample of its own in that cell) is *doubted* when its
-    predicted mean move
-    is more than σ_th cells from the action's typical move (the mean displacement of the
-    action's samples at every level) and worth less than that move would be: the planner gives
-    it the value of an unknown pair (``Q̂_{i-1} + β_i``, or ``v_max`` at the lowest level) and
-    the switching rules count it as unknown. A wall hit that a long kernel spreads over the
-    pairs around it, or a noisy "no move", therefore cannot make an untried pair look blocked:
-    the learner tries it, at that level or, by the down rule, below, and the pair's own sample
-    settles it. Generalised predictions close to the typical move, or better, are used as in the
-    paper (they are where the GP saves samples). Doubts are decided on the previous plan's
-    values.
+    predicted mean move is more than σ_th cells from the action's typical move (the mean
+    displacement of the action's samples at every level) and worth less than that move would
+    be. The planner gives a doubted pair the value of an unknown pair, ``Q̂_{i-1} + β_i`` (at
+    the lowest level, whose unknown value ``v_max`` would make every doubt an optimistic prior
+    for the levels above, it plans with the typical move instead), and the switching rules
+    count it as unknown. A wall hit that a long kernel spreads over the pairs around it, or a
+    noisy "no move", therefore cannot make an untried pair look blocked: the learner tries it,
+    at that level or, by the down rule, below, and the pair's own sample settles it.
+    Generalised predictions close to the typical move, or better, are used as in the paper
+    (they are where the GP saves samples). Doubts are decided on the previous plan's values.
 
     **Kernels fitted from data** (``fit_kernel=True``, the default). Each level's action GPs
     fit their length scales and noise by marginal likelihood as their data grow, the lowest
@@ -199,7 +199,7 @@ class GPVIMFRL(ModelBasedAlgorithm):
         super()._setup_model()
 
     def _live(self) -> list[str]:
-        return [*super()._live(), "_joint"]
+        return [*super()._live(), "_joint", "_P0"]
 
     def _default_model(self, level: int) -> GPTransitionModel | CrossFidelityTransitionModel:
         assert self.grid is not None
@@ -222,6 +222,7 @@ class GPVIMFRL(ModelBasedAlgorithm):
     def _build_models(self) -> None:
         self._mask: list[NDArray[np.bool_]] | None = None
         self._untrusted: list[NDArray[np.bool_]] | None = None
+        self._P0: NDArray[np.float64] | None = None
         super()._build_models()
         _chain_models(self)
 
@@ -262,10 +263,44 @@ class GPVIMFRL(ModelBasedAlgorithm):
                 typical = self._typical_value(moves, m.std()[cells, acts], cells, acts, V)
                 worse = predicted < typical - 1e-6 * max(1.0, abs(self.v_max))
                 doubt[cells[worse], acts[worse]] = True
-            mask.append(known & ~doubt)
             untrusted.append(doubt)
-        self.planner.plan(P, mask, _merge_changed(todo, _mask_changes(mask, self._mask)))
+            # the lowest level plans a doubted pair with the typical move (its "unknown" value,
+            # v_max, would make every doubt there an optimistic prior for the levels above)
+            mask.append(known if i == 0 else known & ~doubt)
+        todo = _merge_changed(todo, _mask_changes(mask, self._mask))
+        old = None if self._untrusted is None else self._untrusted[0]
+        redo = _mask_changes(untrusted[:1], None if old is None else [old])[0]
+        if todo is None or (0 in todo and todo[0] is None):
+            redo = set(range(P[0].shape[1]))
+        else:
+            redo |= set(todo.get(0) or [])
+        if redo:
+            P[0] = self._overlay(P[0], untrusted[0], sorted(redo), moves, models[0].std())
+            todo = _merge_changed(todo, {0: redo})
+        elif self._P0 is not None:
+            P[0] = self._P0
+        self.planner.plan(P, mask, todo)
         self._mask, self._untrusted = mask, untrusted
+
+    def _overlay(
+        self,
+        P: NDArray[np.float64],
+        doubt: NDArray[np.bool_],
+        actions: list[int],
+        moves: NDArray[np.float64],
+        std: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """The lowest level's next-cell table with the doubted pairs' rows moved to the typical
+        move; only ``actions``' columns are copied again."""
+        if self._P0 is None or self._P0.shape != P.shape:
+            self._P0 = np.array(P)
+        for a in actions:
+            self._P0[:, a, :] = P[:, a, :]
+            cells = np.flatnonzero(doubt[:, a])
+            if len(cells):
+                acts = np.full(len(cells), a)
+                self._P0[cells, a, :] = self._typical_rows(moves, std[cells, a], cells, acts)
+        return self._P0
 
     def _uncertainty(self, obs: Any, action: int, level: int) -> float:
         """The pair's std, or just above σ_th where its generalised prediction is doubted: the
@@ -288,6 +323,21 @@ class GPVIMFRL(ModelBasedAlgorithm):
             count = count + n
         return np.asarray(total / np.maximum(count, 1)[:, None], dtype=np.float64)
 
+    def _typical_rows(
+        self,
+        moves: NDArray[np.float64],
+        std: NDArray[np.float64],
+        cells: NDArray[np.int64],
+        acts: NDArray[np.int64],
+    ) -> NDArray[np.float64]:
+        """Next-cell distributions of the pairs had they the action's typical move (``moves``,
+        in cells) as mean, with their own spread (latent ``std`` and `PLAN_NOISE`, in cells),
+        shape ``(len(cells), n_cells)``."""
+        assert self.grid is not None
+        centers, width = self.grid.centers(), self.grid.width
+        spread = np.sqrt(std**2 + PLAN_NOISE)[:, None] * width
+        return gaussian_cell_probabilities(self.grid, centers[cells] + moves[acts] * width, spread)
+
     def _typical_value(
         self,
         moves: NDArray[np.float64],
@@ -296,18 +346,14 @@ class GPVIMFRL(ModelBasedAlgorithm):
         acts: NDArray[np.int64],
         V: NDArray[np.float64],
     ) -> NDArray[np.float64]:
-        """The pairs' backups had they the action's typical move (``moves``, in cells) as
-        mean, with their own predictive spread (latent ``std`` and `PLAN_NOISE`, in cells):
-        so a doubt compares means, not the risk an uncertain prediction carries."""
-        assert self.grid is not None
+        """The pairs' backups with `_typical_rows` (so a doubt compares means, not the risk an
+        uncertain prediction carries)."""
         R, alive = self._reward_table, ~self._terminal
         future = self.gamma * V * alive
-        centers, width = self.grid.centers(), self.grid.width
         out = np.empty(len(cells))
         for j in range(0, len(cells), 1024):
             c, a = cells[j : j + 1024], acts[j : j + 1024]
-            spread = np.sqrt(std[j : j + 1024] ** 2 + PLAN_NOISE)[:, None] * width
-            rows = gaussian_cell_probabilities(self.grid, centers[c] + moves[a] * width, spread)
+            rows = self._typical_rows(moves, std[j : j + 1024], c, a)
             target = (R[None, :] if R.ndim == 1 else R[c, a, :]) + future[None, :]
             out[j : j + 1024] = np.einsum("mc,mc->m", rows, target)
         return out

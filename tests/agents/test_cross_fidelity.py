@@ -39,11 +39,16 @@ def chainwalk(**kwargs: Any) -> gym.Env:
 
 
 def test_cross_fidelity_needs_no_more_top_samples_than_per_level_gps() -> None:
+    """Against the paper's per-level GPs with the same fixed kernel (the cross-fidelity model
+    neither fits its kernels on this schedule nor doubts generalised knowledge)."""
+    from mf_agents.model_based.gpvi import PAPER_ALGORITHM
+
     counts: dict[bool, list[int]] = {False: [], True: []}
     for seed in range(4):
         for cross in (False, True):
             cb = LearningCurveCallback(probe_obs_set=PROBE)
-            model = GPVIMFRL(chainwalk(), seed=seed, cross_fidelity=cross).learn(300, callback=cb)
+            kwargs = {"cross_fidelity": True} if cross else PAPER_ALGORITHM
+            model = GPVIMFRL(chainwalk(), seed=seed, **kwargs).learn(300, callback=cb)
             n = top_samples_to_optimal(cb.records)
             assert n is not None, f"cross_fidelity={cross} seed {seed} never optimal"
             counts[cross].append(n)
