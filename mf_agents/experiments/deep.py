@@ -405,12 +405,13 @@ def _analyse(
     by_chain: dict[str, list[Result]] = {}
     for r in results:
         by_chain.setdefault(r["trial"]["env_id"], []).append(r)
-    fig, axes = subplots(max(len(by_chain), 1), width=4.0)
+    ncols = min(max(len(by_chain), 1), 2)  # two panels a row keeps the PNG under 150 KB
+    fig, axes = subplots(ncols, -(-max(len(by_chain), 1) // ncols), width=3.4, height=2.6)
     all_rows: list[dict[str, str]] = []
     all_ratios: list[dict[str, str]] = []
     curves: list[dict[str, Any]] = []
     notes: list[str] = []
-    for ax, (env_id, rs) in zip(axes[0], by_chain.items(), strict=False):
+    for ax, (env_id, rs) in zip(axes.flat, by_chain.items(), strict=False):
         b = _budget_of(env_id, rs, budgets)
         rows, ratios, target, start = _chain_tables(env_id, rs, b, mf_label)
         all_rows += rows
