@@ -78,7 +78,7 @@ class LaserNavBase(gym.Env[NDArray[np.float32], np.int64]):
     disc overlaps no edge by more than `POSE_TOLERANCE`.
 
     Args:
-        arena: An [`Arena`][mf_gym.envs.lasernav.arena.Arena] or the name of a shipped one
+        arena: An `Arena` (`mf_gym.envs.lasernav.arena`) or the name of a shipped one
             (``"cluttered"``, the default, or ``"open"``).
         n_beams: Number of laser beams.
         fan: Angle between the first and the last beam [rad]; the beams are spread evenly over
