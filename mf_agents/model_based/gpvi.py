@@ -16,7 +16,7 @@ from mf_agents.model_based.cross_fidelity import (
     CrossFidelityTransitionModel,
     CrossFidelityTransitionModels,
 )
-from mf_agents.model_based.models import PLAN_NOISE, GPTransitionModel
+from mf_agents.model_based.models import FLOAT64_ENTRIES, PLAN_NOISE, GPTransitionModel
 from mf_agents.model_based.planner import gaussian_cell_probabilities
 
 __all__ = ["GPVI", "GPVIMFRL", "PAPER_ALGORITHM"]
@@ -95,6 +95,9 @@ class GPVIMFRL(ModelBasedAlgorithm):
     at that level or, by the down rule, below, and the pair's own sample settles it.
     Generalised predictions close to the typical move, or better, are used as in the paper
     (they are where the GP saves samples). Doubts are decided on the previous plan's values.
+    The typical-move rows live in a copy of the lowest level's next-cell table; above
+    `FLOAT64_ENTRIES` numbers (LaserNav's reading grid: 363 MB) the lowest level keeps the
+    paper's rule instead of copying it.
 
     **Kernels fitted from data** (``fit_kernel=True``, the default). Each level's action GPs
     fit their length scales and noise by marginal likelihood as their data grow, the lowest
@@ -257,6 +260,8 @@ class GPVIMFRL(ModelBasedAlgorithm):
             apart = np.abs(m.means()[cells, acts] - moves[acts]).max(axis=1) > self.sigma_th  # type: ignore[attr-defined]
             cells, acts = cells[apart], acts[apart]
             doubt = np.zeros_like(known)
+            if i == 0 and P[0].size > FLOAT64_ENTRIES:
+                cells = cells[:0]  # no copy of a table this large: the paper's rule here
             if len(cells):
                 V = self.planner.values(i)
                 predicted = self._backup(P[i], cells, acts, V)
