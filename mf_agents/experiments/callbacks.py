@@ -153,6 +153,14 @@ class GreedyEvaluation(BaseCallback):
                 obs, _ = env.reset(options={"fidelity": 0})
         return np.stack(out)
 
+    def _env_action(self, action: Any) -> Any:
+        """The learner's action as the evaluation level takes it: an ``int`` for ``Discrete``,
+        an array of the space's shape for ``Box`` (continuous-action learners such as MF-SAC)."""
+        if isinstance(self.eval_env.action_space, gym.spaces.Discrete):
+            return int(np.asarray(action))
+        space = self.eval_env.action_space
+        return np.asarray(action, dtype=space.dtype).reshape(space.shape)
+
     def _greedy_return(self) -> float:
         trial = self.trial
         total = 0.0
@@ -164,7 +172,7 @@ class GreedyEvaluation(BaseCallback):
                     action = self.act(obs)
                 else:
                     action, _ = self.model.predict(obs, deterministic=True)
-                obs, r, term, trunc, _ = self.eval_env.step(int(np.asarray(action)))
+                obs, r, term, trunc, _ = self.eval_env.step(self._env_action(action))
                 total += float(r)
                 t += 1
                 cap = trial.eval_max_steps is not None and t >= trial.eval_max_steps
