@@ -55,8 +55,8 @@ def thresholds_from_spread(initial_spread: float) -> tuple[float, float]:
         ValueError: When ``initial_spread`` is not a positive finite number.
 
     Example:
-        >>> [round(x, 3) for x in thresholds_from_spread(102.74)]
-        [15.0, 60.0]
+        >>> tuple(round(x, 3) for x in thresholds_from_spread(102.74))
+        (15.0, 60.0)
     """
     if not (math.isfinite(initial_spread) and initial_spread > 0):
         raise ValueError(f"initial_spread must be finite and > 0, got {initial_spread}")
