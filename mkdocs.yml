@@ -27,6 +27,7 @@ nav:
       - RMax: learners/rmax.md
       - GPQ-MFRL: learners/gpq-mfrl.md
       - GPQ: learners/gpq.md
+      - MF-DQN and MF-SAC: learners/mf-dqn.md
       - Direct, Frozen, Transferred: learners/baselines.md
   - Tutorials:
       - A chain of your own: tutorials/custom-chain.md
