@@ -145,6 +145,18 @@ _SAC_SMOKE: dict[str, DeepBudget] = {
 }
 
 
+#: Columns of ``ratios.csv`` (written with its header even when no run has a ratio, as in a
+#: one-seed smoke run).
+RATIO_COLUMNS = (
+    "chain",
+    "learner",
+    "baseline",
+    "ratio of real samples to the level",
+    "95% CI (seeds resampled)",
+    "runs that never reached it (learner, baseline)",
+)
+
+
 def cost_penalty(env_id: str, probe: int = 500) -> float:
     """AgentSwitching's reward reduction per unit of cost: a real sample costs a tenth of the
     chain's reward range, ``0.1 · (r_max - r_min) / c_top``.
@@ -461,7 +473,7 @@ def _analyse(
         ax.legend(fontsize=5)
     save(fig, out / f"{name}.png")
     write_csv(out / f"{name}.csv", curves)
-    write_csv(out / "ratios.csv", all_ratios)
+    write_csv(out / "ratios.csv", all_ratios, RATIO_COLUMNS)
     notes += [
         "## Real samples to the level against each baseline",
         markdown_table(all_ratios),
