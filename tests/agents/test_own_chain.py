@@ -115,3 +115,28 @@ def test_gpq_mfrl_needs_fewer_top_samples_than_gpq_over_five_seeds(levels: int) 
     mf, single, reached = _compare(levels, range(5), 3000)
     assert reached >= 4
     assert np.mean(mf) < np.mean(single), (mf, single)
+
+
+def _compare_model_based(levels: int, seeds: range, budget: int) -> tuple[list[int], list[int]]:
+    from mf_agents.model_based import GPVI, GPVIMFRL
+
+    mf = [top_samples_to_goal(GPVIMFRL, levels, s, budget) for s in seeds]
+    single = [top_samples_to_goal(GPVI, levels, s, budget) for s in seeds]
+    assert all(ok for ok, _ in mf), mf
+    return [t for _, t in mf], [t for _, t in single]
+
+
+@pytest.mark.parametrize("levels", [2, 3])
+def test_gpvi_mfrl_needs_fewer_top_samples_than_gpvi_on_an_untuned_chain(levels: int) -> None:
+    """The model-based family with its defaults (fitted kernels, self-correction) on PondWalk,
+    through its planner grid, reward and terminal functions."""
+    mf, single = _compare_model_based(levels, range(1), 1500)
+    assert np.mean(mf) < np.mean(single), (mf, single)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("levels", [2, 3])
+def test_gpvi_mfrl_needs_fewer_top_samples_than_gpvi_over_five_seeds(levels: int) -> None:
+    """What ``python tests/agents/own_chain.py 5 3000 gpvi`` prints, asserted (~2 min)."""
+    mf, single = _compare_model_based(levels, range(5), 3000)
+    assert np.mean(mf) < np.mean(single), (mf, single)
