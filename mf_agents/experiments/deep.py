@@ -46,9 +46,11 @@ from mf_agents.experiments.tables import (
     bootstrap_ratio,
     by_label,
     censored_note,
+    chain_costs,
     fmt,
     markdown_table,
     mean_std,
+    row_name,
     running_level,
     samples_to_level,
 )
@@ -316,21 +318,6 @@ def _to_level(r: Result, b: DeepBudget, target: float) -> tuple[float, bool]:
     return samples_to_return_level(c["top"], c["greedy_return"], target, b.window)
 
 
-def _costs(env_id: str) -> np.ndarray:
-    import gymnasium as gym
-
-    import mf_gym  # noqa: F401
-
-    env = gym.make(env_id)
-    costs = np.asarray(env.unwrapped.costs, dtype=np.float64)  # type: ignore[attr-defined]
-    env.close()
-    return costs
-
-
-def _row_name(label: str) -> str:
-    return label.split(": ", 1)[-1]
-
-
 def _chain_tables(
     env_id: str, rs: list[Result], b: DeepBudget, mf_label: str
 ) -> tuple[list[dict[str, str]], list[dict[str, str]], float, float]:
@@ -345,7 +332,7 @@ def _chain_tables(
     # LEVEL_SHARE of the way from where the runs start to the best final level; none when no
     # row ends above the start (nothing was learned: every run would "reach" it at once)
     target = start + LEVEL_SHARE * (best - start) if best > start else float("nan")
-    costs = _costs(env_id)
+    costs = chain_costs(env_id)
     reached = {
         k: [_to_level(r, b, target) if np.isfinite(target) else (np.nan, False) for r in v]
         for k, v in groups.items()
@@ -356,7 +343,7 @@ def _chain_tables(
         rows.append(
             {
                 "chain": _label(env_id),
-                "learner": _row_name(label),
+                "learner": row_name(label),
                 "seeds": str(len(runs)),
                 "real samples": mean_std([int(s[-1]) for s in spf], 0),
                 "simulator samples": mean_std([int(s[:-1].sum()) for s in spf], 0),
@@ -393,7 +380,7 @@ def _chain_tables(
                 {
                     "chain": _label(env_id),
                     "learner": mf_label,
-                    "baseline": _row_name(k) + (" (best)" if k == best_baseline else ""),
+                    "baseline": row_name(k) + (" (best)" if k == best_baseline else ""),
                     "ratio of real samples to the level": "n/a: no real sample in any run"
                     if never_up
                     else prefix + fmt(ratio, 2),
@@ -451,14 +438,14 @@ def _analyse(
                     for x, y in series
                 ]
             )
-            style = {"color": "k", "lw": 2.0} if _row_name(label) == mf_label else {}
-            shaded(ax, grid, ys, _row_name(label), **style)
+            style = {"color": "k", "lw": 2.0} if row_name(label) == mf_label else {}
+            shaded(ax, grid, ys, row_name(label), **style)
             for r, (x, y) in zip(runs, series, strict=True):
                 every = max(1, len(x) // 100)
                 curves += [
                     {
                         "chain": _label(env_id),
-                        "learner": _row_name(label),
+                        "learner": row_name(label),
                         "seed": r["trial"]["seed"],
                         "real_samples": float(x[i]),
                         "level": float(y[i]),

@@ -33,9 +33,11 @@ from mf_agents.experiments.tables import (
     bootstrap_ratio,
     by_label,
     censored_note,
+    chain_costs,
     fmt,
     markdown_table,
     mean_std,
+    row_name,
 )
 from mf_agents.experiments.trials import Experiment, Trial
 
@@ -169,7 +171,7 @@ def _rows(env_id: str, b: ChainBudgets) -> list[tuple[str, str, int, dict[str, A
     agent: dict[str, Any] = {
         "learner": family,
         "cost_penalty": penalty,
-        "switch_penalty": penalty * _costs(env_id)[-1],
+        "switch_penalty": penalty * chain_costs(env_id)[-1],
     }
     rows.append((f"AgentSwitching {_FAMILY[family]}", "agent-switching", b.total, agent, b.real))
     return rows
@@ -214,21 +216,6 @@ def _highway_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
 
 
 # ---------------------------------------------------------------------- analysis
-
-
-def _row_name(label: str) -> str:
-    return label.split(": ", 1)[-1]
-
-
-def _costs(env_id: str) -> np.ndarray:
-    import gymnasium as gym
-
-    import mf_gym  # noqa: F401
-
-    env = gym.make(env_id)
-    costs = np.asarray(env.unwrapped.costs, dtype=np.float64)  # type: ignore[attr-defined]
-    env.close()
-    return costs
 
 
 def _final(r: Result) -> float:
@@ -287,7 +274,7 @@ def _chain_rows(
         cens = [(n, ok) for n, _, ok in to]
         rows.append(
             {
-                "learner": _row_name(label),
+                "learner": row_name(label),
                 "seeds": str(len(rs)),
                 "real samples": mean_std([r["samples_per_fidelity"][-1] for r in rs], 0),
                 "simulator samples": mean_std(
@@ -307,8 +294,8 @@ def _chain_rows(
 def _ratio_rows(reached: dict[str, list[tuple[float, float, bool]]]) -> list[dict[str, str]]:
     """Every learner that uses the cheap level against the best Direct learner (the top only):
     the ratio of real samples and of total cost to the level, with 95% bootstrap CIs."""
-    direct = [k for k in reached if _row_name(k).startswith(("Direct", "GPQ"))]
-    direct = [k for k in direct if _row_name(k) != "GPQ-MFRL"]
+    direct = [k for k in reached if row_name(k).startswith(("Direct", "GPQ"))]
+    direct = [k for k in direct if row_name(k) != "GPQ-MFRL"]
     if not direct:
         return []
 
@@ -334,8 +321,8 @@ def _ratio_rows(reached: dict[str, list[tuple[float, float, bool]]]) -> list[dic
         prefix = bound.get((missed[0] > 0, missed[1] > 0), "")
         rows.append(
             {
-                "learner": _row_name(k),
-                "against": _row_name(best) + " (the best top-only learner)",
+                "learner": row_name(k),
+                "against": row_name(best) + " (the best top-only learner)",
                 "ratio of real samples to the level": prefix + fmt(n_ratio, 2),
                 "95% CI": f"[{fmt(n_low, 2)}, {fmt(n_high, 2)}]",
                 "ratio of cost to the level": prefix + fmt(c_ratio, 2),
@@ -357,7 +344,7 @@ def _figure(
     csv_rows: list[dict[str, Any]] = []
     for (label, rs), colour in zip(groups.items(), colours, strict=False):
         style: dict[str, Any] = {"color": colour}
-        if _row_name(label) == "GPQ-MFRL":
+        if row_name(label) == "GPQ-MFRL":
             style.update(color="k", lw=2.0)
         greedy = [np.asarray(r["curve"]["greedy_return"], dtype=np.float64) for r in rs]
         tops = [np.asarray(r["curve"]["top"], dtype=np.float64) for r in rs]
@@ -367,12 +354,12 @@ def _figure(
         ]
         for ax, xs in ((axes[0, 0], tops), (axes[0, 1], cost)):
             x, y = on_grid([np.maximum.accumulate(x) for x in xs], greedy)
-            shaded(ax, x, y, _row_name(label), **style)
+            shaded(ax, x, y, row_name(label), **style)
         for r, t, c, g in zip(rs, tops, cost, greedy, strict=True):
             csv_rows += [
                 {
                     "chain": r["trial"]["env_id"],
-                    "learner": _row_name(label),
+                    "learner": row_name(label),
                     "seed": r["trial"]["seed"],
                     "real_samples": int(t[i]),
                     "total_cost": float(c[i]),
@@ -404,7 +391,7 @@ def _analyse(results: Sequence[Result], out: Path, title: str) -> list[str]:
     figures, csv_rows, ratio_csv = [], [], []
     for env_id, rs in by_chain.items():
         chain = _chain_label(env_id)
-        costs = _costs(env_id)
+        costs = chain_costs(env_id)
         groups = by_label(rs)
         rows, reached, target, best = _chain_rows(groups, costs)
         csv_rows += _figure(groups, costs, target, out, chain)
@@ -428,9 +415,9 @@ def _analyse(results: Sequence[Result], out: Path, title: str) -> list[str]:
             {
                 "chain": chain,
                 "level (greedy return)": fmt(target, 1),
-                "best final return": _row_name(best),
-                "fewest real samples to the level": _row_name(fewest),
-                "cheapest to the level": _row_name(cheapest),
+                "best final return": row_name(best),
+                "fewest real samples to the level": row_name(fewest),
+                "cheapest to the level": row_name(cheapest),
                 "GPQ-MFRL / best top-only, real samples": mf["ratio of real samples to the level"]
                 if mf
                 else "n/a",
@@ -439,7 +426,7 @@ def _analyse(results: Sequence[Result], out: Path, title: str) -> list[str]:
         notes += [
             f"## {chain}",
             f"Level: greedy return {fmt(target, 1)} = {LEVEL_SHARE:.0%} of the best mean final "
-            f"return ({_row_name(best)}); costs per level {costs.tolist()}.",
+            f"return ({row_name(best)}); costs per level {costs.tolist()}.",
             markdown_table(ratios),
         ]
     write_csv(out / "curves.csv", csv_rows)

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from mf_agents.experiments.convergence import (
     CONVERGENCE_TOL,
@@ -27,6 +28,7 @@ __all__ = [
     "bootstrap_ratio",
     "by_label",
     "censored_note",
+    "chain_costs",
     "convergence_note",
     "convergence_rows",
     "fmt",
@@ -34,6 +36,7 @@ __all__ = [
     "mean_samples_to_best",
     "mean_std",
     "ratio_rows",
+    "row_name",
     "running_level",
     "samples_to_level",
     "top_samples_to_best",
@@ -337,3 +340,26 @@ def bootstrap_ratio(
     tail = 50.0 * (1.0 - level)
     low, high = np.percentile(ratios, [tail, 100.0 - tail])
     return float(num.mean() / den.mean()), float(low), float(high)
+
+
+def row_name(label: str) -> str:
+    """A trial label's learner part: ``"LaserNav: MF-DQN"`` → ``"MF-DQN"`` (labels of experiments
+    over several chains are ``"<chain>: <row>"``).
+
+    Example:
+        >>> row_name("LaserNav: MF-DQN"), row_name("GPQ")
+        ('MF-DQN', 'GPQ')
+    """
+    return label.split(": ", 1)[-1]
+
+
+def chain_costs(env_id: str) -> NDArray[np.float64]:
+    """The cost per sample of each level of a registered chain, lowest first."""
+    import gymnasium as gym
+
+    import mf_gym  # noqa: F401
+
+    env = gym.make(env_id)
+    costs = np.asarray(env.unwrapped.costs, dtype=np.float64)  # type: ignore[attr-defined]
+    env.close()
+    return costs
