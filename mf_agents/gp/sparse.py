@@ -509,8 +509,11 @@ class SparseGP(PicklesByStateDict):
         if self._changed(kernel):
             try:
                 self._adopt(kernel)
-            except CholeskyError:
-                pass  # _adopt restored the old kernel and caches
+            except CholeskyError as exc:  # _adopt restored the old kernel and caches
+                warnings.warn(
+                    f"the refitted kernel's factorisation failed ({exc}); kept the old kernel",
+                    stacklevel=3,
+                )
         self.refit_seconds += time.perf_counter() - t
 
     def _changed(self, kernel: SEKernel) -> bool:
