@@ -134,8 +134,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
         exploration_initial_eps: Starting ε of that schedule.
         inducing_fraction: ``None`` for exact GPs; e.g. 0.05, 0.15, 0.25 for sparse GPs keeping
             that fraction of a level's data as inducing points.
-        refresh_every: Sparse GPs: samples at a level between refreshes of inducing points and
-            hyperparameters (paper: 10).
+        refresh_every: Sparse GPs: samples at a level between refits of the hyperparameters
+            (paper: 10; with ``hyperparameters="online"``). The inducing set grows with the
+            data, bounded by ``inducing_fraction`` (see [`SparseGP`][mf_agents.gp.SparseGP]).
         hyperparameters: ``"fixed"`` (the kernel as given), ``"batch"`` (fitted once, before
             learning, on ``fit_samples`` random-policy transitions at level ``fit_fidelity``,
             with Monte Carlo returns as targets; these are real samples, counted by the chain

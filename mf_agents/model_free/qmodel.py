@@ -108,8 +108,8 @@ class QFunctionGP:
         action_scale: The action input is ``a · action_scale``.
         inducing_fraction: ``None`` for an exact GP; else a [`SparseGP`][mf_agents.gp.SparseGP]
             keeping this fraction of the data as inducing points.
-        refresh_every: Sparse GP only: samples between two refreshes of the inducing points
-            (and of the hyperparameters when ``fit_every`` is set).
+        refresh_every: Sparse GP only: samples between two refits of the hyperparameters
+            when ``fit_every`` is set (the inducing set grows with the data on its own).
         fit_every: Exact GP: refit the hyperparameters on the current data every so many
             samples; sparse GP: refit them at every refresh of the inducing points. ``None``
             keeps them fixed.
