@@ -30,7 +30,6 @@ of the real samples, no greedy evaluation) and writes the same tables.
 from __future__ import annotations
 
 import argparse
-import copy
 import pickle
 import time
 from collections.abc import Sequence
@@ -237,9 +236,7 @@ def _trials(
                         env_id,
                         steps,
                         s,
-                        # a copy per trial: SB3's SAC adds use_sde to the policy_kwargs it is
-                        # given, which would change the later trials' keys
-                        params=copy.deepcopy(params),
+                        params=params,
                         label=f"{_label(env_id)}: {label}",
                         top_steps=top,
                         eval_every=b.eval_every,

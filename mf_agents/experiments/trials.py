@@ -10,6 +10,7 @@ per-level statistics of the models; :class:`TopRewards` records the reward of ev
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import re
@@ -208,6 +209,9 @@ def build_learner(trial: Trial, env: Any, tensorboard_log: str | None = None) ->
         inner_name = str(params.pop("learner", "gpq"))
         args = (inner_learner(inner_name).load(), env)
         params = {**INNER_DEFAULTS.get(inner_name, {}), **params}
+    # SB3 writes into nested settings it is given (SAC adds ``use_sde`` to ``policy_kwargs``):
+    # a copy keeps the trial's params (its cache key) and the registry's defaults as they were
+    params = copy.deepcopy(params)
     try:
         return cls(*args, seed=trial.seed, tensorboard_log=tensorboard_log, **params)
     except (ValueError, TypeError) as exc:

@@ -24,3 +24,27 @@ def test_a_box_action_learner_is_evaluated_greedily_in_a_trial() -> None:
     returns = np.asarray(curve["greedy_return"])
     # Pendulum pays between -16.3 and 0 a step: 20 steps of it
     assert np.all(np.isfinite(returns)) and np.all((returns <= 0) & (returns >= -16.3 * 20))
+
+
+def test_a_trial_leaves_its_params_as_they_were() -> None:
+    """SB3's SAC writes ``use_sde`` into the ``policy_kwargs`` it is given; the trial's params
+    (its cache key) must not change with it."""
+    params = {"learner": "sb3-sac", "policy_kwargs": {"net_arch": [16]}, "learning_starts": 20}
+    trial = Trial(
+        "run",
+        "direct",
+        "mf_gym/PendulumMF-v0",
+        steps=40,
+        seed=0,
+        params=params,
+        eval_every=40,
+        eval_max_steps=5,
+    )
+    key = trial.key
+    run_trial(trial)
+    assert trial.params == {
+        "learner": "sb3-sac",
+        "policy_kwargs": {"net_arch": [16]},
+        "learning_starts": 20,
+    }
+    assert trial.key == key
