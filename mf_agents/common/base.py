@@ -112,6 +112,9 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
     """
 
     policy_aliases: ClassVar[dict[str, type[Any]]] = {"GreedyPolicy": GreedyPolicy}
+    #: The action spaces the learner acts in (SB3 refuses a chain with any other); a subclass
+    #: that acts in a ``Box`` as well names it here.
+    action_spaces: ClassVar[tuple[type[spaces.Space[Any]], ...]] = (spaces.Discrete,)
 
     def __init__(
         self,
@@ -151,7 +154,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
             support_multi_env=False,
             monitor_wrapper=True,
             seed=seed,
-            supported_action_spaces=(spaces.Discrete,),
+            supported_action_spaces=self.action_spaces,
         )
         if self.env is not None:
             self._check_chain(self.gym_env)

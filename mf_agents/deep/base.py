@@ -34,7 +34,6 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from numpy.typing import NDArray
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
@@ -144,15 +143,6 @@ class LevelBuffer:
         b.pos, b.full, self.n = int(state["pos"]), bool(state["full"]), int(state["n"])
 
 
-class _BoxActionsToo(BaseAlgorithm):
-    """Lets a multi-fidelity learner act in a ``Box`` as well (the shared base takes discrete
-    actions only): sits between it and SB3's ``BaseAlgorithm`` in the MRO."""
-
-    def __init__(self, *args: Any, supported_action_spaces: Any = None, **kwargs: Any) -> None:
-        kwargs["supported_action_spaces"] = (spaces.Discrete, spaces.Box)
-        super().__init__(*args, **kwargs)
-
-
 class DeepMultiFidelity(MultiFidelityAlgorithm):
     """Base of MF-DQN and MF-SAC (see the module for the Q functions, scale and thresholds).
 
@@ -183,6 +173,9 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
     Raises:
         ValueError: On a non-Box observation space or a bad option (named).
     """
+
+    #: MF-SAC acts in a ``Box``; MF-DQN checks for ``Discrete`` itself.
+    action_spaces = (spaces.Discrete, spaces.Box)
 
     def __init__(
         self,

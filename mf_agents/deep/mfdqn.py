@@ -18,7 +18,7 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from mf_agents.common.validation import check_finite, check_integer
-from mf_agents.deep.base import DeepMultiFidelity, _BoxActionsToo
+from mf_agents.deep.base import DeepMultiFidelity
 from mf_agents.deep.ensemble import PriorEnsemble, from_numpy_state, to_numpy_state
 
 __all__ = ["MFDQN", "QLevel"]
@@ -68,7 +68,7 @@ class QLevel:
         self.updates = int(state["updates"])
 
 
-class MFDQN(DeepMultiFidelity, _BoxActionsToo):
+class MFDQN(DeepMultiFidelity):
     """MF-DQN: per-level Q ensembles, values carried up as a prior, the paper's switching rule.
 
     Level ``i`` holds a [`PriorEnsemble`][mf_agents.deep.ensemble.PriorEnsemble] ``f_i`` of

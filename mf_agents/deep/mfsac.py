@@ -17,7 +17,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import Actor
 
 from mf_agents.common.validation import check_finite
-from mf_agents.deep.base import DeepMultiFidelity, _BoxActionsToo
+from mf_agents.deep.base import DeepMultiFidelity
 from mf_agents.deep.ensemble import PriorEnsemble, from_numpy_state, to_numpy_state
 
 __all__ = ["MFSAC", "CriticLevel"]
@@ -87,7 +87,7 @@ class CriticLevel:
         self.started = bool(state["started"])
 
 
-class MFSAC(DeepMultiFidelity, _BoxActionsToo):
+class MFSAC(DeepMultiFidelity):
     """MF-SAC: per-level ensembles of critics and SAC actors, the paper's switching rule.
 
     Level ``i`` holds an ensemble ``f_i`` of ``K`` critics with randomised priors over
