@@ -254,7 +254,6 @@ def scale(
     sizes: list[int], steps: int, exact_max: int, sgpr_steps: int, out: Path | None
 ) -> list[dict[str, Any]]:
     """The scale table: one row per (n, GP)."""
-    import botorch.fit  # noqa: F401  (imported before any refit is timed)
     import torch
 
     torch.set_num_threads(1)  # one thread for every engine, as numpy's BLAS here

@@ -1,7 +1,8 @@
 """GP engine: exact, sparse and cross-fidelity GPs with fast per-sample updates.
 
-``import mf_agents.gp`` loads numpy and scipy only; torch, GPyTorch and BoTorch are imported
-inside the hyperparameter-fitting functions.
+``import mf_agents.gp`` loads numpy and scipy only. The SE kernel's hyperparameters are fitted
+in numpy (`mf_agents.gp.fitting.fit_se_kernel`); torch, GPyTorch and BoTorch are imported only
+inside the AR1 fit and the BoTorch reference fit.
 """
 
 from mf_agents.gp.ar1 import AR1GP

@@ -219,8 +219,9 @@ class ExactGP(PicklesByStateDict):
     ) -> SEKernel:
         """Maximise the exact marginal likelihood and use the result.
 
-        Fits a GPyTorch ExactGP (``ScaleKernel(RBFKernel(ard))``, ``GaussianLikelihood``) with
-        BoTorch's ``fit_gpytorch_mll`` (L-BFGS-B), see
+        GPyTorch's exact marginal likelihood for ``ScaleKernel(RBFKernel(ard))`` with a
+        ``GaussianLikelihood``, optimised by L-BFGS-B as BoTorch's ``fit_gpytorch_mll`` does
+        (in numpy, with closed-form gradients), see
         [`mf_agents.gp.fitting.fit_se_kernel`][mf_agents.gp.fitting.fit_se_kernel]. With ``p > 1``
         outputs the objective is the sum of their log-likelihoods under the one shared kernel (a
         batched model whose hyperparameters are not batched).

@@ -1,6 +1,10 @@
-"""Hyperparameter fitting by maximum marginal likelihood (GPyTorch + BoTorch, torch).
+"""Hyperparameter fitting by maximum marginal likelihood.
 
-Heavy imports happen inside the functions so ``import mf_agents.gp`` stays light.
+`fit_se_kernel` is GPyTorch's exact marginal likelihood for an SE kernel, optimised as
+BoTorch's ``fit_gpytorch_mll`` does, in numpy with closed-form gradients;
+`fit_se_kernel_botorch` is the same fit through GPyTorch and BoTorch (the reference).
+`fit_ar1` uses torch autograd. Heavy imports happen inside the functions so
+``import mf_agents.gp`` stays light.
 """
 
 from __future__ import annotations
@@ -8,6 +12,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import scipy.linalg
+import scipy.special
 from numpy.typing import NDArray
 
 from mf_agents.gp.kernel import SEKernel
@@ -28,11 +34,193 @@ def fit_se_kernel(
 ) -> SEKernel:
     """Fit an `SEKernel` by maximising the exact marginal likelihood.
 
-    A GPyTorch ``ExactGP`` with ``ScaleKernel(RBFKernel(ard_num_dims=d))``, a zero mean and a
-    ``GaussianLikelihood`` is optimised with ``botorch.fit.fit_gpytorch_mll`` (scipy L-BFGS-B),
-    in float64 with exact Cholesky solves. For ``p > 1`` outputs the training targets form a
-    batch of ``p`` independent GPs whose kernel and likelihood are *not* batched, so the
-    objective is the sum of the ``p`` log marginal likelihoods under one shared kernel.
+    The objective, parametrisation and optimiser of GPyTorch's ``ExactGP`` with
+    ``ScaleKernel(RBFKernel(ard_num_dims=d))``, a zero mean and a ``GaussianLikelihood``
+    fitted by ``botorch.fit.fit_gpytorch_mll`` (`fit_se_kernel_botorch`, which the tests
+    check it against), written in numpy with the gradient in closed form: the negative log
+    marginal likelihood divided by ``n``, over GPyTorch's raw parameters (a bounded parameter
+    is ``low + (high - low)·sigmoid(raw)``, an unbounded one ``softplus(raw)`` plus its floor),
+    minimised by scipy's L-BFGS-B with ``maxiter = max_iter``. For ``p > 1`` outputs the
+    objective is the sum of the ``p`` log marginal likelihoods under one shared kernel. A
+    factorisation that fails is retried with GPyTorch's jitters (1e-8, 1e-7, 1e-6).
+
+    Args:
+        X: inputs, shape ``(n, d)``.
+        Y: targets with the prior mean already removed, shape ``(n, p)``.
+        init: starting hyperparameters (default: GPyTorch's defaults, every raw value 0).
+        max_iter: L-BFGS-B iterations.
+        min_noise: lower bound on the noise variance.
+        lengthscale_bounds: ``(low, high)`` for every length scale (default: unbounded). A few
+            nearly constant targets otherwise drive the length scale to 1e5 and the noise to
+            its floor.
+        outputscale_bounds: ``(low, high)`` for the output scale (default: unbounded).
+        max_noise: upper bound on the noise variance (default: unbounded).
+        fit_outputscale: ``False`` keeps ``init``'s output scale (the prior std, which sets
+            what a "known" posterior std means) and fits the length scales and noise only.
+
+    Returns:
+        The fitted kernel.
+
+    Raises:
+        ValueError: When a bound is not positive or ``low > high`` (an ``init`` outside the
+            bounds starts at the nearest bound), or on ``fit_outputscale=False`` without
+            ``init``.
+        FitError: When the covariance cannot be factorised even at the start.
+    """
+    import scipy.optimize
+
+    X = np.asarray(X, dtype=np.float64)
+    Y = np.asarray(Y, dtype=np.float64)
+    if Y.ndim == 1:
+        Y = Y[:, None]
+    n, d = X.shape
+    p = Y.shape[1]
+    ls_t = _transform("lengthscale_bounds", lengthscale_bounds, 0.0)
+    os_t = _transform("outputscale_bounds", outputscale_bounds, 0.0)
+    noise_t = _transform(
+        "noise bounds", None if max_noise is None else (min_noise, max_noise), min_noise
+    )
+    if not fit_outputscale and init is None:
+        raise ValueError("fit_outputscale=False needs init (whose output scale is kept)")
+    if init is None:
+        raw_ls, raw_os, raw_noise = np.zeros(d), 0.0, 0.0
+    else:
+        raw_ls = ls_t.inverse(_inside(init.lengthscales(d), lengthscale_bounds))
+        raw_os = float(os_t.inverse(_inside(np.array([init.outputscale]), outputscale_bounds))[0])
+        noise = max(init.noise, 2 * min_noise)
+        if max_noise is not None:
+            noise = min(noise, 0.9 * max_noise)
+        raw_noise = float(noise_t.inverse(np.array([noise]))[0])
+    kept_os = None if fit_outputscale else float(init.outputscale)  # type: ignore[union-attr]
+    # pairwise squared differences per dimension, (d, n, n)
+    D2 = (X.T[:, :, None] - X.T[:, None, :]) ** 2
+
+    def unpack(theta: FloatArray) -> tuple[FloatArray, float, float]:
+        ls = ls_t.forward(theta[:d])
+        os_ = kept_os if kept_os is not None else float(os_t.forward(theta[d : d + 1])[0])
+        nz = float(noise_t.forward(theta[-1:])[0])
+        return ls, os_, nz
+
+    def objective(theta: FloatArray) -> tuple[float, FloatArray]:
+        ls, os_, nz = unpack(theta)
+        Kse = np.exp(-0.5 * np.tensordot(1.0 / ls**2, D2, axes=1)) * os_
+        K = Kse + nz * np.eye(n)
+        try:
+            L = _cholesky(K)
+        except FitError:
+            return _FAILED, np.zeros_like(theta)
+        A = scipy.linalg.cho_solve((L, True), Y, check_finite=False)
+        logdet = 2.0 * np.log(np.diag(L)).sum()
+        value = 0.5 * (np.einsum("ij,ij->", Y, A) + p * logdet + n * p * np.log(2 * np.pi)) / n
+        Kinv = scipy.linalg.cho_solve((L, True), np.eye(n), check_finite=False)
+        W = 0.5 * (p * Kinv - A @ A.T) / n  # d value / d K
+        WK = W * Kse
+        grad = np.empty_like(theta)
+        grad[:d] = np.tensordot(D2, WK, axes=([1, 2], [0, 1])) / ls**3 * ls_t.slope(theta[:d])
+        if kept_os is None:
+            grad[d] = WK.sum() / os_ * os_t.slope(theta[d : d + 1])[0]
+        grad[-1] = np.trace(W) * noise_t.slope(theta[-1:])[0]
+        return float(value), grad
+
+    parts = [raw_ls] + ([np.array([raw_os])] if kept_os is None else []) + [np.array([raw_noise])]
+    theta0 = np.concatenate(parts)
+    if objective(theta0)[0] == _FAILED:
+        raise FitError(f"the covariance of the {n} fitting samples cannot be factorised")
+    res = scipy.optimize.minimize(
+        objective, theta0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter}
+    )
+    ls, os_, nz = unpack(res.x)
+    return SEKernel(lengthscale=ls.copy(), outputscale=os_, noise=nz)
+
+
+class FitError(RuntimeError):
+    """A marginal-likelihood fit that could not start: the covariance is not factorisable."""
+
+
+_FAILED = 1e25  # the objective where the covariance cannot be factorised (steers L-BFGS-B away)
+
+
+def _cholesky(K: FloatArray) -> FloatArray:
+    """Lower Cholesky factor of ``K``, retried with GPyTorch's jitters (1e-8, 1e-7, 1e-6)."""
+    for jitter in (0.0, 1e-8, 1e-7, 1e-6):
+        M = K if jitter == 0.0 else K + jitter * np.eye(K.shape[0])
+        try:
+            L: FloatArray = scipy.linalg.cholesky(M, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            continue
+        if np.all(np.isfinite(L)):
+            return L
+    raise FitError("covariance not positive definite")
+
+
+def _inside(values: Any, bounds: tuple[float, float] | None) -> Any:
+    """``values`` moved just inside ``bounds`` (an interval constraint cannot start on its
+    edge)."""
+    if bounds is None:
+        return values
+    return np.clip(values, bounds[0] * (1 + 1e-3), bounds[1] * (1 - 1e-3))
+
+
+class _Transform:
+    """GPyTorch's constraint transforms: ``Interval(low, high)``, ``low + (high - low)·
+    sigmoid(raw)``, or ``GreaterThan(floor)``, ``softplus(raw) + floor``."""
+
+    def __init__(self, bounds: tuple[float, float] | None, floor: float) -> None:
+        self.bounds, self.floor = bounds, float(floor)
+
+    def forward(self, raw: FloatArray) -> FloatArray:
+        if self.bounds is None:
+            return np.logaddexp(0.0, raw) + self.floor
+        low, high = self.bounds
+        return low + (high - low) * scipy.special.expit(raw)
+
+    def slope(self, raw: FloatArray) -> FloatArray:
+        """``d forward / d raw``."""
+        s = scipy.special.expit(raw)
+        if self.bounds is None:
+            return s
+        low, high = self.bounds
+        return (high - low) * s * (1.0 - s)
+
+    def inverse(self, value: Any) -> FloatArray:
+        v = np.asarray(value, dtype=np.float64)
+        if self.bounds is None:
+            x = v - self.floor
+            return x + np.log(-np.expm1(-x))
+        low, high = self.bounds
+        return scipy.special.logit((v - low) / (high - low))
+
+
+def _transform(name: str, bounds: tuple[float, float] | None, floor: float) -> _Transform:
+    if bounds is None:
+        return _Transform(None, floor)
+    low, high = (float(b) for b in bounds)
+    if not (0.0 < low <= high < np.inf):
+        raise ValueError(f"{name} must be (low, high) with 0 < low <= high, got {bounds}")
+    return _Transform((low, high), 0.0)
+
+
+def fit_se_kernel_botorch(
+    X: FloatArray,
+    Y: FloatArray,
+    init: SEKernel | None = None,
+    max_iter: int = 200,
+    min_noise: float = 1e-6,
+    lengthscale_bounds: tuple[float, float] | None = None,
+    outputscale_bounds: tuple[float, float] | None = None,
+    max_noise: float | None = None,
+    fit_outputscale: bool = True,
+) -> SEKernel:
+    """`fit_se_kernel` done by GPyTorch and BoTorch: the reference it is checked against.
+
+    Same arguments, bounds, starting point and objective as `fit_se_kernel`, about 6 times
+    slower (autograd through a GPyTorch model at every evaluation; the first call also imports
+    BoTorch). A GPyTorch ``ExactGP`` with ``ScaleKernel(RBFKernel(ard_num_dims=d))``, a zero
+    mean and a ``GaussianLikelihood`` is optimised with ``botorch.fit.fit_gpytorch_mll``
+    (scipy L-BFGS-B), in float64 with exact Cholesky solves. For ``p > 1`` outputs the
+    training targets form a batch of ``p`` independent GPs whose kernel and likelihood are
+    *not* batched, so the objective is the sum of the ``p`` log marginal likelihoods under
+    one shared kernel.
 
     Args:
         X: inputs, shape ``(n, d)``.

@@ -502,7 +502,7 @@ class SparseGP(PicklesByStateDict):
             Yc = Y - self.prior_mean_of(Y)
             kernel = fit_se_kernel(self._X[idx], Yc, init=self.kernel, max_iter=self.fit_max_iter)
             self._check_kernel(kernel)
-        except Exception as exc:  # botorch's ModelFittingError, a Cholesky failure
+        except Exception as exc:  # fitting.FitError, a Cholesky failure
             warnings.warn(f"refitting the sparse GP's kernel failed ({exc}); kept it", stacklevel=3)
             kernel = self.kernel
         self.refits += 1
