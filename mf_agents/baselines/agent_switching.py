@@ -254,13 +254,14 @@ class AgentSwitching(WrappedLearner):
 
     def predict_in_level(
         self, observation: Any, level: int, deterministic: bool = True
-    ) -> NDArray[np.int64]:
+    ) -> NDArray[Any]:
         """The agent's best action *without switching* for a level's observation.
 
         What the agent does when it is kept at ``level`` (e.g. the real world, to evaluate it
         there): the level is appended to ``observation`` as the wrapper does, and the switch
         actions are masked out of the policy's scores (DQN's Q-values, or an actor-critic's
-        action logits).
+        action logits). With ``Box`` level actions the policy's action is taken without its
+        last (switch) component, which is what staying in the level means.
 
         Args:
             observation: The level's observation, shape ``(d,)`` or a batch ``(n, d)``.
@@ -269,16 +270,18 @@ class AgentSwitching(WrappedLearner):
                 distribution (an actor-critic) or, for Q-values, ε-greedily as ``predict``.
 
         Returns:
-            The action(s) of the level's action space, shape ``()`` or ``(n,)``.
+            The action(s) of the level's action space: shape ``()`` or ``(n,)`` for
+            ``Discrete`` actions, the level's action shape (with the batch in front) for ``Box``.
 
         Raises:
-            TypeError: When the chain's actions are not ``Discrete`` or the policy exposes
-                neither Q-values nor a categorical distribution.
+            TypeError: When the chain's actions are neither ``Discrete`` nor a 1-D ``Box``, or
+                a ``Discrete`` policy exposes neither Q-values nor a categorical distribution.
             ValueError: When ``level`` is not a level of the chain.
         """
         switcher = find_wrapper(self.env, AgentSwitchingWrapper) if self.env else None
-        if switcher is None or not isinstance(switcher.base_action_space, spaces.Discrete):
-            raise TypeError("predict_in_level needs Discrete level actions and the env")
+        base = None if switcher is None else switcher.base_action_space
+        if switcher is None or not isinstance(base, spaces.Discrete | spaces.Box):
+            raise TypeError("predict_in_level needs Discrete or Box level actions and the env")
         d = switcher.n_fidelities
         level = check_integer("level", level, minimum=0)
         if level >= d:
@@ -287,8 +290,13 @@ class AgentSwitching(WrappedLearner):
         batch = obs.reshape(-1, obs.shape[-1])
         onehot = np.zeros((batch.shape[0], d), dtype=np.float32)
         onehot[:, level] = 1.0
-        obs_t, _ = self.model.policy.obs_to_tensor(np.concatenate([batch, onehot], axis=1))
-        n = int(switcher.base_action_space.n)
+        inputs = np.concatenate([batch, onehot], axis=1)
+        if isinstance(base, spaces.Box):
+            act, _ = self.model.predict(inputs, deterministic=deterministic)
+            act = np.clip(np.asarray(act)[:, : base.shape[0]], base.low, base.high)
+            return act.astype(base.dtype).reshape(obs.shape[:-1] + base.shape)
+        obs_t, _ = self.model.policy.obs_to_tensor(inputs)
+        n = int(base.n)
         with th.no_grad():
             policy: Any = self.model.policy
             if hasattr(policy, "q_net"):
@@ -301,7 +309,7 @@ class AgentSwitching(WrappedLearner):
             actions = scores.argmax(dim=1).cpu().numpy()
         else:
             actions = th.distributions.Categorical(logits=scores).sample().cpu().numpy()
-        actions = actions + int(switcher.base_action_space.start)
+        actions = actions + int(base.start)
         return actions.reshape(obs.shape[:-1]).astype(np.int64)
 
     def _settings(self) -> dict[str, Any]:

@@ -11,7 +11,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
-from stable_baselines3 import DQN, PPO
+from stable_baselines3 import DQN, PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from threadpoolctl import threadpool_limits
 
@@ -214,6 +214,21 @@ def test_predict_in_level_never_switches_and_takes_the_best_level_action(
     assert single.shape == () and int(single) == int(model.predict_in_level(obs[:1], 2)[0])
     sampled = model.predict_in_level(obs, 2, deterministic=False)
     assert sampled.max() < 19
+
+
+def test_predict_in_level_with_box_actions_drops_the_switch_component() -> None:
+    model = AgentSwitching(SAC, "mf_gym/PendulumMF-v0", seed=0, learning_starts=10, buffer_size=500)
+    base = find_wrapper(model.env, AgentSwitchingWrapper).base_action_space
+    obs = np.random.default_rng(0).uniform(-1.0, 1.0, size=(8, 3)).astype(np.float32)
+    for level in (0, 1):
+        actions = model.predict_in_level(obs, level)
+        assert actions.shape == (8, 1) and actions.dtype == base.dtype
+        assert np.all(actions >= base.low) and np.all(actions <= base.high)
+        onehot = np.zeros((8, 2), dtype=np.float32)
+        onehot[:, level] = 1
+        full, _ = model.model.predict(np.concatenate([obs, onehot], axis=1), deterministic=True)
+        np.testing.assert_allclose(actions, np.clip(full[:, :1], base.low, base.high))
+    assert model.predict_in_level(obs[0], 1).shape == (1,)
 
 
 def test_predict_in_level_refuses_a_level_outside_the_chain() -> None:
