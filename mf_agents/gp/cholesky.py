@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
+from scipy.linalg.blas import dtrsm, dtrsv
 
 FloatArray = NDArray[np.float64]
 
@@ -66,6 +67,15 @@ def safe_cholesky(
     """
     base = np.diag(S) + diag_add
     tried = 0.0
+    if S.shape == (1, 1):  # one sample: the factor is a square root (LAPACK costs ~100 µs)
+        for j in jitters:
+            tried = j
+            value = float(base[0]) + j
+            if not np.isfinite(value):
+                break
+            if value > 0.0 and value >= max(0.5 * (float(diag_add[0]) + j), 1e-10 * scale):
+                return np.array([[np.sqrt(value)]]), j
+        jitters = []
     for j in jitters:
         tried = j
         M = S.copy()
@@ -96,17 +106,23 @@ class BlockCholesky:
     def __init__(self, block_size: int = 256) -> None:
         self.block_size = int(block_size)
         self._panels: list[FloatArray] = []
+        # each panel's diagonal block again, Fortran-ordered for BLAS (a strided view of a
+        # panel is copied by every LAPACK call), with ones on the diagonal past the last row
+        self._diag: list[FloatArray] = []
         self.n = 0
 
     def reset(self) -> None:
         """Forget all rows (panels are kept for reuse)."""
         self.n = 0
+        for D in self._diag:
+            D[:] = np.eye(D.shape[0])
 
     def _ensure(self, n_total: int) -> None:
         bs = self.block_size
         while len(self._panels) * bs < n_total:
             b = len(self._panels)
             self._panels.append(np.zeros((bs, (b + 1) * bs)))
+            self._diag.append(np.asfortranarray(np.eye(bs)))
 
     @property
     def nbytes(self) -> int:
@@ -132,10 +148,31 @@ class BlockCholesky:
             r = X[s:e]
             if s > 0:
                 r -= P[: e - s, :s] @ X[:s]
-            X[s:e] = scipy.linalg.solve_triangular(
-                P[: e - s, s:e], r, lower=True, check_finite=False
-            )
+            X[s:e] = self._diag_solve(b, r, e - s, trans=False)
         return X
+
+    def _diag_solve(self, b: int, r: FloatArray, rows: int, trans: bool) -> FloatArray:
+        """``D⁻¹ r`` (or ``D⁻ᵀ r``) for panel ``b``'s diagonal block ``D`` cut to ``rows``, by
+        BLAS on its Fortran copy. Forward substitution never reads the rows past ``rows``, so
+        there the right-hand side is padded with zeros to the full block (no copy of ``D``);
+        a backward one would read them, so it solves on a copy of the cut block."""
+        bs = self.block_size
+        D = self._diag[b]
+        lower_t = 1 if trans else 0
+        if rows < bs and trans:
+            out: FloatArray = scipy.linalg.solve_triangular(
+                D[:rows, :rows], r, lower=True, trans="T", check_finite=False
+            )
+            return out
+        if rows < bs:
+            pad = np.zeros((bs, *r.shape[1:]))
+            pad[:rows] = r
+            r = pad
+        if r.ndim == 1:
+            x = dtrsv(D, r, lower=1, trans=lower_t)
+        else:
+            x = dtrsm(1.0, D, r, lower=1, trans_a=lower_t)
+        return np.asarray(x[:rows])
 
     def solve_transpose(self, B: FloatArray, n: int | None = None) -> FloatArray:
         """Back substitution ``L[:n, :n]⁻ᵀ B``.
@@ -157,9 +194,7 @@ class BlockCholesky:
             for b2 in range(b + 1, n_blocks):
                 s2, e2 = b2 * bs, min((b2 + 1) * bs, n)
                 r -= self._panels[b2][: e2 - s2, s:e].T @ X[s2:e2]
-            X[s:e] = scipy.linalg.solve_triangular(
-                self._panels[b][: e - s, s:e], r, lower=True, trans="T", check_finite=False
-            )
+            X[s:e] = self._diag_solve(b, r, e - s, trans=True)
         return X
 
     def rows(self, start: int, stop: int) -> FloatArray:
@@ -195,6 +230,7 @@ class BlockCholesky:
             P[o : o + cnt, :n] = L21[i : i + cnt]
             width = min(n + k, P.shape[1])
             P[o : o + cnt, n:width] = L22[i : i + cnt, : width - n]
+            self._diag[b][o : o + cnt, :] = P[o : o + cnt, b * bs : (b + 1) * bs]
             i += cnt
         self.n = n + k
 

@@ -37,7 +37,10 @@ __all__ = [
 
 
 def gaussian_cell_probabilities(
-    grid: Grid, mean: NDArray[np.float64], std: NDArray[np.float64]
+    grid: Grid,
+    mean: NDArray[np.float64],
+    std: NDArray[np.float64],
+    out: NDArray[Any] | None = None,
 ) -> NDArray[np.float64]:
     """Project independent Gaussians on the grid's cells.
 
@@ -49,22 +52,48 @@ def gaussian_cell_probabilities(
         mean: Means of the next states, shape ``(m, d)``.
         std: Standard deviations in the states' units: one per row, shape ``(m,)`` (the
             dimensions share it), or one per row and dimension, shape ``(m, d)``.
+        out: Where to write the result, shape ``(m, n_cells)`` with unit stride along the
+            cells (e.g. ``P[:, a, :]`` of a next-cell table), float64 or float32.
 
     Returns:
-        Shape ``(m, n_cells)``, rows summing to one.
+        Shape ``(m, n_cells)``, rows summing to one (``out`` when given).
     """
-    m = mean.shape[0]
+    m, d = mean.shape[0], len(grid.shape)
     s = np.maximum(np.asarray(std, dtype=np.float64), 1e-9)
-    if s.ndim == 1:
-        s = s[:, None]
-    out = np.ones((m, 1))
-    for dim, n in enumerate(grid.shape):
-        edges = grid.low[dim] + grid.width[dim] * np.arange(n + 1, dtype=np.float64)
-        sd = s[:, dim : dim + 1] if s.shape[1] > 1 else s
-        cdf = ndtr((edges[None, :] - mean[:, dim : dim + 1]) / sd)
-        cdf[:, 0], cdf[:, -1] = 0.0, 1.0
-        p = np.diff(cdf, axis=1)
-        out = (out[:, :, None] * p[:, None, :]).reshape(m, -1)
+    s = np.broadcast_to(s[:, None] if s.ndim == 1 else s, (m, d))
+    # the CDF at every inner edge of every dimension, in one call
+    inner = [
+        grid.low[k] + grid.width[k] * np.arange(1, n, dtype=np.float64)
+        for k, n in enumerate(grid.shape)
+    ]
+    z = np.concatenate(
+        [(inner[k][None, :] - mean[:, k : k + 1]) / s[:, k : k + 1] for k in range(d)], axis=1
+    )
+    cdf = ndtr(z)
+    probs, at = [], 0
+    for n in grid.shape:
+        p = np.empty((m, n))
+        c = cdf[:, at : at + n - 1]
+        p[:, 0] = c[:, 0] if n > 1 else 1.0
+        if n > 1:
+            np.subtract(c[:, 1:], c[:, :-1], out=p[:, 1:-1])
+            p[:, -1] = 1.0 - c[:, -1]
+        probs.append(p)
+        at += n - 1
+    if out is None:
+        out = np.empty((m, grid.n_cells))
+    if d == 1:
+        out[:] = probs[0]
+        return out
+    # the product over dimensions: the last one runs fastest (cell order)
+    head = probs[0]
+    for p in probs[1:-1]:
+        head = (head[:, :, None] * p[:, None, :]).reshape(m, -1)
+    last = probs[-1]
+    if out.flags.c_contiguous and out.dtype == np.float64:
+        np.einsum("mi,mj->mij", head, last, out=out.reshape(m, head.shape[1], last.shape[1]))
+    else:
+        out[:] = np.einsum("mi,mj->mij", head, last).reshape(m, -1)
     return out
 
 

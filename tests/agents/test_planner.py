@@ -227,3 +227,37 @@ def test_learners_plan_incrementally_by_default_and_keep_value_iteration(cls: ty
     old = cls(gym.make("mf_gym/GridNav-v0"), seed=0, planner="value-iteration")
     assert type(old.planner) is MultiFidelityValueIteration
     assert old.planner.max_iter == 1000 and old.planner.sparsity == 1e-6
+
+
+def _cell_probabilities_by_formula(
+    grid: Grid, mean: NDArray[np.float64], std: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The projection written out: per dimension Φ at the edges (outer ones at ±∞), the
+    differences, and their product over dimensions."""
+    from scipy.stats import norm
+
+    m = mean.shape[0]
+    s = np.broadcast_to(std[:, None] if std.ndim == 1 else std, mean.shape)
+    out = np.ones((m, 1))
+    for k, n in enumerate(grid.shape):
+        edges = grid.low[k] + grid.width[k] * np.arange(n + 1)
+        cdf = norm.cdf((edges[None, :] - mean[:, k : k + 1]) / s[:, k : k + 1])
+        cdf[:, 0], cdf[:, -1] = 0.0, 1.0
+        out = (out[:, :, None] * np.diff(cdf, axis=1)[:, None, :]).reshape(m, -1)
+    return out
+
+
+@pytest.mark.parametrize("shape", [(9, 9), (5,), (3, 4, 5), (1, 6)])
+def test_cell_probabilities_match_the_formula_and_fill_a_table_slice(shape: tuple) -> None:
+    rng = np.random.default_rng(len(shape))
+    grid = Grid(low=np.zeros(len(shape)), high=1.5 * np.array(shape, float), shape=shape)
+    mean = rng.uniform(-1.0, 9.0, (13, len(shape)))
+    for std in (rng.uniform(0.1, 2.0, 13), rng.uniform(0.1, 2.0, (13, len(shape)))):
+        expected = _cell_probabilities_by_formula(grid, mean, std)
+        got = gaussian_cell_probabilities(grid, mean, std)
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(got.sum(axis=1), 1.0, rtol=1e-12)
+        table = np.zeros((13, 3, grid.n_cells), dtype=np.float32)
+        assert gaussian_cell_probabilities(grid, mean, std, out=table[:, 1, :]) is not None
+        np.testing.assert_allclose(table[:, 1, :], expected, rtol=1e-6, atol=1e-7)
+        assert not table[:, 0, :].any() and not table[:, 2, :].any()
