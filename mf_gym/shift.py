@@ -350,6 +350,16 @@ class ShiftedLevel(gym.Env[Any, Any]):
     An environment of its own, not a ``gym.Wrapper``: Gymnasium recreates wrappers from the
     spec of what they wrap, and a level is defined by its shift, not by that spec.
 
+    **One time limit for the whole chain.** The environment's own ``TimeLimit`` (its spec's
+    ``max_episode_steps``, or ``make_kwargs["max_episode_steps"]``) would restart at every
+    switch, because a switch resets the target level into the carried state: a learner that
+    switches often would never finish an episode. The level therefore makes the environment
+    without that wrapper and counts the episode's steps itself (``elapsed_steps``, the chain's
+    decisions, whatever the level's ``frame_skip``), truncating at ``max_episode_steps``; the
+    count is the last entry of ``get_state()`` and crosses to the next level with the rest of
+    the state, so an episode lasts ``max_episode_steps`` steps over all the levels it visits.
+    A state placed without that entry (the simulator's state alone) starts the count at 0.
+
     Args:
         env_id: A registered Gymnasium id.
         shift: The level's `Shift` (or a dict, see `Shift.of`).
@@ -369,7 +379,18 @@ class ShiftedLevel(gym.Env[Any, Any]):
         name: str | None = None,
     ) -> None:
         self.shift = Shift.of(shift or {})
-        env = gym.make(env_id, **dict(self.shift.make_kwargs))
+        make_kwargs = dict(self.shift.make_kwargs)
+        limit = make_kwargs.pop("max_episode_steps", None)
+        if limit is None:
+            limit = gym.spec(env_id).max_episode_steps
+        if limit is not None and (not isinstance(limit, int | np.integer) or limit < 1):
+            raise ValueError(f"max_episode_steps must be a whole number >= 1, got {limit!r}")
+        #: The episode's step limit over every level of the chain (``None``: none).
+        self.max_episode_steps: int | None = None if limit is None else int(limit)
+        #: Steps of the current episode, carried across switches in the state.
+        self.elapsed_steps = 0
+        # the level counts the limit itself (see above): no TimeLimit that a switch would reset
+        env = gym.make(env_id, max_episode_steps=-1, **make_kwargs)
         self.env = env
         self.action_space = env.action_space
         self.observation_space = env.observation_space
@@ -395,14 +416,26 @@ class ShiftedLevel(gym.Env[Any, Any]):
     def __getattr__(self, name: str) -> Any:
         # MultiFidelityEnv looks for get_state: offer it only when the level can be placed
         if name == "get_state" and self.access is not None:
-            access = self.access
-            return lambda: access.get(self.env)
+            return self._get_state
         raise AttributeError(name)
 
+    def _get_state(self) -> FloatArray:
+        """The simulator state, then (with a time limit) the episode's elapsed steps."""
+        assert self.access is not None
+        state = self.access.get(self.env)
+        if self.max_episode_steps is None:
+            return state
+        return np.append(state, float(self.elapsed_steps))
+
     def _noisy_obs(self, obs: Any) -> Any:
-        if not self.shift.obs_noise:
-            return obs
+        """The observation with the level's noise, inside a ``Box`` observation space: some
+        environments leave the bounds they declare (LunarLander's height passes 2.5 when the
+        lander climbs high), and the chain refuses an observation outside its space."""
         space = self.observation_space
+        if not self.shift.obs_noise:
+            if isinstance(space, spaces.Box) and not space.contains(obs):
+                return np.clip(obs, space.low, space.high).astype(space.dtype)
+            return obs
         arr = np.asarray(obs, dtype=np.float64)
         arr = arr + self._rng.normal(0.0, self.shift.obs_noise, size=arr.shape)
         if isinstance(space, spaces.Box):
@@ -423,13 +456,23 @@ class ShiftedLevel(gym.Env[Any, Any]):
         options = dict(options or {})
         state = options.pop("state", None)
         obs, info = self.env.reset(seed=seed, options=options or None)
+        self.elapsed_steps = 0
         if state is not None:
             if self.access is None:
                 raise ValueError(f"{self.name} cannot be placed in a state")
             size = self.access.get(self.env).size
             state = np.asarray(state, dtype=np.float64).reshape(-1)
+            if self.max_episode_steps is not None and state.size == size + 1:
+                elapsed = float(state[-1])
+                if not (np.isfinite(elapsed) and elapsed >= 0 and elapsed == int(elapsed)):
+                    raise ValueError(
+                        f"{self.name}'s state ends with the episode's elapsed steps, a whole "
+                        f"number >= 0; got {elapsed}"
+                    )
+                self.elapsed_steps, state = int(elapsed), state[:-1]
             if state.size != size:
-                raise ValueError(f"{self.name}'s state has {size} entries, got {state.size}")
+                clock = " (and the elapsed steps)" if self.max_episode_steps is not None else ""
+                raise ValueError(f"{self.name}'s state has {size} entries{clock}, got {state.size}")
             obs = self.access.set(self.env, state)
         return self._noisy_obs(obs), info
 
@@ -440,6 +483,9 @@ class ShiftedLevel(gym.Env[Any, Any]):
             total += float(reward)
             if terminated or truncated:
                 break
+        self.elapsed_steps += 1
+        if self.max_episode_steps is not None and self.elapsed_steps >= self.max_episode_steps:
+            truncated = True
         if self.shift.transition_noise and not (terminated or truncated):
             assert self.access is not None
             s = self.access.get(self.env)

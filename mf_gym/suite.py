@@ -18,14 +18,16 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from mf_gym.core import MultiFidelityEnv
 from mf_gym.shift import shifted_chain
+from mf_gym.spaces import Grid
 
-__all__ = ["SUITE", "SuiteChain", "make_suite_chain"]
+__all__ = ["MOUNTAIN_CAR_CELLS", "SUITE", "SuiteChain", "make_suite_chain", "mountain_car_planner"]
 
 
 class SuiteChain(NamedTuple):
@@ -38,12 +40,17 @@ class SuiteChain(NamedTuple):
         reward_range: The bounds of one step's reward at every level, from the environment's
             reward function (``None`` where it has no finite bounds); learners derive their
             scales from it instead of probing the chain with random actions.
+        planner: ``planner()`` returns the chain's ``reward_fn``, ``terminal_fn`` and ``grid``
+            (keyword arguments of `MultiFidelityEnv`) for the model-based learners, which plan
+            on a grid over the observation; ``None`` where no grid fits (see
+            `mountain_car_planner`).
     """
 
     env_id: str
     levels: tuple[dict[str, Any], ...]
     description: str
     reward_range: tuple[float, float] | None = None
+    planner: Callable[[], dict[str, Any]] | None = None
 
 
 #: The cheap cart-pole: other physics and wider failure limits (CartPole's limits are attributes
@@ -62,6 +69,45 @@ _PENDULUM_SIM = {"g": 4.0, "m": 0.5}
 
 #: Pendulum's step reward ``-(θ² + 0.1 θ̇² + 0.001 u²)``, ``|θ| <= π``, ``|θ̇| <= 8``, ``|u| <= 2``.
 _PENDULUM_REWARDS = (-(np.pi**2 + 0.1 * 8.0**2 + 0.001 * 2.0**2), 0.0)
+
+#: MountainCar's goal: the car at ``x >= 0.5`` moving right (``goal_velocity`` 0).
+_MOUNTAIN_CAR_GOAL = 0.5
+#: Cells of MountainCar's planner grid per dimension (position, velocity).
+MOUNTAIN_CAR_CELLS = (20, 20)
+
+
+def _mountain_car_reward(s: Any, a: Any, s_next: Any) -> float:
+    """MountainCar's reward: -1 for every step, the one into the goal included."""
+    return -1.0
+
+
+def _mountain_car_terminal(s: Any) -> bool:
+    """Whether observation ``s = (x, v)`` ends MountainCar's episode (the car at the flag)."""
+    return bool(float(s[0]) >= _MOUNTAIN_CAR_GOAL and float(s[1]) >= 0.0)
+
+
+def mountain_car_planner() -> dict[str, Any]:
+    """What GP-VI-MFRL plans MountainCar with: its reward, its goal and a grid over its whole
+    observation space, position ``[-1.2, 0.6]`` by velocity ``[-0.07, 0.07]`` in
+    `MOUNTAIN_CAR_CELLS` (cells of 0.09 and 0.007: a step moves the car by at most 0.8 and
+    0.5 of a cell).
+
+    The other suite chains get no grid: Pendulum, HalfCheetah and Hopper act with ``Box``
+    actions (the planner enumerates a discrete action set); CartPole (4 dimensions, two of
+    them unbounded velocities), Acrobot (6) and LunarLander (8, two of them contact flags)
+    would need ``n**d`` cells, 20 a dimension being 160 000, 6.4e7 and 2.6e10 cells, each
+    replanned after every sample.
+    """
+    import gymnasium as gym
+
+    space = gym.make("MountainCar-v0").observation_space
+    assert isinstance(space, gym.spaces.Box)
+    return {
+        "reward_fn": _mountain_car_reward,
+        "terminal_fn": _mountain_car_terminal,
+        "grid": Grid(space.low, space.high, MOUNTAIN_CAR_CELLS),
+    }
+
 
 #: The suite, by registered name (``mf_gym/<name>-v0``).
 SUITE: dict[str, SuiteChain] = {
@@ -83,12 +129,14 @@ SUITE: dict[str, SuiteChain] = {
         ({"force": 0.002}, {}),
         "engine 2x stronger",
         (-1.0, -1.0),
+        mountain_car_planner,
     ),
     "MountainCarMF3": SuiteChain(
         "MountainCar-v0",
         ({"force": 0.002}, {"force": 0.0015}, {}),
         "engine 2x stronger; then 1.5x stronger",
         (-1.0, -1.0),
+        mountain_car_planner,
     ),
     "AcrobotMF": SuiteChain(
         "Acrobot-v1",
@@ -149,4 +197,7 @@ def make_suite_chain(suite_name: str, **chain_kwargs: Any) -> MultiFidelityEnv:
     chain_kwargs.setdefault("costs", (1.0, 100.0) if len(entry.levels) == 2 else (1.0, 10.0, 100.0))
     if entry.reward_range is not None:
         chain_kwargs.setdefault("reward_range", entry.reward_range)
+    if entry.planner is not None:
+        for key, value in entry.planner().items():
+            chain_kwargs.setdefault(key, value)
     return shifted_chain(entry.env_id, entry.levels, **chain_kwargs)

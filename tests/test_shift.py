@@ -138,7 +138,7 @@ def test_a_users_state_access_places_any_environment() -> None:
 
 def test_a_classic_control_state_of_the_wrong_size_is_refused() -> None:
     level = ShiftedLevel("CartPole-v1")
-    with pytest.raises(ValueError, match="4 entries, got 2"):
+    with pytest.raises(ValueError, match=r"4 entries \(and the elapsed steps\), got 2"):
         level.reset(seed=0, options={"state": [0.0, 0.0]})
     assert isinstance(level.access, ClassicControlState)
 
@@ -183,7 +183,7 @@ def test_a_placed_lunar_lander_is_rewarded_for_its_own_progress_only() -> None:
 def test_a_lunar_lander_state_of_the_wrong_size_is_refused() -> None:
     level = ShiftedLevel("LunarLander-v3")
     assert isinstance(level.access, LunarLanderState)
-    with pytest.raises(ValueError, match="33 entries, got 3"):
+    with pytest.raises(ValueError, match=r"33 entries \(and the elapsed steps\), got 3"):
         level.reset(seed=0, options={"state": [0.0, 0.0, 0.0]})
 
 
@@ -225,3 +225,48 @@ def test_suite_chains_run_in_sb3s_subproc_vec_env_with_agent_switching() -> None
         obs, _, _, info = envs.step(actions)
     assert {"fidelity", "cost"} <= set(info[0])
     envs.close()
+
+
+def test_one_time_limit_for_the_chain_whatever_the_switches() -> None:
+    # a switch resets the target level into the carried state: the level's own TimeLimit would
+    # restart there, and an agent switching every step would never end an episode
+    env = gym.make("mf_gym/PendulumMF-v0")
+    chain: Any = env.unwrapped
+    assert [level.max_episode_steps for level in chain.envs] == [200, 200]
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for t in range(1, 201):
+        chain.set_fidelity(t % 2)
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert chain.get_state()[-1] == t  # the count crosses with the state
+        if terminated or truncated:
+            break
+    assert (t, truncated) == (200, True)
+    env.reset(seed=1)
+    assert chain.get_state()[-1] == 0.0
+
+
+def test_a_placed_state_carries_its_elapsed_steps_or_starts_them_at_zero() -> None:
+    level = ShiftedLevel("CartPole-v1", {"make_kwargs": {"max_episode_steps": 3}})
+    assert level.max_episode_steps == 3
+    level.reset(seed=0, options={"state": [0.0, 0.0, 0.01, 0.0, 2.0]})
+    assert level.elapsed_steps == 2
+    assert level.step(0)[3]  # the third step of the episode ends it
+    level.reset(seed=0, options={"state": [0.0, 0.0, 0.01, 0.0]})  # the simulator's state alone
+    assert level.elapsed_steps == 0
+    with pytest.raises(ValueError, match=r"elapsed steps, a whole number >= 0; got 1\.5"):
+        level.reset(seed=0, options={"state": [0.0, 0.0, 0.01, 0.0, 1.5]})
+    with pytest.raises(ValueError, match="max_episode_steps must be a whole number >= 1"):
+        ShiftedLevel("CartPole-v1", {"make_kwargs": {"max_episode_steps": 0}})
+
+
+def test_an_observation_outside_the_declared_bounds_is_clipped_into_them() -> None:
+    # LunarLander declares a height within ±2.5 but does not keep it there: the chain would
+    # refuse the observation of a lander that climbs that high
+    level = ShiftedLevel("LunarLander-v3")
+    level.reset(seed=0)
+    state = level.get_state()
+    state[1] = 30.0  # the lander's height, far above the viewport
+    obs, _ = level.reset(seed=0, options={"state": state})
+    assert level.observation_space.contains(obs)
+    assert obs[1] == pytest.approx(2.5)
