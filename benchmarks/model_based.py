@@ -164,11 +164,10 @@ def run_readings(steps: int, seed: int, env_id: str, planner: str) -> dict[str, 
     grid = model.grid
     assert grid is not None
     tables = sum(m.probabilities().nbytes for m in model.models.values())
-    built: Any = model.planner  # both planners keep their sparse rows in _T
-    sparse_bytes = sum(
-        T.data.nbytes + T.indices.nbytes + T.indptr.nbytes for Ts in built._T for T in Ts
-    )
-    nnz = [sum(T.nnz for T in Ts) for Ts in built._T]
+    built: Any = model.planner
+    sparse_bytes = built.nbytes()  # the compiled rows (and what the planner keeps beside them)
+    A = int(model.action_space.n)  # type: ignore[attr-defined]
+    nnz = [sum(built.rows(k, a).nnz for a in range(A)) for k in range(built.d)]
     env.close()
     return {
         "chain": env_id,

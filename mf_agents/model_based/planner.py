@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
-from scipy.special import ndtr
 
+from mf_agents.model_based import _sweeping
 from mf_gym import Grid
 
 __all__ = [
@@ -60,40 +60,17 @@ def gaussian_cell_probabilities(
     """
     m, d = mean.shape[0], len(grid.shape)
     s = np.maximum(np.asarray(std, dtype=np.float64), 1e-9)
-    s = np.broadcast_to(s[:, None] if s.ndim == 1 else s, (m, d))
-    # the CDF at every inner edge of every dimension, in one call
-    inner = [
-        grid.low[k] + grid.width[k] * np.arange(1, n, dtype=np.float64)
-        for k, n in enumerate(grid.shape)
-    ]
-    z = np.concatenate(
-        [(inner[k][None, :] - mean[:, k : k + 1]) / s[:, k : k + 1] for k in range(d)], axis=1
-    )
-    cdf = ndtr(z)
-    probs, at = [], 0
-    for n in grid.shape:
-        p = np.empty((m, n))
-        c = cdf[:, at : at + n - 1]
-        p[:, 0] = c[:, 0] if n > 1 else 1.0
-        if n > 1:
-            np.subtract(c[:, 1:], c[:, :-1], out=p[:, 1:-1])
-            p[:, -1] = 1.0 - c[:, -1]
-        probs.append(p)
-        at += n - 1
+    s = np.ascontiguousarray(np.broadcast_to(s[:, None] if s.ndim == 1 else s, (m, d)))
     if out is None:
         out = np.empty((m, grid.n_cells))
-    if d == 1:
-        out[:] = probs[0]
-        return out
-    # the product over dimensions: the last one runs fastest (cell order)
-    head = probs[0]
-    for p in probs[1:-1]:
-        head = (head[:, :, None] * p[:, None, :]).reshape(m, -1)
-    last = probs[-1]
-    if out.flags.c_contiguous and out.dtype == np.float64:
-        np.einsum("mi,mj->mij", head, last, out=out.reshape(m, head.shape[1], last.shape[1]))
-    else:
-        out[:] = np.einsum("mi,mj->mij", head, last).reshape(m, -1)
+    _sweeping.cell_probabilities(
+        np.asarray(grid.low, dtype=np.float64),
+        np.asarray(grid.width, dtype=np.float64),
+        np.asarray(grid.shape, dtype=np.int64),
+        np.ascontiguousarray(mean, dtype=np.float64),
+        s,
+        out,
+    )
     return out
 
 
@@ -149,12 +126,26 @@ class MultiFidelityValueIteration:
         self.cell_maps = cell_maps if cell_maps is not None else [ident] * (self.d - 1)
         self.tol, self.max_iter, self.sparsity = tol, max_iter, sparsity
         self.Q = [np.full((n, n_actions), v_max, dtype=np.float64) for _ in range(self.d)]
-        # Per level and action: the sparse next-cell matrix (n, n) and the expected reward (n,).
-        self._T: list[list[sparse.csr_matrix]] = [
-            [sparse.csr_matrix((n, n)) for _ in range(n_actions)] for _ in range(self.d)
-        ]
+        # Per level, (cell, action): the expected reward
         self._R = np.zeros((self.d, n, n_actions))
+        self._init_rows()
         self.sweeps = 0
+
+    def _init_rows(self) -> None:
+        """Empty compiled models: per level and action a sparse next-cell matrix ``(n, n)``."""
+        n = self.grid.n_cells
+        self._T: list[list[sparse.csr_matrix]] = [
+            [sparse.csr_matrix((n, n)) for _ in range(self.n_actions)] for _ in range(self.d)
+        ]
+
+    def rows(self, level: int, action: int) -> sparse.csr_matrix:
+        """Level ``level``'s compiled next-cell rows for ``action``, ``(n_cells, n_cells)``
+        (empty rows where the level does not know the pair)."""
+        return self._T[level][action]
+
+    def nbytes(self) -> int:
+        """Bytes of the compiled rows of every level."""
+        return sum(T.data.nbytes + T.indices.nbytes + T.indptr.nbytes for Ts in self._T for T in Ts)
 
     def _compile(self, k: int, a: int, P: NDArray[np.float64], known: NDArray[np.bool_]) -> None:
         n = self.grid.n_cells
@@ -251,18 +242,6 @@ def _row_max(q: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
-def _ranks(lengths: NDArray[np.int64]) -> NDArray[np.int64]:
-    """``0, …, lengths[j] - 1`` for every ``j``, concatenated."""
-    if lengths.size == 0:
-        return np.empty(0, dtype=np.int64)
-    offsets = np.cumsum(lengths) - lengths
-    return np.arange(int(offsets[-1] + lengths[-1])) - np.repeat(offsets, lengths)
-
-
-#: Grids of at most this many (cell, action) pairs keep every action's rows in one matrix.
-STACK_PAIRS = 10**4
-
-
 class PrioritisedSweeping(MultiFidelityValueIteration):
     """Multi-fidelity value iteration that backs up only the pairs whose backup moved.
 
@@ -271,11 +250,13 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
     priority is its Bellman residual ``|B_i Q_i - Q_i|``. After a sample it recompiles only the
     rows of the (level, action) whose model moved, backs those pairs up exactly, and then, in
     rounds, sets every pair whose residual exceeds ``γ · tol`` to its backup and adds
-    ``γ Σ_c' P(c' | c, a) ΔV(c')`` to every backup, ``ΔV`` the change of ``V`` at the cells of
-    those pairs (one sparse product per level whose model is used: non-zero only at the
-    predecessors of the cells whose value moved). Levels are planned lowest first: the pairs
-    that no level ``k >= i`` knows take ``Q_{i-1}(ρ_i(c), a) + β_i`` exactly, so a change at
-    level ``i - 1`` reaches level ``i`` through the cells where ``Q_{i-1}`` moved.
+    ``γ P(c' | c, a) ΔV(c')`` to the backup of every pair ``(c, a)`` whose model reaches a cell
+    ``c'`` whose value moved (each level keeps its rows transposed, so a change reaches exactly
+    its predecessors). Levels are planned lowest first: the pairs that no level ``k >= i``
+    knows take ``Q_{i-1}(ρ_i(c), a) + β_i`` exactly, so a change at level ``i - 1`` reaches
+    level ``i`` through the cells where ``Q_{i-1}`` moved. The loops over rows and pairs are
+    compiled with numba (``mf_agents.model_based._sweeping``, cached on disk after the first
+    call).
 
     **The same answer as value iteration.** On return every pair's residual is at most
     ``γ · tol``, as after a sweep of
@@ -352,17 +333,8 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         self.watch, self.refresh_every = float(watch), int(refresh_every)
         n, A, d = grid.n_cells, n_actions, self.d
         self._n = n
-        self._alive = ~self.terminal
-        self._reward_flat = np.asarray(reward, dtype=np.float64).reshape(-1)
-        # per level: the rows compiled, and whether each summed to one at its last full read
-        self._compiled = [np.zeros((n, A), dtype=bool) for _ in range(d)]
-        self._normalised = [np.zeros((n, A), dtype=bool) for _ in range(d)]
-        # per level and action: the watched next cells of every row (CSR pattern over cells)
-        self._watch_ptr = [[np.zeros(n + 1, dtype=np.int64) for _ in range(A)] for _ in range(d)]
-        self._watch_cols = [[np.empty(0, dtype=np.int32) for _ in range(A)] for _ in range(d)]
-        # per level: every action's rows stacked, row c·A + a (one product updates every pair)
-        self._stack = n * A <= STACK_PAIRS
-        self._stacked = [sparse.csr_matrix((A * n, n)) for _ in range(d)]
+        self._alive = np.ascontiguousarray(~self.terminal)
+        self._reward_flat = np.ascontiguousarray(reward, dtype=np.float64).reshape(-1)
         # per planned level: the source of every pair, its backup, V, and the Q last returned
         self._src = [np.full(n * A, -1, dtype=np.int64) for _ in range(d)]
         self._b = [np.full(n * A, v_max, dtype=np.float64) for _ in range(d)]
@@ -371,162 +343,91 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         self._calls = 0
         self.backups = self.rows_read = 0
 
+    def _init_rows(self) -> None:
+        """Per level, in pair order ``p = c·A + a``: the compiled rows (CSR over next cells)
+        and their transpose, the watched cells of every row, and whether each row was compiled
+        and summed to one at its last full read."""
+        n, A, d = self.grid.n_cells, self.n_actions, self.d
+        pairs = n * A
+
+        def empty_ptr() -> NDArray[np.int64]:
+            return np.zeros(pairs + 1, dtype=np.int64)
+
+        self._ptr = [empty_ptr() for _ in range(d)]
+        self._col = [np.empty(0, dtype=np.int32) for _ in range(d)]
+        self._val = [np.empty(0, dtype=np.float64) for _ in range(d)]
+        self._wptr = [empty_ptr() for _ in range(d)]
+        self._wcol = [np.empty(0, dtype=np.int32) for _ in range(d)]
+        self._tptr = [np.zeros(n + 1, dtype=np.int64) for _ in range(d)]
+        self._tpair = [np.empty(0, dtype=np.int32) for _ in range(d)]
+        self._tval = [np.empty(0, dtype=np.float64) for _ in range(d)]
+        self._compiled = [np.zeros(pairs, dtype=bool) for _ in range(d)]
+        self._normalised = [np.zeros(pairs, dtype=bool) for _ in range(d)]
+
+    def rows(self, level: int, action: int) -> sparse.csr_matrix:
+        """Level ``level``'s compiled next-cell rows for ``action``, ``(n_cells, n_cells)``
+        (empty rows where the level does not know the pair)."""
+        n, A = self._n, self.n_actions
+        ptr = self._ptr[level]
+        pairs = np.arange(n) * A + action
+        lens = ptr[pairs + 1] - ptr[pairs]
+        at = _segments(ptr[pairs], lens)
+        indptr = np.concatenate(([0], np.cumsum(lens)))
+        return sparse.csr_matrix((self._val[level][at], self._col[level][at], indptr), shape=(n, n))
+
+    @property
+    def _T(self) -> list[list[sparse.csr_matrix]]:  # type: ignore[override]
+        """Every level's and action's `rows` (built on each read, for inspection)."""
+        return [[self.rows(k, a) for a in range(self.n_actions)] for k in range(self.d)]
+
+    def nbytes(self) -> int:
+        """Bytes of the compiled rows of every level, their transposes and watch patterns."""
+        parts = (
+            self._ptr,
+            self._col,
+            self._val,
+            self._wptr,
+            self._wcol,
+            self._tptr,
+            self._tpair,
+            self._tval,
+        )
+        return sum(x.nbytes for arrays in parts for x in arrays)
+
     # ------------------------------------------------------------------ compiling rows
-    def _recompile(self, k: int, a: int, P: NDArray[Any], known: NDArray[np.bool_]) -> None:
-        """Recompile level ``k``'s rows for action ``a`` from ``P`` (shape ``(n, A, n)``),
-        reading in full only the rows whose watched cells no longer bound the row."""
-        n, A, s = self._n, self.n_actions, self.sparsity
-        now, before = known[:, a], self._compiled[k][:, a]
-        if not now.any() and not before.any():
+    def _recompile(self, k: int, actions: list[int], P: NDArray[Any], known: NDArray[Any]) -> None:
+        """Recompile level ``k``'s rows of ``actions`` from ``P`` (shape ``(n, A, n)``),
+        reading in full only the rows whose watched cells no longer bound the row, and
+        rebuild the level's transpose."""
+        redo = np.zeros(self.n_actions, dtype=bool)
+        redo[actions] = True
+        now = np.ascontiguousarray(known, dtype=bool).reshape(-1)
+        if not now[np.repeat(redo[None, :], self._n, axis=0).reshape(-1)].any() and not (
+            self._compiled[k].reshape(self._n, -1)[:, redo].any()
+        ):
             return
-        flat = P.reshape(-1)
-        ptr, wcols = self._watch_ptr[k][a], self._watch_cols[k][a]
-        # rows that can be read through their watched cells
-        rows = np.flatnonzero(now & before & self._normalised[k][:, a])
-        lens = ptr[rows + 1] - ptr[rows]
-        rows, lens = rows[lens > 0], lens[lens > 0]
-        if rows.size:
-            idx = _segments(ptr[rows], lens)
-            cols = wcols[idx]
-            seg = np.repeat(np.arange(rows.size), lens)
-            raw = flat[(np.repeat(rows, lens) * A + a) * n + cols].astype(np.float64)
-            outside = 1.0 - np.bincount(seg, weights=raw, minlength=rows.size)
-            bounded = outside < 0.5 * s
-            ok = bounded[seg]
-            rows, lens, cols, raw = rows[bounded], lens[bounded], cols[ok], raw[ok]
-            seg = np.repeat(np.arange(rows.size), lens)
-        else:
-            cols, seg = np.empty(0, dtype=np.int32), np.empty(0, dtype=np.int64)
-            raw = np.empty(0)
-        unread = now.copy()
-        unread[rows] = False
-        full = np.flatnonzero(unread)
-        self.rows_read += full.size
-        block = np.asarray(P[full, a, :], dtype=np.float64)
-        totals = block.sum(axis=1)
-        self._normalised[k][full, a] = np.abs(totals - 1.0) <= 0.25 * s
-        # the new watch pattern: kept rows keep theirs, rows read in full get a new one
-        if full.size or rows.size < np.count_nonzero(np.diff(ptr)):
-            wmask = block >= s * self.watch
-            wlen = np.zeros(n, dtype=np.int64)
-            wlen[rows], wlen[full] = lens, wmask.sum(axis=1)
-            new_ptr = np.concatenate(([0], np.cumsum(wlen)))
-            new_cols = np.empty(int(new_ptr[-1]), dtype=np.int32)
-            new_cols[np.repeat(new_ptr[rows], lens) + _ranks(lens)] = cols
-            fc = np.nonzero(wmask)[1]
-            flen = wlen[full]
-            new_cols[np.repeat(new_ptr[full], flen) + _ranks(flen)] = fc
-            self._watch_ptr[k][a], self._watch_cols[k][a] = new_ptr, new_cols
-        # the compiled rows: entries at or above the sparsity, renormalised
-        keep = raw >= s
-        kseg, kcols, kval = seg[keep], cols[keep], raw[keep]
-        klen = np.bincount(kseg, minlength=rows.size)
-        kval = kval / np.bincount(kseg, weights=kval, minlength=rows.size)[kseg]
-        cmask = block >= s
-        cr, cc = np.nonzero(cmask)
-        cval = block[cmask]
-        clen = cmask.sum(axis=1)
-        csum = np.bincount(cr, weights=cval, minlength=full.size)
-        cval = cval / csum[cr]
-        tlen = np.zeros(n, dtype=np.int64)
-        tlen[rows], tlen[full] = klen, clen
-        indptr = np.concatenate(([0], np.cumsum(tlen))).astype(np.int32)
-        indices = np.empty(int(indptr[-1]), dtype=np.int32)
-        data = np.empty(int(indptr[-1]))
-        at = np.repeat(indptr[rows], klen) + _ranks(klen)
-        indices[at], data[at] = kcols, kval
-        at = np.repeat(indptr[full], clen) + _ranks(clen)
-        indices[at], data[at] = cc, cval
-        self._T[k][a] = sparse.csr_matrix((data, indices, indptr), shape=(n, n))
-        # expected immediate reward of every compiled row
-        owner = np.repeat(np.arange(n), tlen)
-        if self.reward.ndim == 1:
-            r = self._reward_flat[indices]
-        else:
-            r = self._reward_flat[(owner * A + a) * n + indices]
-        self._R[k, :, a] = np.bincount(owner, weights=data * r, minlength=n)
-        self._compiled[k][:, a] = now
-
-    def _concatenate(self, k: int) -> None:
-        """Stack level ``k``'s rows of every action, row ``c·A + a`` (small grids only: on a
-        large one copying every action's rows after each sample costs more than a product per
-        action)."""
-        if not self._stack:
-            return
-        n, A = self._n, self.n_actions
-        rows = self._T[k]
-        sizes = np.cumsum([0] + [T.nnz for T in rows])
-        starts = np.stack([T.indptr for T in rows]).astype(np.int64)  # (A, n + 1)
-        lens = np.diff(starts, axis=1)
-        ptr = np.concatenate(([0], np.cumsum(lens.T.reshape(-1))))  # rows in pair order
-        shift = ptr[:-1].reshape(n, A).T - (sizes[:-1, None] + starts[:, :-1])
-        at = np.repeat(shift.reshape(-1), lens.reshape(-1)) + np.arange(sizes[-1])
-        cols = np.empty(sizes[-1], dtype=np.int32)
-        data = np.empty(sizes[-1])
-        cols[at] = np.concatenate([T.indices for T in rows])
-        data[at] = np.concatenate([T.data for T in rows])
-        self._stacked[k] = sparse.csr_matrix((data, cols, ptr), shape=(n * A, n))
-
-    # ------------------------------------------------------------------ backups
-    def _backup(
-        self,
-        i: int,
-        pairs: NDArray[np.int64],
-        src: NDArray[np.int64],
-        b: NDArray[np.float64],
-        V: NDArray[np.float64],
-    ) -> None:
-        """``b[p] = R(p) + γ Σ P(c' | p) V(c')`` at level ``i`` for the known ``pairs``."""
-        A = self.n_actions
-        for k in range(i, self.d):
-            sel = pairs[src[pairs] == k]
-            if not sel.size:
-                continue
-            c, a = np.divmod(sel, A)
-            if self._stack:
-                parts = [(self._stacked[k], sel, sel)]
-            else:
-                parts = [(self._T[k][j], sel[a == j], c[a == j]) for j in np.unique(a)]
-            for M, these, row in parts:
-                starts = M.indptr[row]
-                lens = M.indptr[row + 1] - starts
-                at = _segments(starts, lens)
-                owner = np.repeat(np.arange(these.size), lens)
-                values = M.data[at] * V[M.indices[at]]
-                expected = np.bincount(owner, weights=values, minlength=these.size)
-                b[these] = self._R[k].reshape(-1)[these] + self.gamma * expected
-
-    def _propagate(
-        self,
-        i: int,
-        sources: list[NDArray[np.bool_] | None],
-        q: NDArray[np.float64],
-        b: NDArray[np.float64],
-        V: NDArray[np.float64],
-    ) -> bool:
-        """After some of ``q`` moved: bring ``V`` up to date and add ``γ Σ_c' P(c' | p) ΔV(c')``
-        to every backup (``sources[k]``: the pairs whose source at level ``i`` is level ``k``,
-        ``None`` for all the rows level ``k`` has). False when no value moved."""
-        n, A = self._n, self.n_actions
-        new = _row_max(q.reshape(n, A)) * self._alive
-        change = new - V
-        if not change.any():
-            return False
-        V[:] = new
-        change *= self.gamma
-        for k in range(i, self.d):
-            if self._stack:
-                if self._stacked[k].nnz == 0:
-                    continue
-                moved = self._stacked[k] @ change
-            else:
-                moved = np.zeros(n * A)
-                for a, T in enumerate(self._T[k]):
-                    if T.nnz:
-                        moved[a::A] = T @ change
-            mine = sources[k]
-            b += moved if mine is None else moved * mine
-        return True
+        ptr, col, val, wptr, wcol, read = _sweeping.recompile(
+            np.ascontiguousarray(P),
+            self.n_actions,
+            redo,
+            now,
+            self._compiled[k],
+            self._normalised[k],
+            self._ptr[k],
+            self._col[k],
+            self._val[k],
+            self._wptr[k],
+            self._wcol[k],
+            self._R[k].reshape(-1),
+            self._reward_flat,
+            self.reward.ndim == 1,
+            self.sparsity,
+            self.watch,
+        )
+        self._ptr[k], self._col[k], self._val[k] = ptr, col, val
+        self._wptr[k], self._wcol[k] = wptr, wcol
+        self._tptr[k], self._tpair[k], self._tval[k] = _sweeping.transpose(self._n, ptr, col, val)
+        self.rows_read += int(read)
 
     # ------------------------------------------------------------------ planning
     def plan(
@@ -552,24 +453,20 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         self.rows_read = 0
         todo: Mapping[int, list[int] | None]
         todo = {k: None for k in range(d)} if changed is None else changed
-        moved_rows = [np.zeros((n, A), dtype=bool) for _ in range(d)]
-        touched = [False] * d
+        moved = [np.zeros(A, dtype=bool) for _ in range(d)]
         for k, actions in todo.items():
             acts = list(range(A)) if actions is None else [int(a) for a in actions]
-            for a in acts:
-                self._recompile(k, a, P[k], known[k])
-                moved_rows[k][:, a] = True
             if acts:
-                self._concatenate(k)
-                touched[k] = True
+                self._recompile(k, acts, P[k], known[k])
+                moved[k][acts] = True
         fresh = changed is None or self._calls % self.refresh_every == 0
         source = np.full(n * A, -1, dtype=np.int64)
         sources: list[NDArray[np.int64]] = [source] * d
         for i in range(d - 1, -1, -1):
-            source = np.where((source < 0) & known[i].reshape(-1), i, source)
+            source = np.where((source < 0) & np.asarray(known[i]).reshape(-1), i, source)
             sources[i] = source
-        # a top-level row is its pair's source at every level when the rows are the known ones
-        exact = [k == d - 1 and np.array_equal(self._compiled[k], known[k]) for k in range(d)]
+        rows = (tuple(self._ptr), tuple(self._col), tuple(self._val), tuple(self._R.reshape(d, -1)))
+        columns = (tuple(self._tptr), tuple(self._tpair), tuple(self._tval))
         thr = self.gamma * self.tol
         self.sweeps = self.backups = 0
         for i in range(d):
@@ -583,11 +480,11 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
             else:
                 stale = src != self._src[i]
                 for k in range(i, d):
-                    if touched[k]:
-                        stale |= (src == k) & moved_rows[k].reshape(-1)
+                    if moved[k].any():
+                        stale |= (src == k) & np.tile(moved[k], n)
                 redo = np.flatnonzero(stale & (src >= 0))
             if redo.size:
-                self._backup(i, redo, src, b, V)
+                _sweeping.backup(redo, src, b, V, self.gamma, *rows)
                 self.backups += redo.size
             unknown = src < 0
             if i == 0:
@@ -596,19 +493,11 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
                 prior = (self.Q[i - 1][self.cell_maps[i - 1]] + self.beta[i]).reshape(-1)
                 b[unknown] = prior[unknown]
             # unknown pairs take their prior exactly, known ones their backup within γ·tol
-            jump = np.flatnonzero(unknown & (q != b))
-            mine = [None if exact[k] else src == k for k in range(d)]
-            if jump.size:
-                q[jump] = b[jump]
-                self._propagate(i, mine, q, b, V)
-            for _ in range(self.max_iter):
-                act = np.flatnonzero(np.abs(b - q) > thr)
-                if not act.size:
-                    break
-                q[act] = b[act]
-                self.sweeps += 1
-                self.backups += act.size
-                self._propagate(i, mine, q, b, V)
+            rounds, backups = _sweeping.settle(
+                i, q, b, V, src, self._alive, A, self.gamma, thr, self.max_iter, *columns
+            )
+            self.sweeps += int(rounds)
+            self.backups += int(backups)
             self._src[i] = src
         self._seen = [q.copy() for q in self.Q]
         return self.Q

@@ -1,0 +1,351 @@
+"""The compiled loops of `PrioritisedSweeping` (numba).
+
+A level's compiled model is kept in pair order: row ``p = c·A + a`` of a CSR matrix over next
+cells (``ptr``, ``col``, ``val``), its expected reward ``R[p]``, and the transpose of the same
+matrix (``tptr``, ``tpair``, ``tval``: for each next cell, the pairs that reach it and with what
+probability) so that a change of ``V`` at a cell reaches exactly the backups that read it.
+``watch`` rows (``wptr``, ``wcol``) are the next cells each row watches (see the planner).
+
+Every function is compiled on first use and cached on disk (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True)
+def recompile(
+    P: Any,
+    A: int,
+    redo: Any,
+    now: Any,
+    compiled: Any,
+    normalised: Any,
+    ptr: Any,
+    col: Any,
+    val: Any,
+    wptr: Any,
+    wcol: Any,
+    R: Any,
+    reward: Any,
+    reward_per_cell: bool,
+    sparsity: float,
+    watch: float,
+) -> Any:
+    """Level rows after the actions ``redo`` (bool, ``(A,)``) moved, from ``P (n, A, n)``.
+
+    Rows of other actions are copied. A row of a moved action that was compiled, summed to one
+    at its last full read and still is known is read at its watched cells only, while the mass
+    outside them stays below ``sparsity / 2``; any other known row is read in full (and its
+    watch pattern and ``normalised`` flag renewed). Kept entries are those at or above
+    ``sparsity``, renormalised. Updates ``compiled``, ``normalised`` and ``R`` in place.
+
+    Returns:
+        ``(ptr, col, val, wptr, wcol, rows_read)``, the new rows and watch patterns.
+    """
+    n = P.shape[0]
+    pairs = n * A
+    s = sparsity
+    mode = np.zeros(pairs, dtype=np.int8)  # 0 copy, 1 empty, 2 watched, 3 full
+    klen = np.zeros(pairs, dtype=np.int64)
+    wlen = np.zeros(pairs, dtype=np.int64)
+    rows_read = 0
+    for p in range(pairs):
+        c, a = p // A, p % A
+        if not redo[a]:
+            klen[p] = ptr[p + 1] - ptr[p]
+            wlen[p] = wptr[p + 1] - wptr[p]
+            continue
+        if not now[p]:
+            mode[p] = 1
+            continue
+        w0, w1 = wptr[p], wptr[p + 1]
+        if compiled[p] and normalised[p] and w1 > w0:
+            inside = 0.0
+            kept = 0
+            for j in range(w0, w1):
+                x = np.float64(P[c, a, wcol[j]])
+                inside += x
+                if x >= s:
+                    kept += 1
+            if 1.0 - inside < 0.5 * s:
+                mode[p] = 2
+                klen[p] = kept
+                wlen[p] = w1 - w0
+                continue
+        mode[p] = 3
+        rows_read += 1
+        kept = 0
+        watched = 0
+        for j in range(n):
+            x = np.float64(P[c, a, j])
+            if x >= s:
+                kept += 1
+            if x >= s * watch:
+                watched += 1
+        klen[p] = kept
+        wlen[p] = watched
+    new_ptr = np.zeros(pairs + 1, dtype=np.int64)
+    new_wptr = np.zeros(pairs + 1, dtype=np.int64)
+    for p in range(pairs):
+        new_ptr[p + 1] = new_ptr[p] + klen[p]
+        new_wptr[p + 1] = new_wptr[p] + wlen[p]
+    new_col = np.empty(new_ptr[pairs], dtype=np.int32)
+    new_val = np.empty(new_ptr[pairs], dtype=np.float64)
+    new_wcol = np.empty(new_wptr[pairs], dtype=np.int32)
+    for p in range(pairs):
+        c, a = p // A, p % A
+        at, wat = new_ptr[p], new_wptr[p]
+        m = mode[p]
+        if m == 0:
+            for j in range(ptr[p], ptr[p + 1]):
+                new_col[at] = col[j]
+                new_val[at] = val[j]
+                at += 1
+            for j in range(wptr[p], wptr[p + 1]):
+                new_wcol[wat] = wcol[j]
+                wat += 1
+            continue
+        compiled[p] = now[p]
+        if m == 1:
+            R[p] = 0.0
+            continue
+        total = 0.0
+        start = at
+        if m == 2:
+            for j in range(wptr[p], wptr[p + 1]):
+                cc = wcol[j]
+                new_wcol[wat] = cc
+                wat += 1
+                x = np.float64(P[c, a, cc])
+                if x >= s:
+                    new_col[at] = cc
+                    new_val[at] = x
+                    total += x
+                    at += 1
+        else:
+            whole = 0.0
+            for cc in range(n):
+                x = np.float64(P[c, a, cc])
+                whole += x
+                if x >= s * watch:
+                    new_wcol[wat] = cc
+                    wat += 1
+                if x >= s:
+                    new_col[at] = cc
+                    new_val[at] = x
+                    total += x
+                    at += 1
+            normalised[p] = abs(whole - 1.0) <= 0.25 * s
+        r = 0.0
+        for j in range(start, at):
+            new_val[j] /= total
+            if reward_per_cell:
+                r += new_val[j] * reward[new_col[j]]
+            else:
+                r += new_val[j] * reward[p * n + new_col[j]]
+        R[p] = r
+    return new_ptr, new_col, new_val, new_wptr, new_wcol, rows_read
+
+
+@numba.njit(cache=True, nogil=True)
+def transpose(n_cells: int, ptr: Any, col: Any, val: Any) -> Any:
+    """The pair-order rows as columns: ``(tptr, tpair, tval)``, for each next cell the pairs
+    whose row holds it, in pair order."""
+    count = np.zeros(n_cells + 1, dtype=np.int64)
+    for j in range(col.shape[0]):
+        count[col[j] + 1] += 1
+    for c in range(n_cells):
+        count[c + 1] += count[c]
+    tptr = count.copy()
+    tpair = np.empty(col.shape[0], dtype=np.int32)
+    tval = np.empty(col.shape[0], dtype=np.float64)
+    for p in range(ptr.shape[0] - 1):
+        for j in range(ptr[p], ptr[p + 1]):
+            at = count[col[j]]
+            tpair[at] = p
+            tval[at] = val[j]
+            count[col[j]] += 1
+    return tptr, tpair, tval
+
+
+@numba.njit(cache=True, nogil=True)
+def backup(
+    pairs: Any,
+    src: Any,
+    b: Any,
+    V: Any,
+    gamma: float,
+    ptrs: Any,
+    cols: Any,
+    vals: Any,
+    Rs: Any,
+) -> None:
+    """``b[p] = R_k(p) + γ Σ_c' P_k(c' | p) V(c')`` for each pair, ``k = src[p] >= 0``."""
+    for j in range(pairs.shape[0]):
+        p = pairs[j]
+        k = src[p]
+        ptr, col, val = ptrs[k], cols[k], vals[k]
+        acc = 0.0
+        for e in range(ptr[p], ptr[p + 1]):
+            acc += val[e] * V[col[e]]
+        b[p] = Rs[k][p] + gamma * acc
+
+
+@numba.njit(cache=True, nogil=True)
+def _set_to_backup(
+    act: Any,
+    m: int,
+    level: int,
+    q: Any,
+    b: Any,
+    V: Any,
+    src: Any,
+    alive: Any,
+    A: int,
+    gamma: float,
+    tptrs: Any,
+    tpairs: Any,
+    tvals: Any,
+    touched: Any,
+    cells: Any,
+) -> None:
+    """``q[p] = b[p]`` for the ``m`` pairs of ``act``; then, at every cell whose ``V`` moved,
+    ``γ P(c' | p) ΔV(c')`` is added to the backup of each pair reaching it with its source
+    level's model."""
+    nc = 0
+    for j in range(m):
+        p = act[j]
+        q[p] = b[p]
+        c = p // A
+        if not touched[c]:
+            touched[c] = True
+            cells[nc] = c
+            nc += 1
+    for j in range(nc):
+        c = cells[j]
+        touched[c] = False
+        new = q[c * A]
+        for a in range(1, A):
+            if q[c * A + a] > new:
+                new = q[c * A + a]
+        if not alive[c]:
+            new = 0.0
+        delta = new - V[c]
+        if delta == 0.0:
+            continue
+        V[c] = new
+        delta *= gamma
+        for k in range(level, len(tptrs)):
+            tptr, tpair, tval = tptrs[k], tpairs[k], tvals[k]
+            for e in range(tptr[c], tptr[c + 1]):
+                p2 = tpair[e]
+                if src[p2] == k:
+                    b[p2] += tval[e] * delta
+
+
+@numba.njit(cache=True, nogil=True)
+def settle(
+    level: int,
+    q: Any,
+    b: Any,
+    V: Any,
+    src: Any,
+    alive: Any,
+    A: int,
+    gamma: float,
+    thr: float,
+    max_rounds: int,
+    tptrs: Any,
+    tpairs: Any,
+    tvals: Any,
+) -> Any:
+    """Bring one level within tolerance: the unknown pairs (``src < 0``) take their prior
+    ``b`` exactly, then, in rounds, every pair whose residual ``|b - q|`` exceeds ``thr`` is
+    set to its backup (`_set_to_backup`), until none does or ``max_rounds`` rounds ran.
+
+    Returns:
+        ``(rounds, backups)``: rounds run and pairs set in them.
+    """
+    pairs = q.shape[0]
+    n = V.shape[0]
+    touched = np.zeros(n, dtype=np.bool_)
+    cells = np.empty(n, dtype=np.int64)
+    act = np.empty(pairs, dtype=np.int64)
+    m = 0
+    for p in range(pairs):
+        if src[p] < 0 and q[p] != b[p]:
+            act[m] = p
+            m += 1
+    if m:
+        _set_to_backup(
+            act, m, level, q, b, V, src, alive, A, gamma, tptrs, tpairs, tvals, touched, cells
+        )
+    rounds = 0
+    backups = 0
+    while rounds < max_rounds:
+        m = 0
+        for p in range(pairs):
+            if abs(b[p] - q[p]) > thr:
+                act[m] = p
+                m += 1
+        if m == 0:
+            break
+        _set_to_backup(
+            act, m, level, q, b, V, src, alive, A, gamma, tptrs, tpairs, tvals, touched, cells
+        )
+        rounds += 1
+        backups += m
+    return rounds, backups
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_probabilities(low: Any, width: Any, shape: Any, mean: Any, std: Any, out: Any) -> None:
+    """``out[r, cell] = Π_k (Φ((e_k⁺ - μ_rk) / σ_rk) - Φ((e_k⁻ - μ_rk) / σ_rk))`` over the
+    dimensions ``k`` of the cell (C order), ``e⁻, e⁺`` its edges, the outer edges at ±∞;
+    ``std`` is ``(m, d)``, already floored."""
+    m, d = mean.shape
+    longest = 1
+    total = 1
+    for k in range(d):
+        longest = max(longest, shape[k])
+        total *= shape[k]
+    probs = np.empty((d, longest))
+    head = np.empty(total)
+    grown = np.empty(total)
+    root = 1.0 / np.sqrt(2.0)
+    for r in range(m):
+        for k in range(d):
+            n = shape[k]
+            before = 0.0
+            for j in range(n - 1):
+                z = (low[k] + width[k] * (j + 1) - mean[r, k]) / std[r, k]
+                # above 8.3 the CDF rounds to exactly 1, below -38.5 to exactly 0
+                if z > 8.3:
+                    cdf = 1.0
+                elif z < -38.5:
+                    cdf = 0.0
+                else:
+                    cdf = 0.5 * math.erfc(-z * root)
+                probs[k, j] = cdf - before
+                before = cdf
+            probs[k, n - 1] = 1.0 - before
+        size = 1
+        head[0] = 1.0
+        for k in range(d - 1):
+            n = shape[k]
+            for j in range(size):
+                for i in range(n):
+                    grown[j * n + i] = head[j] * probs[k, i]
+            size *= n
+            head[:size] = grown[:size]
+        n = shape[d - 1]
+        for j in range(size):
+            h = head[j]
+            for i in range(n):
+                out[r, j * n + i] = h * probs[d - 1, i]
