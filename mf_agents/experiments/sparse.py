@@ -180,6 +180,9 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
                 note = "" if len(got) == len(rs) else f" ({len(got)} runs)"
                 row[f"wall-clock at {step} samples (s)"] = mean_std(got, 1) + note
         table.append(row)
+    # runs that stop early evaluate at different steps: every row gets every column
+    columns = list(dict.fromkeys(key for row in table for key in row))
+    table = [{key: row.get(key, "—") for key in columns} for row in table]
     axes[0, 0].set_xlabel("middle-level samples")
     axes[0, 0].set_ylabel("cumulative reward in the middle level")
     axes[0, 1].set_xlabel("samples, all levels")

@@ -19,9 +19,9 @@ from mf_agents.gp import SEKernel
 from mf_agents.gp.ar1 import check_cross_fidelity_options
 from mf_agents.model_free.cross_fidelity import CrossFidelityQFunction, CrossFidelityQFunctions
 from mf_agents.model_free.qmodel import LowerLevelPrior, QFunctionGP
-from mf_agents.model_free.scales import QScale
+from mf_agents.model_free.scales import QScale, reach_factor
 
-__all__ = ["GPQ", "GPQMFRL", "LASERNAV_KERNEL", "default_kernel"]
+__all__ = ["GPQ", "GPQMFRL", "LASERNAV_KERNEL", "default_kernel", "uses_paper_kernel"]
 
 SelfGPQ = TypeVar("SelfGPQ", bound="GPQMFRL")
 
@@ -35,6 +35,11 @@ LASERNAV_KERNEL = SEKernel(
 #: The Q scale of the paper's laser chain (rewards in ``[-50, 35]``, γ = 0.9): its values are
 #: the paper's table values.
 PAPER_SCALE = QScale(-50.0, 35.0, 0.9)
+
+
+def uses_paper_kernel(observation_space: spaces.Space[Any], n_actions: int) -> bool:
+    """Whether `default_kernel` is the paper's `LASERNAV_KERNEL` (7 observations, 19 actions)."""
+    return int(np.prod(observation_space.shape or (0,))) == 7 and n_actions == 19
 
 
 def default_kernel(
@@ -57,7 +62,7 @@ def default_kernel(
     assert isinstance(observation_space, spaces.Box)
     scale = scale or PAPER_SCALE
     d = int(np.prod(observation_space.shape))
-    if d == 7 and n_actions == 19:
+    if uses_paper_kernel(observation_space, n_actions):
         ls = np.asarray(LASERNAV_KERNEL.lengthscale, dtype=np.float64)
     else:
         low = np.asarray(observation_space.low, dtype=np.float64).reshape(-1)
@@ -107,7 +112,10 @@ class GPQMFRL(MultiFidelityAlgorithm):
     (``MultiFidelityEnv.reward_range``, declared by every shipped chain); a chain that declares
     none gets it estimated on the first ``learn`` from ``reward_probe`` random-policy samples at
     the lowest level (the top for GPQ), which are real samples, counted by the chain and kept as
-    learning data (logged as ``train/probe_samples``). L = 5 as in the paper.
+    learning data (logged as ``train/probe_samples``). L = 5 as in the paper. The default
+    kernel's length scales are stretched once the lowest level holds ``reach_samples`` samples,
+    so that they lie as densely in length scales as the paper's chain's do under its kernel
+    (`derive_reach`; LaserNav180 climbs with it and never did without).
 
     Args:
         env: The chain, e.g. ``gym.make("mf_gym/LaserNav-v0")``.
@@ -124,6 +132,12 @@ class GPQMFRL(MultiFidelityAlgorithm):
             derived (default: the chain's).
         reward_probe: Random-policy samples that estimate the reward range when neither the
             learner nor the chain has one.
+        reach_samples: Samples at the lowest level (the top for GPQ) after which the default
+            kernel's observation length scales are stretched so that those samples lie, at
+            the median, ``PAPER_NN_SPACING`` length scales from their nearest neighbours, as on
+            the paper's chain (`derive_reach`; never shortened). ``None``: keep the width
+            default. Unused with a given ``kernel``, the paper's kernel (7 beams, 19 actions),
+            fitted hyperparameters, ``cross_fidelity`` or ``q_function``.
         prior_from_below: The prior mean of each level's GP above the lowest is the level
             below's estimate plus β, ``Q̂_{i-1} + β_i`` (see the class); ``False``: the paper's
             constant ``q_init`` at every level (Algorithm 2 as published).
@@ -185,6 +199,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         q_init: float | None = None,
         reward_range: tuple[float, float] | None = None,
         reward_probe: int = 200,
+        reach_samples: int | None = 200,
         prior_from_below: bool = True,
         action_scale: float = 1.0,
         epsilon: float = 0.0,
@@ -241,6 +256,10 @@ class GPQMFRL(MultiFidelityAlgorithm):
             QScale(lo, hi, 0.0)  # validates the bounds
             self.reward_range = (lo, hi)
         self.reward_probe = check_integer("reward_probe", reward_probe, minimum=1)
+        if reach_samples is not None:
+            reach_samples = check_integer("reach_samples", reach_samples, minimum=2)
+        self.reach_samples = reach_samples
+        self.reach_stretch: float | None = None  # set once the default kernel's reach is derived
         self.prior_from_below = bool(prior_from_below)
         self.probe_samples_taken = 0
         self.scale: QScale | None = None
@@ -508,6 +527,54 @@ class GPQMFRL(MultiFidelityAlgorithm):
         self, level: int, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool
     ) -> None:
         self.model_for(level).add(obs, action, reward, next_obs, terminated)
+        if self._derives_reach():
+            base = self.models[self.levels[0]]
+            assert self.reach_samples is not None
+            if base.n >= self.reach_samples:
+                self.derive_reach()
+
+    # ------------------------------------------------------------------ the kernel's reach
+    def _derives_reach(self) -> bool:
+        """Whether the default kernel's length scales still wait for `derive_reach`."""
+        return (
+            self.reach_stretch is None
+            and self.reach_samples is not None
+            and self.scale_args["kernel"] is None
+            and self.hyperparameters == "fixed"
+            and self.q_function is None
+            and not self.cross_fidelity
+            and not uses_paper_kernel(self.observation_space, self.n_actions)
+        )
+
+    def derive_reach(self) -> float:
+        """Stretch the default kernel's observation length scales so that the lowest level's
+        observations lie, at the median, ``PAPER_NN_SPACING`` length scales from their nearest
+        neighbours, as the paper's kernel puts its chain's
+        ([`reach_factor`][mf_agents.model_free.scales.reach_factor]; never shorter). Done once,
+        when that level (the top for GPQ) holds ``reach_samples`` samples; every level takes the
+        new kernel.
+
+        Returns:
+            The factor applied (1: the kernel already reached that far).
+        """
+        assert self.kernel is not None
+        base = self.models[self.levels[0]]
+        assert isinstance(base, QFunctionGP)
+        d = base.obs_dim
+        ls = self.kernel.lengthscales(d + 1)
+        try:
+            factor = reach_factor(base.gp.X[: base.n, :d], ls[:d])
+        except ValueError:  # fewer than two distinct observations: nothing to measure
+            factor = 1.0
+        self.reach_stretch = factor
+        if factor > 1.0:
+            self.kernel = SEKernel(
+                np.append(ls[:d] * factor, ls[d]), self.kernel.outputscale, self.kernel.noise
+            )
+            for k in self.levels:  # lowest first: each level's prior is the level below
+                self.models[k].set_kernel(self.kernel.copy())
+            self._cache.clear()
+        return factor
 
     def _greedy_action(self, obs: Any, deterministic: bool = True) -> int:
         """The policy ``predict`` follows: the best action among those some level knows (an
@@ -631,12 +698,14 @@ class GPQMFRL(MultiFidelityAlgorithm):
         return {
             "models": {k: m.state_dict() for k, m in self.models.items()},
             "batch_fitted": self._batch_fitted,
+            "reach_stretch": self.reach_stretch,
         }
 
     def _restore_learned(self, state: dict[str, Any]) -> None:
         for k, s in state["models"].items():
             self.models[int(k)].load_state_dict(s)
         self._batch_fitted = bool(state["batch_fitted"])
+        self.reach_stretch = state.get("reach_stretch", self.reach_stretch)
         self._cache.clear()
 
 

@@ -157,6 +157,7 @@ class QFunctionGP:
         self._terminal: list[bool] = []
         self._next_obs: list[FloatArray] = []
         self._M = np.zeros((0, 0))  # exact GP: k_s(s'_j, s_i), grown geometrically
+        self._kernels_set = 0  # counts set_kernel calls, so `revision` changes with the kernel
 
     @property
     def exact(self) -> bool:
@@ -202,9 +203,10 @@ class QFunctionGP:
 
     @property
     def revision(self) -> Hashable:
-        """Changes whenever the posterior may have: a sample absorbed, or the prior changed."""
+        """Changes whenever the posterior may have: a sample absorbed, a new kernel, or the
+        prior changed."""
         version = None if self.prior is None else self.prior.version()
-        return (self.n, version)
+        return (self.n, self._kernels_set, version)
 
     def _prior_at(self, obs: FloatArray) -> FloatArray:
         """The prior mean at observations ``(k, d)``, shape ``(k, A)`` (zeros without prior:
@@ -389,6 +391,7 @@ class QFunctionGP:
     def set_kernel(self, kernel: SEKernel) -> None:
         """Use new hyperparameters (refactorises once)."""
         self.gp.set_kernel(kernel)
+        self._kernels_set += 1
         self._rebuild_next_states()
         self.retarget()
 

@@ -8,6 +8,12 @@ and applies it to the span of the chain at hand, so a chain whose rewards are tw
 gets thresholds and a kernel twenty times larger, and the paper's chain gets the paper's values.
 The prior mean is optimistic: no return exceeds ``max(r_max, r_max / (1 - γ))``.
 
+The kernel's reach is derived from the data as well (`reach_factor`): the paper's kernel on its
+chain puts the median nearest other observation of GPQ-MFRL's first 200 samples 0.18 length
+scales away (`PAPER_NN_SPACING`). A default kernel under which the first samples of a chain lie
+farther apart is stretched until they lie that close: otherwise no pair gets a sample near
+enough to become known and the learner never climbs (LaserNav180: 0.57 length scales).
+
 Example:
     >>> scale = QScale(-50.0, 35.0, 0.9)
     >>> round(scale.span, 6), round(scale.q_init, 6)
@@ -20,14 +26,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 __all__ = [
     "NOISE_STD_FRACTION",
+    "PAPER_NN_SPACING",
     "PAPER_Q_SPAN",
     "SIGMA_SUM_TH_FRACTION",
     "SIGMA_TH_FRACTION",
     "SIGNAL_STD_FRACTION",
     "QScale",
+    "nn_spacing",
+    "reach_factor",
 ]
 
 #: Span of Q on the paper's laser chain: rewards in ``[-50, 35]``, γ = 0.9.
@@ -40,6 +52,51 @@ SIGMA_SUM_TH_FRACTION = 60.0 / PAPER_Q_SPAN
 SIGNAL_STD_FRACTION = 102.74 / PAPER_Q_SPAN
 #: The kernel's noise standard deviation ω = √20 as a fraction of that span.
 NOISE_STD_FRACTION = math.sqrt(20.0) / PAPER_Q_SPAN
+#: Median distance, in the paper's length scales, from each of GPQ-MFRL's first 200
+#: observations on the paper's chain (``mf_gym/LaserNav-v0``, level 0, the paper's kernel) to
+#: the nearest other one: 0.194, 0.196, 0.200, 0.140, 0.161 for seeds 0–4, mean 0.18 (a random
+#: policy gives 0.18 too). `tests/agents/test_model_free.py` measures it again.
+PAPER_NN_SPACING = 0.18
+
+
+def nn_spacing(observations: Any, lengthscale: Any) -> float:
+    """The median distance from each observation to the nearest *distinct* other one, in
+    length scales (repeated observations, as on a grid, are one point).
+
+    Args:
+        observations: Shape ``(n, d)``, ``n >= 2``.
+        lengthscale: One length scale per dimension (or one for all).
+
+    Raises:
+        ValueError: With fewer than two distinct observations or a length scale that is not
+            positive.
+    """
+    X = np.asarray(observations, dtype=np.float64)
+    ls = np.broadcast_to(np.asarray(lengthscale, dtype=np.float64), X.shape[1:])
+    if not np.all(ls > 0):
+        raise ValueError(f"length scales must be positive, got {ls}")
+    Z = np.unique(X / ls, axis=0)
+    if len(Z) < 2:
+        raise ValueError("nn_spacing needs at least two distinct observations")
+    sq = (Z * Z).sum(axis=1)
+    d2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * Z @ Z.T, 0.0)
+    np.fill_diagonal(d2, np.inf)
+    return float(np.sqrt(np.median(d2.min(axis=1))))
+
+
+def reach_factor(observations: Any, lengthscale: Any, spacing: float = PAPER_NN_SPACING) -> float:
+    """How much to stretch ``lengthscale`` so the observations lie at most ``spacing`` length
+    scales from their nearest neighbours (median), as the paper's kernel does on its chain:
+    ``max(1, nn_spacing / spacing)``. Never below 1: a kernel that already reaches from one
+    sample to the next keeps its length scales (a lattice like PondWalk's has neighbours far
+    closer than its steps, which says nothing about how far values generalise).
+
+    Args:
+        observations: The first observations of a level, shape ``(n, d)``.
+        lengthscale: The observation part of the kernel's length scales.
+        spacing: The target spacing (default the paper's).
+    """
+    return max(1.0, nn_spacing(observations, lengthscale) / float(spacing))
 
 
 @dataclass(frozen=True)

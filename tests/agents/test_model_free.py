@@ -14,6 +14,7 @@ from threadpoolctl import threadpool_limits
 from mf_agents.common.callbacks import LearningCurveCallback
 from mf_agents.gp import SEKernel
 from mf_agents.model_free import GPQ, GPQMFRL, LASERNAV_KERNEL, QFunctionGP, default_kernel
+from mf_agents.model_free.scales import PAPER_NN_SPACING, nn_spacing, reach_factor
 
 CHAINS = ["mf_gym/ChainWalk-v0", "mf_gym/ChainWalk3-v0", "mf_gym/LaserNav-v0"]
 LEARNERS = [GPQMFRL, GPQ]
@@ -135,6 +136,73 @@ def test_bad_options() -> None:
         GPQMFRL(env, beta=[1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="inducing_fraction"):
         GPQMFRL(env, inducing_fraction=0.0)
+
+
+# ---------------------------------------------------------------------- the kernel's reach
+def test_paper_nn_spacing_is_what_the_papers_kernel_gives_on_its_chain() -> None:
+    # the constant is a measurement: GPQ-MFRL's first 200 observations on the paper's chain,
+    # in the paper's length scales; the paper's kernel itself is kept there
+    spacings = []
+    for seed in range(5):
+        model = GPQMFRL(_make("mf_gym/LaserNav-v0"), seed=seed).learn(200)
+        q = model.models[0]
+        assert q.n == 200 and model.reach_stretch is None
+        spacings.append(nn_spacing(q.gp.X[: q.n, :7], LASERNAV_KERNEL.lengthscale[:7]))
+    assert np.mean(spacings) == pytest.approx(PAPER_NN_SPACING, abs=0.01)
+    assert model.kernel is not None
+    np.testing.assert_array_equal(model.kernel.lengthscale, LASERNAV_KERNEL.lengthscale)
+
+
+def test_nn_spacing_and_reach_factor() -> None:
+    # duplicates are one point: a lattice of spacing 0.5 (in length scales), every point twice
+    grid = np.array([[x, y] for x in range(4) for y in range(4)], dtype=float)
+    X = np.concatenate([grid, grid])
+    assert nn_spacing(X, 2.0) == pytest.approx(0.5)
+    assert nn_spacing(X, [1.0, 4.0]) == pytest.approx(0.25)  # nearest along the long scale
+    assert reach_factor(X, 2.0, spacing=0.1) == pytest.approx(5.0)
+    assert reach_factor(X, 2.0, spacing=1.0) == 1.0  # never shorter
+    with pytest.raises(ValueError, match="distinct"):
+        nn_spacing(np.ones((5, 2)), 1.0)
+    with pytest.raises(ValueError, match="positive"):
+        nn_spacing(X, [1.0, 0.0])
+
+
+def test_default_kernel_reaches_far_enough_to_climb_on_lasernav180(tmp_path: Any) -> None:
+    # with the width default the 180-beam readings lie ~0.57 length scales apart and the
+    # kinematic level never becomes known; stretched at 200 samples, the learner climbs
+    env = _make("mf_gym/LaserNav180-v0")
+    base = default_kernel(env.observation_space, 19, GPQMFRL(env).scale)
+    model = GPQMFRL(env, seed=0).learn(400)
+    assert model.reach_stretch is not None and model.reach_stretch > 2.0
+    assert model.kernel is not None
+    np.testing.assert_allclose(
+        model.kernel.lengthscale[:-1], np.asarray(base.lengthscale)[:-1] * model.reach_stretch
+    )
+    assert model.kernel.lengthscale[-1] == base.lengthscale[-1]
+    for q in model.models.values():
+        np.testing.assert_allclose(q.kernel.lengthscale, model.kernel.lengthscale)
+    assert model.samples_per_fidelity[1] > 0
+    fixed = GPQMFRL(_make("mf_gym/LaserNav180-v0"), reach_samples=None, seed=0).learn(400)
+    assert fixed.reach_stretch is None and fixed.samples_per_fidelity[1] == 0
+    # the stretched kernel survives save / load
+    obs = _probe(env)
+    model.save(tmp_path / "m.zip")
+    loaded = GPQMFRL.load(tmp_path / "m.zip", env=_make("mf_gym/LaserNav180-v0"))
+    assert loaded.reach_stretch == model.reach_stretch
+    np.testing.assert_array_equal(
+        loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0]
+    )
+    np.testing.assert_allclose(loaded.models[0].targets(), model.models[0].targets(), atol=1e-6)
+
+
+def test_a_given_kernel_is_never_stretched() -> None:
+    env = _make("mf_gym/LaserNav180-v0")
+    kernel = default_kernel(env.observation_space, 19, GPQMFRL(env).scale)
+    model = GPQMFRL(env, kernel=kernel, seed=0).learn(210)
+    assert model.reach_stretch is None
+    np.testing.assert_array_equal(model.models[0].kernel.lengthscale, kernel.lengthscale)
+    with pytest.raises(ValueError, match="reach_samples"):
+        GPQMFRL(env, reach_samples=1)
 
 
 # ---------------------------------------------------------------------- sparse

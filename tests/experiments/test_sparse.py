@@ -94,3 +94,15 @@ def test_smoke_trial_runs_a_sparse_gpq_mfrl_with_refits() -> None:
     result = run_trial(trial)
     assert int(np.sum(result["samples_per_fidelity"])) <= trial.steps
     assert len(result["level_rewards"]) == 3
+
+
+def test_rows_share_columns_when_runs_stop_at_different_steps(tmp_path: Path) -> None:
+    # a run that reaches its top budget early is evaluated at a step the others never see
+    results = [_result(label_of(f), 0, [1.0] * 50) for f in FRACTIONS]
+    results[0]["curve"]["step"] = np.array([100, 200, 209])
+    SPARSE.analyse(results, tmp_path)
+    with open(tmp_path / "summary.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(FRACTIONS)
+    assert rows[0]["wall-clock at 209 samples (s)"] != "—"
+    assert rows[1]["wall-clock at 209 samples (s)"] == "—"
