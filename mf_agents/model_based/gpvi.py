@@ -85,8 +85,10 @@ class GPVIMFRL(ModelBasedAlgorithm):
     **Knowledge that corrects itself** (``self_correcting=True``, the default; beyond the
     paper). A GP knows a pair from its own samples or from its neighbours'. A pair that a level
     knows only from its neighbours (no sample of its own in that cell) is *doubted* when its
-    predicted mean move is more than σ_th cells from the action's typical move (the mean
-    displacement of the action's samples at every level) and worth less than that move would
+    predicted mean move is more than σ_th cells from the action's typical move (the median
+    displacement of the action's samples at every level: the hits are a minority, and a mean
+    would drag the typical move toward the hit-like predictions the test is there to catch)
+    and worth less than that move would
     be. The planner gives a doubted pair the value of an unknown pair, ``Q̂_{i-1} + β_i`` (at
     the lowest level, whose unknown value ``v_max`` would make every doubt an optimistic prior
     for the levels above, it plans with the typical move instead), and the switching rules
@@ -102,7 +104,10 @@ class GPVIMFRL(ModelBasedAlgorithm):
     **Kernels fitted from data** (``fit_kernel=True``, the default). Each level's action GPs
     fit their length scales and noise by marginal likelihood as their data grow, the lowest
     level's first; a level above starts from the fit below it until it has data for its own
-    (`GPTransitionModel`). The first kernel, before any fit, is
+    (`GPTransitionModel`). A fitting model's GPs have each action's mean move as their prior
+    mean, and plan a pair with its posterior mean (see `GPTransitionModel`: with the zero
+    mean and the std charged in the plan, the noisy-grid runs settled on a policy that never
+    reaches the goal). The first kernel, before any fit, is
     [`start_transition_kernel`][mf_agents.model_based.models.start_transition_kernel]
     (length scale one cell). ``fit_kernel=False`` keeps ``kernel`` fixed (default
     [`default_transition_kernel`][mf_agents.model_based.models.default_transition_kernel], the
@@ -319,14 +324,18 @@ class GPVIMFRL(ModelBasedAlgorithm):
 
     @staticmethod
     def _typical_moves(models: Sequence[Any]) -> NDArray[np.float64]:
-        """Each action's mean displacement over the samples of every level, in cells,
-        ``(n_actions, d)``: the chain's typical move for that action."""
-        total, count = 0.0, 0
-        for m in models:
-            mean, n = m.typical_moves()
-            total = total + mean * n[:, None]
-            count = count + n
-        return np.asarray(total / np.maximum(count, 1)[:, None], dtype=np.float64)
+        """Each action's typical move, in cells, ``(n_actions, d)``: the median displacement
+        (per dimension) over the action's samples at every level, zero for an action without
+        samples. A median, not a mean: the samples that hit a wall (or that a noisy level's
+        noise cancelled) are a minority, and a mean would drag the typical move toward the
+        very predictions the doubt test is there to catch."""
+        n_actions, d = models[0].n_actions, models[0].grid.ndim
+        out = np.zeros((n_actions, d))
+        for a in range(n_actions):
+            moves = np.concatenate([m.displacements(a) for m in models])
+            if len(moves):
+                out[a] = np.median(moves, axis=0)
+        return out
 
     def _typical_rows(
         self,

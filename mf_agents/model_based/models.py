@@ -35,7 +35,7 @@ FLOAT64_ENTRIES = 2**25
 FIT_FROM = 20
 #: Most samples one fit uses (evenly spaced through the action's data, oldest to newest).
 FIT_POINTS = 200
-#: Largest noise variance (cells²) the next-cell distribution spreads besides the latent std.
+#: Variance (cells²) a fitting model's next-cell distribution spreads around the posterior mean.
 PLAN_NOISE = 1e-2
 
 
@@ -72,7 +72,8 @@ class GPTransitionModel:
     factor; the GP of each action keeps the cell centres as a registered query set, so an added
     sample costs O(n²) and refreshing that action's mean and std at every cell O(n·m).
     ``std()`` is the posterior standard deviation of the latent displacement; the next-cell
-    distribution uses the predictive std (latent and noise), in each dimension's own width.
+    distribution uses the predictive std (latent and noise), in each dimension's own width,
+    except with ``fit`` (below).
 
     The next-cell table holds ``n_cells² × n_actions`` numbers: float64 up to
     `FLOAT64_ENTRIES`, float32 above (3 bins over 7 laser beams, 19 actions: 363 MB).
@@ -85,10 +86,25 @@ class GPTransitionModel:
     variance to [1e-4, 4] cells². A model placed above another (``below.above = model``) starts
     each action from the length scales the level below last fitted for it, until it fits its
     own; it keeps its own noise (a noisy cheap simulator says nothing of the next level's).
-    The next-cell distribution then spreads the latent std and at most `PLAN_NOISE` of the
-    fitted noise: the noise says how much a noisy simulator's samples must be averaged, and
-    charging it in the plan would make that level's values a pessimistic prior for the level
-    above, which has no such noise.
+
+    A fitting model also gives each action's GP a constant prior mean, the mean displacement
+    of its samples (``ExactGP(mean="constant")``), and fits the kernel on the targets less that
+    mean. With a zero mean the prior says "no move", which GridNav's reward reads as a wall
+    hit: a GP with few samples then predicts hits wherever its mean decays toward the prior,
+    and the fit explains an action's constant one-cell move with the longest length scale it
+    may take. Measured on GridNav with noise 0.5 on the grid level (seed 2): with the zero mean
+    the top level's north move was predicted 0.63–0.88 cells along the x = 18–20 corridor,
+    with no sample there, and the greedy policy never reached the goal; with the constant mean
+    it does.
+
+    The next-cell distribution of a fitting model is the posterior mean spread by `PLAN_NOISE`
+    only (0.1 cells std, so that a mean near a cell border splits between the two cells): a
+    known pair (std ≤ σ_th) is planned as the model predicts it. Neither the latent std nor
+    the fitted noise is charged: on GridNav a shortfall of half a cell is a −50 hit, so
+    charging a known pair's remaining std (up to σ_th) made every generalised pair a likely
+    hit and a noisy level's values a pessimistic prior for the level above (noise 1.0, seed 1:
+    every cell west of x = 17 had V = 0 at both levels). Without ``fit`` (the paper's
+    Algorithm 1) the distribution spreads the predictive std, latent and noise, as before.
 
     Args:
         grid: The planner's grid.
@@ -106,10 +122,15 @@ class GPTransitionModel:
         if kernel is None:
             kernel = start_transition_kernel() if self.fit else default_transition_kernel()
         self.kernel = kernel
+        #: The GPs' prior mean: with ``fit``, each action's mean displacement ("constant");
+        #: else zero (the paper's).
+        self._prior = "constant" if self.fit else "zero"
         d = grid.ndim
         self._centers = grid.centers()
         self._query = (self._centers - grid.low) / grid.width
-        self.gps = [ExactGP(d, d, kernel=self.kernel) for _ in range(self.n_actions)]
+        self.gps = [
+            ExactGP(d, d, kernel=self.kernel, mean=self._prior) for _ in range(self.n_actions)
+        ]
         self._qids = [gp.register_queries(self._query) for gp in self.gps]
         n = grid.n_cells
         self._std = np.full((n, self.n_actions), np.sqrt(self.kernel.outputscale))
@@ -156,7 +177,7 @@ class GPTransitionModel:
         try:
             kernel = fit_se_kernel(
                 gp.X[pick],
-                gp.Y[pick],
+                gp.Y[pick] - gp.Y.mean(axis=0),
                 init=gp.kernel,
                 max_iter=50,
                 min_noise=1e-4,
@@ -191,14 +212,9 @@ class GPTransitionModel:
         """Samples taken in each (cell, action) pair itself, shape ``(n_cells, n_actions)``."""
         return self._own
 
-    def typical_moves(self) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-        """Each action's mean displacement over its samples, in cells, ``(n_actions, d)`` (zero
-        for an action without samples), and the samples it averages, ``(n_actions,)``."""
-        out = np.zeros((self.n_actions, self.grid.ndim))
-        for a, gp in enumerate(self.gps):
-            if gp.n:
-                out[a] = gp.Y.mean(axis=0)
-        return out, np.array([gp.n for gp in self.gps], dtype=np.int64)
+    def displacements(self, action: int) -> NDArray[np.float64]:
+        """The displacements of ``action``'s samples, in cells, ``(n, d)`` (oldest first)."""
+        return np.asarray(self.gps[int(action)].Y, dtype=np.float64).reshape(-1, self.grid.ndim)
 
     def kernels(self) -> list[SEKernel]:
         """Each action's current kernel."""
@@ -209,7 +225,10 @@ class GPTransitionModel:
         self._std[:, a] = std
         self._mean[:, a, :] = mean
         noise = self.gps[a].kernel.noise
-        predictive = np.sqrt(std**2 + (min(noise, PLAN_NOISE) if self.fit else noise))
+        if self.fit:  # the posterior mean, spread by PLAN_NOISE only (see the class)
+            predictive = np.full_like(std, np.sqrt(PLAN_NOISE))
+        else:
+            predictive = np.sqrt(std**2 + noise)
         next_cells = self._centers + mean * self.grid.width
         scaled_std = predictive[:, None] * self.grid.width
         self._P[:, a, :] = gaussian_cell_probabilities(self.grid, next_cells, scaled_std)
@@ -241,7 +260,7 @@ class GPTransitionModel:
             self.kernel
         ] * self.n_actions
         d = self.grid.ndim
-        self.gps = [ExactGP(d, d, kernel=k) for k in kernels]
+        self.gps = [ExactGP(d, d, kernel=k, mean=self._prior) for k in kernels]
         for a, (X, Y) in enumerate(zip(state["X"], state["Y"], strict=True)):
             if len(X):
                 self.gps[a].add(X, Y)

@@ -336,6 +336,60 @@ def test_kernels_are_fitted_from_the_cheap_level_and_carried_up() -> None:
     np.testing.assert_array_equal(again.own_counts(), low.own_counts())
 
 
+def test_the_typical_move_is_the_median_so_hits_do_not_drag_it() -> None:
+    """Two hits among five east moves: the mean move would be 0.6 cells, a prediction of 0.4
+    would then sit within σ_th of it and not be doubted; the median is the free move."""
+    model = gridnav_learner()
+    low = model.models[0]
+    for x, dx in ((2, 1.0), (4, 0.0), (8, 1.0), (12, 0.0), (16, 1.0)):
+        s = np.array([x + 0.5, 3.5])
+        low.add(s, 1, s + np.array([dx, 0.0]))
+    moves = model._typical_moves([model.models[k] for k in model.levels])
+    np.testing.assert_allclose(moves[1], [1.0, 0.0])
+    np.testing.assert_allclose(moves[0], [0.0, 0.0])  # an action without samples: no move
+
+
+def test_a_fitting_model_reverts_to_the_actions_mean_move_away_from_its_data() -> None:
+    """With a zero prior mean a GP predicts "no move" (a hit on GridNav) where its data thin
+    out; a fitting model's prior mean is the action's mean move, and its fit sees the targets
+    less that mean (so a constant move is not explained by the longest length scale)."""
+    from mf_agents.model_based.models import FIT_FROM, GPTransitionModel
+
+    grid = gym.make("mf_gym/GridNav-v0").unwrapped.grid  # type: ignore[attr-defined]
+    far = int(grid.cell_of(np.array([18.5, 18.5])))
+    means = {}
+    for fit in (False, True):
+        model = GPTransitionModel(grid, 4, fit=fit)
+        for y in range(2, 2 + FIT_FROM // 2):  # north moves along x = 2.5 and 3.5
+            for x in (2.5, 3.5):
+                model.add(np.array([x, y + 0.5]), 0, np.array([x, y + 1.5]))
+        means[fit] = model.means()[far, 0]
+        assert model.std()[far, 0] > 0.5, "far from the data the pair stays unknown"
+    assert means[False][1] < 0.05, "zero prior mean: no move predicted far away"
+    np.testing.assert_allclose(means[True], [0.0, 1.0], atol=1e-6)
+
+
+def test_a_fitting_model_plans_a_pair_with_its_posterior_mean() -> None:
+    """A known pair's remaining std is not charged as a chance of a hit: the fitting model's
+    next-cell distribution is the posterior mean spread by PLAN_NOISE only; the paper's
+    spreads the latent std too."""
+    from mf_agents.model_based.models import GPTransitionModel
+
+    grid = gym.make("mf_gym/GridNav-v0").unwrapped.grid  # type: ignore[attr-defined]
+    stay = {}
+    for fit in (False, True):
+        model = GPTransitionModel(grid, 4, fit=fit)
+        s = np.array([10.5, 10.5])
+        model.add(s, 0, s + np.array([0.0, 1.0]))
+        near = int(grid.cell_of(np.array([10.5, 11.5])))  # one cell away: generalised
+        std = model.std()[near, 0]
+        row = model.probabilities()[near, 0]
+        stay[fit] = float(row[near])
+        if fit:
+            assert 0.3 < std <= 0.8, std
+    assert stay[True] < 1e-3 < stay[False], stay
+
+
 @pytest.mark.slow
 def test_noisy_grid_self_correcting_reaches_the_goal_where_the_paper_does_not() -> None:
     """GridNav with 0.5 cells of noise on the grid level, seed 0, 2500 samples: the paper's
