@@ -1,21 +1,28 @@
 """Both families on chains made from Gymnasium environments, and on Highway: ``suite``, ``highway``.
 
-``suite`` runs discrete-action two-level chains of `mf_gym.suite.SUITE` (`SUITE_BUDGETS`:
-CartPole and Acrobot); ``highway`` runs ``mf_gym/Highway-v0``. On every chain: GPQ-MFRL and
-GPQ (the GP Q learner at the top only) where the budget lets a GP learner run, Direct, Frozen
-and Transferred around SB3's DQN and PPO, and AgentSwitching around DQN. (The continuous-action
-chains need the greedy evaluation of :mod:`mf_agents.experiments.callbacks` to pass a
-continuous action through; it casts the action to an ``int`` today. The rows are built for
-them: PPO only, AgentSwitching PPO.)
+``suite`` runs every two-level chain of `mf_gym.suite.SUITE` (`SUITE_BUDGETS`); ``highway`` runs
+``mf_gym/Highway-v0``. On every chain:
+
+* the GP learners where they apply: GPQ-MFRL and GPQ (the GP Q learner at the top only) on the
+  discrete-action chains whose budget lets a GP Q learner run; GP-VI-MFRL and GP-VI on the chains
+  that supply a planner grid (MountainCar: `mf_gym.suite.mountain_car_planner` says why the
+  others do not);
+* Direct, Frozen and Transferred around the fitting SB3 algorithm (DQN and PPO for discrete
+  actions, SAC for ``Box`` actions), and AgentSwitching around DQN or SAC;
+* on the suite, MF-DQN or MF-SAC, the project's multi-fidelity deep learners, with the DQN and
+  SAC settings of the ``deep`` experiment (`mf_agents.experiments.deep.DQN_SETTINGS`,
+  ``SAC_SETTINGS``), which the suite's DQN and SAC rows share.
 
 Every row is measured as the ``reward`` experiment's rows are
 (:mod:`mf_agents.experiments.model_free`): greedy episodes at the top level every few samples
-(not counted), and the samples per level. These chains are episodic with a return to maximise
-(CartPole's reward is 1 a step, whatever the policy), so the level a learner is timed to is a
-*greedy return*: the real (top-level) samples and the total cost until the greedy return
-reaches :data:`LEVEL_SHARE` of the best learner's final return and stays there; a run that
-never does counts what it took (a lower bound), as
-[`samples_to_target`][mf_agents.experiments.convergence.samples_to_target] counts it.
+(not counted), and the samples per level. These chains are episodic with a return to maximise,
+so the level a learner is timed to is a *greedy return*: :data:`LEVEL_SHARE` of the way from
+the runs' first greedy return (the mean over every run of the chain, before learning) to the
+best learner's final one, as the ``deep`` experiment times its rows. The table gives the real
+(top-level) samples and the total cost until a run's greedy return reaches that level and
+stays there; a run that never does counts what it took (a lower bound), as
+[`samples_to_target`][mf_agents.experiments.convergence.samples_to_target] counts it. A chain on
+which no learner ends above the start has no level (the table says so).
 """
 
 from __future__ import annotations
@@ -61,14 +68,25 @@ class ChainBudgets:
     Attributes:
         real: Real (top-level) samples of every single-level learner (Direct, and Frozen and
             Transferred after their simulator phase), and the cap on the real samples of
-            GPQ-MFRL and AgentSwitching.
+            AgentSwitching and MF-DQN / MF-SAC.
         sim: Simulator (lowest-level) samples of Frozen and Transferred.
-        total: The budget over all levels of GPQ-MFRL and AgentSwitching.
+        total: The budget over all levels of AgentSwitching and MF-DQN / MF-SAC.
         gp_real: Real samples of GPQ and the cap on GPQ-MFRL's (a GP Q learner refits every
-            target at every sample: a few thousand samples is what it affords); 0: no GP rows.
+            target at every sample: a few thousand samples is what it affords); 0: no GPQ rows.
         gp_total: GPQ-MFRL's budget over all levels.
         eval_every: Samples (all levels) between two greedy evaluations.
         eval_max_steps: Cap on an evaluation episode (``None``: the chain's own limit).
+        gpvi_real: Real samples of GP-VI and the cap on GP-VI-MFRL's (0: no GP-VI rows; they
+            need the chain's planner grid).
+        gpvi_total: GP-VI-MFRL's budget over all levels.
+        gpvi_gamma: The GP-VI learners' discount (their default 0.95 values a state 20 steps
+            ahead; MountainCar's goal is 100 and more steps away).
+        families: The SB3 algorithms of Direct / Frozen / Transferred; AgentSwitching wraps
+            the first (``"dqn"``, ``"ppo"``, ``"sac"``).
+        deep: The ``deep`` experiment's DQN and SAC settings for the DQN / SAC rows, and an
+            MF-DQN or MF-SAC row (``False``: the registry's SB3 defaults, no such row: Highway
+            as it was run).
+        seeds: At most this many seeds on this chain (the dear ones run fewer).
     """
 
     real: int
@@ -78,33 +96,55 @@ class ChainBudgets:
     gp_total: int
     eval_every: int
     eval_max_steps: int | None = None
+    gpvi_real: int = 0
+    gpvi_total: int = 0
+    gpvi_gamma: float = 0.95
+    families: tuple[str, ...] = ("dqn", "ppo")
+    deep: bool = True
+    seeds: int = 5
 
 
-#: Budgets per chain of ``suite``, sized for a two-core machine shared with other jobs (PPO and
-#: DQN about 400 samples a second there, a GP Q learner about 50 at a thousand samples): the
-#: run in docs/chains-from-gymnasium.md took the wall-clock it gives. More chains of the suite
-#: run by adding them here (``mf_gym/MountainCarMF-v0``, whose top no learner solves in a
-#: budget this size; ``mf_gym/LunarLanderMF-v0`` with ``gp_real=0``: a GP Q function over its 8
-#: dimensions needs more samples than it affords). CartPole: a chain without a gap; Acrobot: a
-#: cheap level whose policy is useful at the top but wrong (docs/chains-from-gymnasium.md).
+_PPO, _SAC = ("ppo",), ("sac",)
+#: Budgets per chain of ``suite``, sized for a two-core machine shared with four other jobs
+#: (measured CPU rates there: PPO about 800 samples a second, DQN 300, SAC 50-100, a GP Q
+#: learner about 50 at a thousand samples): docs/chains-from-gymnasium.md gives the run's
+#: wall-clock. CartPole: a chain without a gap; Acrobot, MountainCar, LunarLander, Pendulum,
+#: HalfCheetah and Hopper: cheap levels whose policies are wrong at the top by the measured gaps
+#: (docs/chains-from-gymnasium.md). No GP Q rows on LunarLander (a GP Q function over its 8
+#: dimensions needs more samples than the budget) nor on the Box-action chains (GPQ-MFRL
+#: enumerates its actions). MuJoCo: SAC takes about 50 samples a CPU second there, so those
+#: chains run fewer real samples and 3 seeds.
 SUITE_BUDGETS: dict[str, ChainBudgets] = {
-    "mf_gym/CartPoleMF-v0": ChainBudgets(2_000, 5_000, 6_000, 1_000, 3_000, 250),
-    "mf_gym/AcrobotMF-v0": ChainBudgets(2_000, 5_000, 6_000, 1_000, 3_000, 250),
+    "mf_gym/CartPoleMF-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
+    "mf_gym/AcrobotMF-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
+    "mf_gym/MountainCarMF-v0": ChainBudgets(
+        1_500, 3_000, 4_500, 600, 1_800, 250, None, 1_000, 2_000, 0.99, _PPO
+    ),
+    "mf_gym/LunarLanderMF-v0": ChainBudgets(1_500, 3_000, 4_500, 0, 0, 500, 400, families=_PPO),
+    "mf_gym/PendulumMF-v0": ChainBudgets(1_000, 1_000, 2_000, 0, 0, 250, families=_SAC),
+    "mf_gym/HalfCheetahMF-v0": ChainBudgets(
+        1_000, 1_000, 2_000, 0, 0, 250, 300, families=_SAC, seeds=3
+    ),
+    "mf_gym/HopperMF-v0": ChainBudgets(1_000, 1_000, 2_000, 0, 0, 250, 300, families=_SAC, seeds=3),
 }
-#: ``--smoke``: one chain, a few dozen samples.
+#: ``--smoke``: one discrete and one Box-action chain, a few dozen samples.
 _SMOKE_SUITE: dict[str, ChainBudgets] = {
-    "mf_gym/CartPoleMF-v0": ChainBudgets(30, 40, 80, 20, 40, 30, 20),
+    "mf_gym/MountainCarMF-v0": ChainBudgets(30, 40, 80, 20, 40, 30, 20, 20, 40, 0.99, _PPO),
+    "mf_gym/PendulumMF-v0": ChainBudgets(30, 40, 80, 0, 0, 30, 20, families=_SAC),
 }
 #: Highway's budget: its full level (15 Hz simulation, 50 vehicles) takes 2–4 samples a second
 #: on a busy two-core machine, its fast level about 20, and every greedy evaluation drives the
 #: full level; 60 real samples (1.5 episodes of 40) per row is what a few minutes per run allow.
-HIGHWAY_BUDGETS = ChainBudgets(60, 500, 300, 40, 200, 200, 15)
-_SMOKE_HIGHWAY = ChainBudgets(8, 8, 16, 6, 12, 8, 4)
+HIGHWAY_BUDGETS = ChainBudgets(60, 500, 300, 40, 200, 200, 15, deep=False)
+_SMOKE_HIGHWAY = ChainBudgets(8, 8, 16, 6, 12, 8, 4, deep=False)
 #: ``--smoke`` drives Highway with 5 other vehicles: the chain's cost is its traffic.
 _SMOKE_HIGHWAY_KWARGS: dict[str, Any] = {"config": {"vehicles_count": 5}}
 
-#: Display names of the inner learners.
-_FAMILY = {"gpq": "GPQ", "dqn": "DQN", "ppo": "PPO"}
+#: Display names and registry names of the inner learners.
+_FAMILY = {"gpq": "GPQ", "dqn": "DQN", "ppo": "PPO", "sac": "SAC"}
+_INNER = {"dqn": "dqn", "ppo": "ppo", "sac": "sb3-sac"}
+#: The multi-fidelity learners of the tables (the others use one level, or a fixed schedule).
+_MULTI_FIDELITY = ("GPQ-MFRL", "GP-VI-MFRL", "MF-DQN", "MF-SAC")
 
 
 def _chain_label(env_id: str) -> str:
@@ -151,29 +191,79 @@ def _cost_penalty(env_id: str, probe: int = 200) -> float:
     return COST_SHARE * (scale or 1.0) / float(chain.costs[-1])
 
 
+def _has_grid(env_id: str) -> bool:
+    """Whether the chain supplies what the model-based learners plan with."""
+    import gymnasium as gym
+
+    import mf_gym  # noqa: F401
+
+    env = gym.make(env_id)
+    try:
+        chain: Any = env.unwrapped
+        return all(
+            getattr(chain, k, None) is not None for k in ("grid", "reward_fn", "terminal_fn")
+        )
+    finally:
+        env.close()
+
+
+def _settings(family: str, b: ChainBudgets) -> dict[str, Any]:
+    """The SB3 settings of ``family``'s rows (over the registry's defaults)."""
+    from mf_agents.experiments.deep import DQN_SETTINGS, SAC_SETTINGS
+
+    if not b.deep:
+        return {}
+    return {"dqn": dict(DQN_SETTINGS), "sac": dict(SAC_SETTINGS)}.get(family, {})
+
+
 def _rows(env_id: str, b: ChainBudgets) -> list[tuple[str, str, int, dict[str, Any], int | None]]:
     """``(label, learner, steps, params, top_steps)`` of every row of one chain's table."""
     discrete = _discrete(env_id)
+    families = b.families
+    if discrete == ("sac" in families):
+        kind = "discrete" if discrete else "Box"
+        raise ValueError(f"{env_id} has {kind} actions; its families {families} do not fit")
     rows: list[tuple[str, str, int, dict[str, Any], int | None]] = []
     if discrete and b.gp_real:
         rows.append(("GPQ-MFRL", "gpq-mfrl", b.gp_total, {}, b.gp_real))
         rows.append(("GPQ", "direct", b.gp_real, {"learner": "gpq"}, None))
-    for family in ("dqn", "ppo") if discrete else ("ppo",):
+    if discrete and b.gpvi_real and _has_grid(env_id):
+        gamma = {"gamma": b.gpvi_gamma}
+        rows.append(("GP-VI-MFRL", "gpvi-mfrl", b.gpvi_total, gamma, b.gpvi_real))
+        rows.append(("GP-VI", "gpvi", b.gpvi_real, gamma, None))
+    for family in families:
         name = _FAMILY[family]
-        rows.append((f"Direct {name}", "direct", b.real, {"learner": family}, None))
+        base = {"learner": _INNER[family], **_settings(family, b)}
+        rows.append((f"Direct {name}", "direct", b.real, base, None))
         for kind in ("frozen", "transferred"):
-            sim: dict[str, Any] = {"learner": family, "sim_samples": b.sim}
-            rows.append((f"{kind.title()} {name}", kind, b.real, sim, None))
-    family = "dqn" if discrete else "ppo"
+            rows.append(
+                (f"{kind.title()} {name}", kind, b.real, {**base, "sim_samples": b.sim}, None)
+            )
+    family = families[0]
     # a switch costs as much reward as a real sample: without a price the agent learns to switch
     # back and forth (a switch takes no sample and ends no episode)
     penalty = _cost_penalty(env_id)
     agent: dict[str, Any] = {
-        "learner": family,
+        "learner": _INNER[family],
+        **_settings(family, b),
         "cost_penalty": penalty,
         "switch_penalty": penalty * chain_costs(env_id)[-1],
     }
     rows.append((f"AgentSwitching {_FAMILY[family]}", "agent-switching", b.total, agent, b.real))
+    if b.deep:
+        # MF-DQN / MF-SAC, with the settings of the DQN / SAC rows (net_arch their own way), and
+        # the same algorithm at the top alone where the chain's families do not hold it
+        deep = "dqn" if discrete else "sac"
+        settings = _settings(deep, b)
+        if deep not in families:
+            name = _FAMILY[deep]
+            rows.append(
+                (f"Direct {name}", "direct", b.real, {"learner": _INNER[deep], **settings}, None)
+            )
+        mf = {k: v for k, v in settings.items() if k != "policy_kwargs"}
+        mf["net_arch"] = list(settings["policy_kwargs"]["net_arch"])
+        label = f"MF-{_FAMILY[deep]}"
+        rows.append((label, label.lower(), b.total, mf, b.real))
     return rows
 
 
@@ -186,7 +276,7 @@ def _trials(
     trials = []
     for env_id, b in budgets.items():
         for label, learner, steps, params, top in _rows(env_id, b):
-            for s in seeds:
+            for s in list(seeds)[: b.seeds]:
                 trials.append(
                     Trial(
                         experiment,
@@ -223,21 +313,27 @@ def _final(r: Result) -> float:
 
 
 def level_target(groups: dict[str, list[Result]], share: float = LEVEL_SHARE) -> tuple[float, str]:
-    """The return level of a chain's table and the learner it comes from: ``share`` of the best
-    learner's mean final greedy return (``best - (1 - share) * |best|``).
+    """The return level of a chain's table and the learner it comes from: ``share`` of the way
+    from the runs' first greedy return (the mean over every run, before learning) to the best
+    learner's mean final one; NaN when no learner ends above that start.
 
     Example:
-        >>> run = lambda g: {"curve": {"greedy_return": [0.0, g]}}
-        >>> level_target({"a": [run(100.0), run(80.0)], "b": [run(50.0)]})
+        >>> run = lambda g0, g: {"curve": {"greedy_return": [g0, g]}}
+        >>> level_target({"a": [run(0.0, 100.0), run(0.0, 80.0)], "b": [run(0.0, 50.0)]})
         (81.0, 'a')
-        >>> level_target({"a": [run(-100.0)]})
-        (-110.0, 'a')
+        >>> level_target({"a": [run(-500.0, -100.0)]})
+        (-140.0, 'a')
+        >>> level_target({"a": [run(-200.0, -200.0)]})
+        (nan, 'a')
     """
     finals = {label: float(np.mean([_final(r) for r in rs])) for label, rs in groups.items()}
     if not finals:
         return float("nan"), ""
+    start = float(np.mean([r["curve"]["greedy_return"][0] for rs in groups.values() for r in rs]))
     best = max(finals, key=lambda k: finals[k])
-    return finals[best] - (1.0 - share) * abs(finals[best]), best
+    if not finals[best] > start:
+        return float("nan"), best
+    return start + share * (finals[best] - start), best
 
 
 def to_level(r: Result, target: float, costs: np.ndarray) -> tuple[float, float, bool]:
@@ -269,9 +365,14 @@ def _chain_rows(
     target, best = level_target(groups)
     rows, reached = [], {}
     for label, rs in groups.items():
-        to = [to_level(r, target, costs) for r in rs]
-        reached[label] = to
-        cens = [(n, ok) for n, _, ok in to]
+        if np.isfinite(target):
+            to = [to_level(r, target, costs) for r in rs]
+            reached[label] = to
+            cens = [(n, ok) for n, _, ok in to]
+            to_n = mean_std([n for n, _, _ in to], 0) + censored_note(cens)
+            to_c = mean_std([c for _, c, _ in to], 0)
+        else:
+            to_n = to_c = "n/a (no level: no learner ends above the start)"
         rows.append(
             {
                 "learner": row_name(label),
@@ -282,9 +383,8 @@ def _chain_rows(
                 ),
                 "total cost": mean_std([float(r["samples_per_fidelity"] @ costs) for r in rs], 0),
                 "final greedy return": mean_std([_final(r) for r in rs]),
-                "real samples to the level": mean_std([n for n, _, _ in to], 0)
-                + censored_note(cens),
-                "cost to the level": mean_std([c for _, c, _ in to], 0),
+                "real samples to the level": to_n,
+                "cost to the level": to_c,
                 "wall-clock (s)": mean_std([r["wall_time"] for r in rs], 1),
             }
         )
@@ -294,8 +394,8 @@ def _chain_rows(
 def _ratio_rows(reached: dict[str, list[tuple[float, float, bool]]]) -> list[dict[str, str]]:
     """Every learner that uses the cheap level against the best Direct learner (the top only):
     the ratio of real samples and of total cost to the level, with 95% bootstrap CIs."""
-    direct = [k for k in reached if row_name(k).startswith(("Direct", "GPQ"))]
-    direct = [k for k in direct if row_name(k) != "GPQ-MFRL"]
+    direct = [k for k in reached if row_name(k).startswith(("Direct", "GPQ", "GP-VI"))]
+    direct = [k for k in direct if row_name(k) not in _MULTI_FIDELITY]
     if not direct:
         return []
 
@@ -333,6 +433,48 @@ def _ratio_rows(reached: dict[str, list[tuple[float, float, bool]]]) -> list[dic
     return rows
 
 
+def _summary_row(
+    chain: str,
+    target: float,
+    best: str,
+    reached: dict[str, list[tuple[float, float, bool]]],
+    ratios: list[dict[str, str]],
+) -> dict[str, str]:
+    """One chain's line of the summary: its level, the best learners, and every multi-fidelity
+    learner's real samples to the level against the best top-only learner's."""
+    row = {
+        "chain": chain,
+        "level (greedy return)": fmt(target, 1),
+        "best final return": row_name(best),
+    }
+
+    def first(measure: int) -> str:
+        if not reached:
+            return "n/a"
+        key = min(
+            reached,
+            key=lambda k: (
+                -sum(ok for *_, ok in reached[k]),
+                float(np.mean([t[measure] for t in reached[k]])),
+            ),
+        )
+        return row_name(key)
+
+    row["fewest real samples to the level"] = first(0)
+    row["cheapest to the level"] = first(1)
+    against = {r["learner"]: r for r in ratios}
+    parts = []
+    for name in (
+        *_MULTI_FIDELITY,
+        *sorted({r["learner"] for r in ratios if r["learner"].startswith("AgentSwitching")}),
+    ):
+        if name in against:
+            r = against[name]
+            parts.append(f"{name} {r['ratio of real samples to the level']} {r['95% CI']}")
+    row["multi-fidelity / best top-only, real samples [95% CI]"] = "; ".join(parts) or "n/a"
+    return row
+
+
 def _figure(
     groups: dict[str, list[Result]], costs: np.ndarray, target: float, out: Path, name: str
 ) -> list[dict[str, Any]]:
@@ -340,12 +482,13 @@ def _figure(
     import matplotlib.pyplot as plt
 
     fig, axes = subplots(2, width=4.2)
-    colours = plt.get_cmap("tab10")(np.linspace(0, 1, max(len(groups), 2)))
+    cmap = plt.get_cmap("tab10" if len(groups) <= 10 else "tab20")
+    colours = [cmap(i % cmap.N) for i in range(len(groups))]
     csv_rows: list[dict[str, Any]] = []
     for (label, rs), colour in zip(groups.items(), colours, strict=False):
         style: dict[str, Any] = {"color": colour}
-        if row_name(label) == "GPQ-MFRL":
-            style.update(color="k", lw=2.0)
+        if row_name(label) in _MULTI_FIDELITY:
+            style.update(lw=2.0)
         greedy = [np.asarray(r["curve"]["greedy_return"], dtype=np.float64) for r in rs]
         tops = [np.asarray(r["curve"]["top"], dtype=np.float64) for r in rs]
         cost = [
@@ -399,34 +542,17 @@ def _analyse(results: Sequence[Result], out: Path, title: str) -> list[str]:
         ratios = _ratio_rows(reached)
         ratio_csv += [{"chain": chain, **row} for row in ratios]
         all_rows += [{"chain": chain, **row} for row in rows]
-        fewest = min(
-            reached,
-            key=lambda k: (-sum(ok for *_, ok in reached[k]), np.mean([n for n, *_ in reached[k]])),
-        )
-        cheapest = min(
-            reached,
-            key=lambda k: (
-                -sum(ok for *_, ok in reached[k]),
-                np.mean([c for _, c, _ in reached[k]]),
-            ),
-        )
-        mf = next((r for r in ratios if r["learner"] == "GPQ-MFRL"), None)
-        summary.append(
-            {
-                "chain": chain,
-                "level (greedy return)": fmt(target, 1),
-                "best final return": row_name(best),
-                "fewest real samples to the level": row_name(fewest),
-                "cheapest to the level": row_name(cheapest),
-                "GPQ-MFRL / best top-only, real samples": mf["ratio of real samples to the level"]
-                if mf
-                else "n/a",
-            }
+        summary.append(_summary_row(chain, target, best, reached, ratios))
+        level = (
+            f"Level: greedy return {fmt(target, 1)}, {LEVEL_SHARE:.0%} of the way from the runs' "
+            f"first greedy return to the best mean final one ({row_name(best)})"
+            if np.isfinite(target)
+            else f"No level: no learner's mean final return is above the runs' first one (best: "
+            f"{row_name(best)})"
         )
         notes += [
             f"## {chain}",
-            f"Level: greedy return {fmt(target, 1)} = {LEVEL_SHARE:.0%} of the best mean final "
-            f"return ({row_name(best)}); costs per level {costs.tolist()}.",
+            f"{level}; costs per level {costs.tolist()}.",
             markdown_table(ratios),
         ]
     write_csv(out / "curves.csv", csv_rows)
@@ -463,8 +589,9 @@ def _highway_analyse(results: Sequence[Result], out: Path) -> list[str]:
 EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "suite",
-        "both families on suite chains (CartPoleMF, AcrobotMF): real samples and total cost to "
-        "a greedy-return level",
+        "both families on the two-level suite chains (CartPole, Acrobot, MountainCar, "
+        "LunarLander, Pendulum, HalfCheetah, Hopper): real samples and total cost to a "
+        "greedy-return level",
         _suite_trials,
         _suite_analyse,
         5,

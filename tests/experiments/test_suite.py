@@ -24,14 +24,15 @@ def _run(greedy: list[float], top: list[int], samples: list[list[int]]) -> dict:
     return {"curve": {"greedy_return": greedy, "top": top, "samples": samples}}
 
 
-def test_the_level_is_a_share_of_the_best_final_return_either_sign() -> None:
+def test_the_level_is_a_share_of_the_way_from_the_start_to_the_best_final_return() -> None:
     groups = {
         "a": [_run([0.0, 100.0], [0, 1], [[0, 0], [0, 1]])] * 2,
-        "b": [_run([0.0, 300.0], [0, 1], [[0, 0], [0, 1]])],
+        "b": [_run([30.0, 300.0], [0, 1], [[0, 0], [0, 1]])],
     }
-    assert level_target(groups) == (pytest.approx(LEVEL_SHARE * 300.0), "b")
+    # from the runs' mean first return (10) to the best final one (300)
+    assert level_target(groups) == (pytest.approx(10.0 + LEVEL_SHARE * 290.0), "b")
     low = {"a": [_run([-500.0, -100.0], [0, 1], [[0, 0], [0, 1]])]}
-    assert level_target(low)[0] == pytest.approx(-100.0 - (1 - LEVEL_SHARE) * 100.0)
+    assert level_target(low)[0] == pytest.approx(-500.0 + LEVEL_SHARE * 400.0)
 
 
 def test_a_run_reaches_the_level_where_it_stays_there_and_pays_what_it_spent() -> None:
@@ -63,30 +64,69 @@ def test_the_learners_that_use_the_cheap_level_are_compared_with_the_best_top_on
     assert rows["Frozen DQN"]["ratio of real samples to the level"] == "0.00"
 
 
-def test_every_chain_gets_both_families_and_gp_rows_only_where_they_run() -> None:
+def test_every_two_level_suite_chain_has_rows_of_both_families_where_they_apply() -> None:
+    import mf_gym.suite
+
+    two_level = {f"mf_gym/{n}-v0" for n, c in mf_gym.suite.SUITE.items() if len(c.levels) == 2}
+    assert set(SUITE_BUDGETS) == two_level
     for env_id, budgets in SUITE_BUDGETS.items():
         labels = [label for label, *_ in _rows(env_id, budgets)]
-        for family in ("DQN", "PPO"):
-            for kind in ("Direct", "Frozen", "Transferred"):
-                assert f"{kind} {family}" in labels, (env_id, kind, family)
-        assert "AgentSwitching DQN" in labels
+        box = "sac" in budgets.families
+        name = "SAC" if box else "PPO"
+        for kind in ("Direct", "Frozen", "Transferred"):
+            assert f"{kind} {name}" in labels, (env_id, kind)
+        assert f"AgentSwitching {name}" in labels
+        assert ("MF-SAC" if box else "MF-DQN") in labels
+        assert box or "Direct DQN" in labels  # MF-DQN's top-only counterpart
         assert ("GPQ-MFRL" in labels) == (budgets.gp_real > 0) == ("GPQ" in labels)
-    trials = experiment("suite").make_trials([0, 1], False)
+        # GP-VI needs the chain's planner grid: MountainCar's only
+        gpvi = "GP-VI-MFRL" in labels
+        assert gpvi == ("GP-VI" in labels) == (env_id == "mf_gym/MountainCarMF-v0")
+    trials = experiment("suite").make_trials([0, 1, 2, 3, 4], False)
     assert {t.env_id for t in trials} == set(SUITE_BUDGETS)
     assert all(t.top_steps is None or t.top_steps <= t.steps for t in trials)
     switching = [t for t in trials if t.learner == "agent-switching"]
     assert all(0 < t.params["cost_penalty"] < 1 for t in switching)
+    seeds = {e: {t.seed for t in trials if t.env_id == e} for e in SUITE_BUDGETS}
+    assert seeds["mf_gym/HopperMF-v0"] == {0, 1, 2}  # the dear chains run fewer seeds
+    assert seeds["mf_gym/CartPoleMF-v0"] == {0, 1, 2, 3, 4}
+    # the DQN and SAC rows and MF-DQN / MF-SAC share the deep experiment's settings
+    for t in trials:
+        if t.params.get("learner") in ("dqn", "sb3-sac") or t.learner in ("mf-dqn", "mf-sac"):
+            assert t.params["learning_rate"] == 1e-3 and t.params["batch_size"] == 64, t.label
+
+
+def test_a_box_chain_given_a_discrete_family_is_refused() -> None:
+    from mf_agents.experiments.suite import ChainBudgets
+
+    with pytest.raises(ValueError, match="PendulumMF-v0 has Box actions"):
+        _rows("mf_gym/PendulumMF-v0", ChainBudgets(10, 10, 20, 0, 0, 10))
+
+
+def test_no_level_when_no_learner_ends_above_the_start() -> None:
+    flat = {"a": [_run([-200.0, -200.0], [0, 1], [[0, 0], [0, 1]])]}
+    target, best = level_target(flat)
+    assert np.isnan(target) and best == "a"
 
 
 @pytest.mark.slow  # 10-20 s; test_experiments.py smoke-runs every experiment in the default run
 def test_smoke_writes_a_table_a_figure_and_ratios_per_chain(tmp_path: Path) -> None:
     files = reproduce("suite", tmp_path, seeds=1, smoke=True, progress=False)
-    assert {"cartpolemf.png", "curves.csv", "ratios.csv", "chains.csv", "summary.md"} <= set(files)
+    assert {"mountaincarmf.png", "pendulummf.png", "ratios.csv", "chains.csv"} <= set(files)
     with (tmp_path / "summary.csv").open() as f:
         rows = list(csv.DictReader(f))
-    learners = {r["learner"] for r in rows}
-    assert {"GPQ-MFRL", "GPQ", "Direct DQN", "Transferred PPO", "AgentSwitching DQN"} <= learners
-    frozen = next(r for r in rows if r["learner"] == "Frozen DQN")
+    learners = {(r["chain"], r["learner"]) for r in rows}
+    assert {
+        ("MountainCarMF", "GPQ-MFRL"),
+        ("MountainCarMF", "GP-VI-MFRL"),
+        ("MountainCarMF", "GP-VI"),
+        ("MountainCarMF", "AgentSwitching PPO"),
+        ("MountainCarMF", "MF-DQN"),
+        ("PendulumMF", "Transferred SAC"),
+        ("PendulumMF", "AgentSwitching SAC"),
+        ("PendulumMF", "MF-SAC"),
+    } <= learners
+    frozen = next(r for r in rows if r["learner"] == "Frozen PPO")
     assert frozen["simulator samples"].startswith("40 ")  # its simulator phase, counted
     text = (tmp_path / "summary.md").read_text()
-    assert text.startswith("# suite") and "## CartPoleMF" in text
+    assert text.startswith("# suite") and "## PendulumMF" in text
