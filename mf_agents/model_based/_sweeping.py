@@ -308,44 +308,139 @@ def settle(
 def cell_probabilities(low: Any, width: Any, shape: Any, mean: Any, std: Any, out: Any) -> None:
     """``out[r, cell] = Π_k (Φ((e_k⁺ - μ_rk) / σ_rk) - Φ((e_k⁻ - μ_rk) / σ_rk))`` over the
     dimensions ``k`` of the cell (C order), ``e⁻, e⁺`` its edges, the outer edges at ±∞;
-    ``std`` is ``(m, d)``, already floored."""
+    ``std`` is ``(m, d)``, already floored.
+
+    Φ is evaluated only at the edges within `TAIL` standard deviations of the mean: beyond
+    them it is taken as exactly 0 or 1 (an error below Φ(-TAIL) = 5e-17 per cell).
+    """
     m, d = mean.shape
     longest = 1
     total = 1
     for k in range(d):
         longest = max(longest, shape[k])
         total *= shape[k]
-    probs = np.empty((d, longest))
+    probs = np.zeros((d, longest))
     head = np.empty(total)
     grown = np.empty(total)
     root = 1.0 / np.sqrt(2.0)
     for r in range(m):
         for k in range(d):
             n = shape[k]
+            mu, sd, lo, w = mean[r, k], std[r, k], low[k], width[k]
+            # inner edges e_j = lo + w·(j + 1), j = 0 … n - 2; those within TAIL·σ of μ
+            first = int(np.ceil((mu - TAIL * sd - lo) / w)) - 1
+            last = int(np.floor((mu + TAIL * sd - lo) / w)) - 1
+            first, last = max(first, 0), min(last, n - 2)
+            probs[k, :n] = 0.0
             before = 0.0
-            for j in range(n - 1):
-                z = (low[k] + width[k] * (j + 1) - mean[r, k]) / std[r, k]
-                # above 8.3 the CDF rounds to exactly 1, below -38.5 to exactly 0
-                if z > 8.3:
-                    cdf = 1.0
-                elif z < -38.5:
-                    cdf = 0.0
-                else:
-                    cdf = 0.5 * math.erfc(-z * root)
+            if first > last:  # no inner edge near μ: all the mass in μ's cell
+                cell = min(max(int(np.floor((mu - lo) / w)), 0), n - 1)
+                probs[k, cell] = 1.0
+                continue
+            for j in range(first, last + 1):
+                z = (lo + w * (j + 1) - mu) / sd
+                cdf = 0.5 * math.erfc(-z * root)
                 probs[k, j] = cdf - before
                 before = cdf
-            probs[k, n - 1] = 1.0 - before
+            probs[k, last + 1] = 1.0 - before
         size = 1
         head[0] = 1.0
         for k in range(d - 1):
             n = shape[k]
             for j in range(size):
+                h = head[j]
                 for i in range(n):
-                    grown[j * n + i] = head[j] * probs[k, i]
+                    grown[j * n + i] = h * probs[k, i]
             size *= n
             head[:size] = grown[:size]
         n = shape[d - 1]
         for j in range(size):
             h = head[j]
-            for i in range(n):
-                out[r, j * n + i] = h * probs[d - 1, i]
+            if h == 0.0:
+                for i in range(n):
+                    out[r, j * n + i] = 0.0
+            else:
+                for i in range(n):
+                    out[r, j * n + i] = h * probs[d - 1, i]
+
+
+#: Standard deviations beyond which `cell_probabilities` takes Φ as exactly 0 or 1.
+TAIL = 8.3
+
+
+@numba.njit(cache=True, nogil=True)
+def plan_level(
+    level: int,
+    q: Any,
+    b: Any,
+    V: Any,
+    src: Any,
+    old_src: Any,
+    moved: Any,
+    fresh: bool,
+    q_below: Any,
+    cell_map: Any,
+    beta: float,
+    v_max: float,
+    alive: Any,
+    A: int,
+    gamma: float,
+    thr: float,
+    max_rounds: int,
+    ptrs: Any,
+    cols: Any,
+    vals: Any,
+    Rs: Any,
+    tptrs: Any,
+    tpairs: Any,
+    tvals: Any,
+) -> Any:
+    """One level of a planning call: the backups of the pairs whose source level changed or
+    whose source row moved (``moved[k, a]``; every known pair when ``fresh``, which also
+    recomputes ``V`` from ``q``), the unknown pairs' prior (``v_max`` at the lowest level, else
+    ``Q_{level-1}(ρ(c), a) + β`` from ``q_below`` and ``cell_map``), then `settle`.
+
+    Returns:
+        ``(rounds, backups)``.
+    """
+    pairs = q.shape[0]
+    n = V.shape[0]
+    if fresh:
+        for c in range(n):
+            best = q[c * A]
+            for a in range(1, A):
+                best = max(best, q[c * A + a])
+            V[c] = best if alive[c] else 0.0
+    redo = np.empty(pairs, dtype=np.int64)
+    m = 0
+    for p in range(pairs):
+        k = src[p]
+        if k >= 0 and (fresh or k != old_src[p] or moved[k, p % A]):
+            redo[m] = p
+            m += 1
+    backup(redo[:m], src, b, V, gamma, ptrs, cols, vals, Rs)
+    for p in range(pairs):
+        if src[p] < 0:
+            if level == 0:
+                b[p] = v_max
+            else:
+                b[p] = q_below[cell_map[p // A] * A + p % A] + beta
+    rounds, backups = settle(
+        level, q, b, V, src, alive, A, gamma, thr, max_rounds, tptrs, tpairs, tvals
+    )
+    return rounds, backups + m
+
+
+@numba.njit(cache=True, nogil=True)
+def sources(known: Any) -> Any:
+    """``src[i, p]``: the highest level ``k >= i`` that knows pair ``p`` (``known (d, pairs)``),
+    -1 where none does."""
+    d, pairs = known.shape
+    src = np.full((d, pairs), -1, dtype=np.int64)
+    for p in range(pairs):
+        best = -1
+        for i in range(d - 1, -1, -1):
+            if best < 0 and known[i, p]:
+                best = i
+            src[i, p] = best
+    return src

@@ -233,15 +233,6 @@ def _segments(starts: NDArray[np.int64], lengths: NDArray[np.int64]) -> NDArray[
     return np.repeat(starts - offsets, lengths) + np.arange(int(offsets[-1] + lengths[-1]))
 
 
-def _row_max(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``q.max(axis=1)`` for a table of few columns, a column at a time (numpy reduces a short
-    last axis about ten times slower)."""
-    out = q[:, 0].copy()
-    for a in range(1, q.shape[1]):
-        np.maximum(out, q[:, a], out=out)
-    return out
-
-
 class PrioritisedSweeping(MultiFidelityValueIteration):
     """Multi-fidelity value iteration that backs up only the pairs whose backup moved.
 
@@ -342,6 +333,8 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         self._seen = [q.copy() for q in self.Q]
         self._calls = 0
         self.backups = self.rows_read = 0
+        self._no_map = np.zeros(n, dtype=np.int64)
+        self.cell_maps = [np.ascontiguousarray(m, dtype=np.int64) for m in self.cell_maps]
 
     def _init_rows(self) -> None:
         """Per level, in pair order ``p = c·A + a``: the compiled rows (CSR over next cells)
@@ -401,16 +394,14 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         rebuild the level's transpose."""
         redo = np.zeros(self.n_actions, dtype=bool)
         redo[actions] = True
-        now = np.ascontiguousarray(known, dtype=bool).reshape(-1)
-        if not now[np.repeat(redo[None, :], self._n, axis=0).reshape(-1)].any() and not (
-            self._compiled[k].reshape(self._n, -1)[:, redo].any()
-        ):
-            return
+        known = np.ascontiguousarray(known, dtype=bool)
+        if not known[:, redo].any() and not self._compiled[k].reshape(self._n, -1)[:, redo].any():
+            return  # nothing compiled nor to compile
         ptr, col, val, wptr, wcol, read = _sweeping.recompile(
             np.ascontiguousarray(P),
             self.n_actions,
             redo,
-            now,
+            known.reshape(-1),
             self._compiled[k],
             self._normalised[k],
             self._ptr[k],
@@ -448,7 +439,7 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
         Returns:
             ``Q_i`` per level, shape ``(n_cells, n_actions)``.
         """
-        n, A, d = self._n, self.n_actions, self.d
+        A, d = self.n_actions, self.d
         self._calls += 1
         self.rows_read = 0
         todo: Mapping[int, list[int] | None]
@@ -460,45 +451,41 @@ class PrioritisedSweeping(MultiFidelityValueIteration):
                 self._recompile(k, acts, P[k], known[k])
                 moved[k][acts] = True
         fresh = changed is None or self._calls % self.refresh_every == 0
-        source = np.full(n * A, -1, dtype=np.int64)
-        sources: list[NDArray[np.int64]] = [source] * d
-        for i in range(d - 1, -1, -1):
-            source = np.where((source < 0) & np.asarray(known[i]).reshape(-1), i, source)
-            sources[i] = source
+        src = _sweeping.sources(np.stack([np.asarray(m, dtype=bool).reshape(-1) for m in known]))
         rows = (tuple(self._ptr), tuple(self._col), tuple(self._val), tuple(self._R.reshape(d, -1)))
         columns = (tuple(self._tptr), tuple(self._tpair), tuple(self._tval))
-        thr = self.gamma * self.tol
+        moved_actions = np.stack(moved)
         self.sweeps = self.backups = 0
         for i in range(d):
             if self.Q[i].dtype != np.float64 or not self.Q[i].flags.c_contiguous:
                 self.Q[i] = np.ascontiguousarray(self.Q[i], dtype=np.float64)
-            q, b, V, src = self.Q[i].reshape(-1), self._b[i], self._V[i], sources[i]
-            if fresh or not np.array_equal(self.Q[i], self._seen[i]):
-                # first call, a refresh, or values set from outside: back every pair up afresh
-                V[:] = _row_max(self.Q[i]) * self._alive
-                redo = np.flatnonzero(src >= 0)
-            else:
-                stale = src != self._src[i]
-                for k in range(i, d):
-                    if moved[k].any():
-                        stale |= (src == k) & np.tile(moved[k], n)
-                redo = np.flatnonzero(stale & (src >= 0))
-            if redo.size:
-                _sweeping.backup(redo, src, b, V, self.gamma, *rows)
-                self.backups += redo.size
-            unknown = src < 0
-            if i == 0:
-                b[unknown] = self.v_max
-            else:
-                prior = (self.Q[i - 1][self.cell_maps[i - 1]] + self.beta[i]).reshape(-1)
-                b[unknown] = prior[unknown]
-            # unknown pairs take their prior exactly, known ones their backup within γ·tol
-            rounds, backups = _sweeping.settle(
-                i, q, b, V, src, self._alive, A, self.gamma, thr, self.max_iter, *columns
+            # values set from outside: back every pair up afresh (as on a refresh)
+            again = fresh or not np.array_equal(self.Q[i], self._seen[i])
+            below = self.Q[i - 1].reshape(-1) if i else self.Q[i].reshape(-1)
+            rounds, backups = _sweeping.plan_level(
+                i,
+                self.Q[i].reshape(-1),
+                self._b[i],
+                self._V[i],
+                src[i],
+                self._src[i],
+                moved_actions,
+                again,
+                below,
+                self.cell_maps[i - 1] if i else self._no_map,
+                float(self.beta[i]),
+                float(self.v_max),
+                self._alive,
+                A,
+                self.gamma,
+                self.gamma * self.tol,
+                self.max_iter,
+                *rows,
+                *columns,
             )
             self.sweeps += int(rounds)
             self.backups += int(backups)
-            self._src[i] = src
+            self._src[i] = src[i]
         self._seen = [q.copy() for q in self.Q]
         return self.Q
 
