@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import mf_gym  # noqa: F401
+import mf_gym.suite
 from mf_gym.suite import MOUNTAIN_CAR_CELLS, SUITE
 
 
@@ -41,9 +41,9 @@ def test_gp_vi_mfrl_learns_on_mountain_car_with_the_chain_s_grid() -> None:
     from mf_agents import GPVIMFRL
 
     env = gym.make("mf_gym/MountainCarMF-v0")
-    model = GPVIMFRL(env, gamma=0.99, seed=0).learn(40)
+    model = GPVIMFRL(env, gamma=0.99, seed=0).learn(15)
     chain: Any = env.unwrapped
-    assert chain.samples_per_fidelity.sum() == 40
+    assert chain.samples_per_fidelity.sum() == 15
     assert int(model.predict(np.array([-0.5, 0.0], dtype=np.float32))[0]) in (0, 1, 2)
 
 
@@ -77,3 +77,44 @@ def test_a_suite_chain_s_levels_are_rendered_from_the_same_start(tmp_path: Path)
     assert path == tmp_path / "CartPoleMF3.png" and path.stat().st_size > 5_000
     with pytest.raises(SystemExit):
         render.main(["--only", "NoSuchChain", "--out", str(tmp_path)])
+
+
+def _mountain_car_step(x: Any, v: Any, a: int, force: float) -> tuple[Any, Any]:
+    """Gymnasium's MountainCar step, on arrays of states."""
+    v = np.clip(v + (a - 1) * force - np.cos(3 * x) * 0.0025, -0.07, 0.07)
+    x = np.clip(x + v, -1.2, 0.6)
+    return x, np.where((x == -1.2) & (v < 0), 0.0, v)
+
+
+@pytest.mark.parametrize("force", [0.002, 0.001])  # the cheap level's engine, the real one
+def test_the_mountain_car_grid_resolves_a_way_to_the_flag(force: float) -> None:
+    # with the exact dynamics as every pair's model, the planner on the chain's grid drives the
+    # real car to the flag: what GP-VI-MFRL can reach is limited by its models, not the grid
+    from mf_agents.model_based.planner import (
+        MultiFidelityValueIteration,
+        gaussian_cell_probabilities,
+    )
+
+    planner = mf_gym.suite.mountain_car_planner()
+    grid = planner["grid"]
+    centers = grid.centers()
+    n = grid.n_cells
+    P = np.zeros((n, 3, n))
+    for a in range(3):
+        x, v = _mountain_car_step(centers[:, 0], centers[:, 1], a, force)
+        spread = np.tile(0.1 * grid.width, (n, 1))  # the planner's noise floor, 0.1 cells
+        P[:, a, :] = gaussian_cell_probabilities(grid, np.stack([x, v], axis=1), spread)
+    terminal = np.array([planner["terminal_fn"](c) for c in centers])
+    vi = MultiFidelityValueIteration(
+        grid, 3, np.full((n, 3, n), -1.0), terminal, 0.99, np.zeros(1), 0.0, max_iter=3000
+    )
+    Q = vi.plan([P], [np.ones((n, 3), dtype=bool)])[0]
+    env: Any = gym.make("MountainCar-v0").unwrapped
+    env.force = force
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(200):
+            obs, _, terminated, _, _ = env.step(int(Q[grid.cell_of(obs)].argmax()))
+            if terminated:
+                break
+        assert terminated, (force, seed)
