@@ -364,6 +364,64 @@ def cell_probabilities(low: Any, width: Any, shape: Any, mean: Any, std: Any, ou
                     out[r, j * n + i] = h * probs[d - 1, i]
 
 
+@numba.njit(cache=True, nogil=True)
+def _window(mu: float, sd: float, lo: float, w: float, n: int, out: Any) -> Any:
+    """One dimension's cell probabilities of ``N(mu, sd²)`` into ``out[:n]``, nonzero only in
+    the returned cells ``[start, stop)`` (Φ within `TAIL` std of ``mu``, 0 or 1 beyond)."""
+    root = 1.0 / np.sqrt(2.0)
+    first = max(int(np.ceil((mu - TAIL * sd - lo) / w)) - 1, 0)
+    last = min(int(np.floor((mu + TAIL * sd - lo) / w)) - 1, n - 2)
+    if first > last:
+        cell = min(max(int(np.floor((mu - lo) / w)), 0), n - 1)
+        out[cell] = 1.0
+        return cell, cell + 1
+    before = 0.0
+    for j in range(first, last + 1):
+        cdf = 0.5 * math.erfc(-(lo + w * (j + 1) - mu) / sd * root)
+        out[j] = cdf - before
+        before = cdf
+    out[last + 1] = 1.0 - before
+    return first, last + 2
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_expectation(
+    low: Any, width: Any, shape: Any, mean: Any, std: Any, values: Any, per_row: bool
+) -> Any:
+    """``Σ_cell P_r(cell) values[r', cell]`` for each row ``r`` of `cell_probabilities`, ``r' =
+    r`` with ``per_row`` (``values (m, n_cells)``) or 0 (``values (1, n_cells)``), summing
+    only over the cells within `TAIL` std of the mean (the others' probabilities are exactly
+    0 there). Grids of one or two dimensions."""
+    m, d = mean.shape
+    out = np.zeros(m)
+    longest = 1
+    for k in range(d):
+        longest = max(longest, shape[k])
+    probs = np.zeros((d, longest))
+    for r in range(m):
+        v = r if per_row else 0
+        start0, stop0 = _window(mean[r, 0], std[r, 0], low[0], width[0], shape[0], probs[0])
+        if d == 1:
+            acc = 0.0
+            for i in range(start0, stop0):
+                acc += probs[0, i] * values[v, i]
+            out[r] = acc
+        else:
+            start1, stop1 = _window(mean[r, 1], std[r, 1], low[1], width[1], shape[1], probs[1])
+            n1 = shape[1]
+            acc = 0.0
+            for i in range(start0, stop0):
+                row = 0.0
+                for j in range(start1, stop1):
+                    cell = i * n1 + j
+                    row += probs[1, j] * values[v, cell]
+                acc += probs[0, i] * row
+            out[r] = acc
+            probs[1, start1:stop1] = 0.0
+        probs[0, start0:stop0] = 0.0
+    return out
+
+
 #: Standard deviations beyond which `cell_probabilities` takes Φ as exactly 0 or 1.
 TAIL = 8.3
 

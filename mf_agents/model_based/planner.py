@@ -31,6 +31,7 @@ __all__ = [
     "PLANNERS",
     "MultiFidelityValueIteration",
     "PrioritisedSweeping",
+    "gaussian_cell_expectation",
     "gaussian_cell_probabilities",
     "planner_class",
 ]
@@ -70,6 +71,51 @@ def gaussian_cell_probabilities(
         np.ascontiguousarray(mean, dtype=np.float64),
         s,
         out,
+    )
+    return out
+
+
+def gaussian_cell_expectation(
+    grid: Grid,
+    mean: NDArray[np.float64],
+    std: NDArray[np.float64],
+    values: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """``Σ_c' P(c') values(c')`` for each row's `gaussian_cell_probabilities`, without building
+    the rows: only the cells within 8.3 std of the mean are summed (the others' probabilities
+    are below 5e-17), so a row costs its Gaussian's footprint, not the grid.
+
+    Args:
+        grid: The grid, of one or two dimensions.
+        mean: Means of the next states, shape ``(m, d)``.
+        std: Standard deviations as in `gaussian_cell_probabilities`, ``(m,)`` or ``(m, d)``.
+        values: A value per cell, ``(n_cells,)`` (the same for every row, e.g. ``R(c') +
+            γ V(c')``) or ``(m, n_cells)``.
+
+    Returns:
+        Shape ``(m,)``.
+
+    Raises:
+        ValueError: On a grid of more than two dimensions or ``values`` of the wrong shape.
+    """
+    m, d = mean.shape[0], len(grid.shape)
+    if d > 2:
+        raise ValueError(f"gaussian_cell_expectation takes grids of 1 or 2 dimensions, got {d}")
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    if values.shape not in ((grid.n_cells,), (m, grid.n_cells)):
+        raise ValueError(
+            f"values must have shape {(grid.n_cells,)} or {(m, grid.n_cells)}, got {values.shape}"
+        )
+    s = np.maximum(np.asarray(std, dtype=np.float64), 1e-9)
+    s = np.ascontiguousarray(np.broadcast_to(s[:, None] if s.ndim == 1 else s, (m, d)))
+    out: NDArray[np.float64] = _sweeping.cell_expectation(
+        np.asarray(grid.low, dtype=np.float64),
+        np.asarray(grid.width, dtype=np.float64),
+        np.asarray(grid.shape, dtype=np.int64),
+        np.ascontiguousarray(mean, dtype=np.float64),
+        s,
+        values.reshape(-1, grid.n_cells),
+        values.ndim == 2,
     )
     return out
 

@@ -11,6 +11,7 @@ from mf_agents.model_based import GPVIMFRL, RMaxMFRL
 from mf_agents.model_based.planner import (
     MultiFidelityValueIteration,
     PrioritisedSweeping,
+    gaussian_cell_expectation,
     gaussian_cell_probabilities,
     planner_class,
 )
@@ -261,3 +262,32 @@ def test_cell_probabilities_match_the_formula_and_fill_a_table_slice(shape: tupl
         assert gaussian_cell_probabilities(grid, mean, std, out=table[:, 1, :]) is not None
         np.testing.assert_allclose(table[:, 1, :], expected, rtol=1e-6, atol=1e-7)
         assert not table[:, 0, :].any() and not table[:, 2, :].any()
+
+
+@pytest.mark.parametrize("shape", [(9, 9), (5,), (1, 6), (21, 21)])
+def test_cell_expectation_is_the_rows_times_the_values(shape: tuple) -> None:
+    rng = np.random.default_rng(7)
+    grid = Grid(low=np.zeros(len(shape)), high=1.5 * np.array(shape, float), shape=shape)
+    m = 17
+    mean = rng.uniform(-2.0, 1.5 * max(shape) + 2.0, (m, len(shape)))
+    std = np.concatenate([rng.uniform(0.05, 3.0, m - 2), [1e-12, 40.0]])  # point mass, wide
+    rows = gaussian_cell_probabilities(grid, mean, std)
+    shared = rng.uniform(-5.0, 100.0, grid.n_cells)
+    np.testing.assert_allclose(
+        gaussian_cell_expectation(grid, mean, std, shared), rows @ shared, rtol=1e-12, atol=1e-12
+    )
+    own = rng.uniform(-5.0, 100.0, (m, grid.n_cells))
+    np.testing.assert_allclose(
+        gaussian_cell_expectation(grid, mean, std, own),
+        np.einsum("mc,mc->m", rows, own),
+        rtol=1e-12,
+        atol=1e-12,
+    )
+    with pytest.raises(ValueError, match="values must have shape"):
+        gaussian_cell_expectation(grid, mean, std, shared[:-1])
+
+
+def test_cell_expectation_refuses_three_dimensions() -> None:
+    grid = Grid(low=np.zeros(3), high=np.ones(3) * 3, shape=(3, 3, 3))
+    with pytest.raises(ValueError, match="1 or 2 dimensions"):
+        gaussian_cell_expectation(grid, np.zeros((1, 3)), np.ones(1), np.zeros(27))
