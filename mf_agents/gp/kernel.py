@@ -75,6 +75,10 @@ class SEKernel:
     def __call__(self, X1: FloatArray, X2: FloatArray) -> FloatArray:
         """Cross-covariance ``K(X1, X2)`` of the latent function, shape ``(n1, n2)``."""
         ls = self.lengthscales(X1.shape[1])
+        if X1.shape[0] == 1 or X2.shape[0] == 1:  # one point against many: differences
+            diff = (X2 - X1) / ls
+            one = np.exp(-0.5 * np.einsum("ij,ij->i", diff, diff)) * self.outputscale
+            return one[None, :] if X1.shape[0] == 1 else one[:, None]
         A = X1 / ls
         B = X2 / ls
         sq = (

@@ -143,7 +143,9 @@ class IncrementalPosterior:
         n0 = self.n
         bs = self.factor.block_size
         try:
-            for s in range(0, X.shape[0], bs):
+            if X.shape[0] == 1:
+                self._extend_one(X, Y)
+            for s in range(0, X.shape[0] if X.shape[0] > 1 else 0, bs):
                 self._extend(X[s : s + bs], Y[s : s + bs], np.zeros(min(bs, X.shape[0] - s)))
         except CholeskyError:
             if self.n != n0:
@@ -204,6 +206,54 @@ class IncrementalPosterior:
             qs.Vt_alpha[:m] += v.T @ a_new
             qs.Vt_beta[:m] += v.T @ b_new
         self.n = n + k
+
+    def _extend_one(self, Xc: FloatArray, Yc: FloatArray) -> None:
+        """`_extend` for one new sample (the per-step case), with vectors in place of
+        one-row matrices: the same arithmetic in fewer numpy calls."""
+        n = self.n
+        cov = self.cov
+        if n:
+            row = self.factor.solve(cov.cross(self._X[:n], Xc)[:, 0], n)  # (n,)
+            s = cov.cross(Xc, Xc)[0, 0] - row @ row
+        else:
+            row = np.zeros(0)
+            s = cov.cross(Xc, Xc)[0, 0]
+        L22, j = safe_cholesky(
+            np.array([[s]]),
+            cov.noise_var(Xc),
+            jitter_sequence(self.jitter, self.max_jitter),
+            cov.scale,
+            f"sample {n} (n={n + 1})",
+        )
+        pivot = L22[0, 0]
+        a_new = (Yc[0] - row @ self._alpha[:n]) / pivot
+        b_new = (1.0 - row @ self._beta[:n]) / pivot
+        v_new = {
+            qid: (cov.cross(Xc, qs.Xq[: qs.m])[0] - row @ qs.V[:n, : qs.m]) / pivot
+            for qid, qs in self._queries.items()
+        }
+        # commit (nothing above modified the posterior)
+        if self._X.shape[0] <= n:
+            self._X = grow_rows(self._X, n + 1)
+            self._Y = grow_rows(self._Y, n + 1)
+            self._jit = grow_rows(self._jit, n + 1)
+            self._alpha = grow_rows(self._alpha, n + 1)
+            self._beta = grow_rows(self._beta, n + 1)
+        self._X[n] = Xc[0]
+        self._Y[n] = Yc[0]
+        self._jit[n] = j
+        self._alpha[n] = a_new
+        self._beta[n] = b_new
+        self.factor.append(row[None, :], L22)
+        for qid, qs in self._queries.items():
+            v, m = v_new[qid], qs.m
+            if qs.V.shape[0] <= n:
+                qs.V = grow_rows(qs.V, n + 1)
+            qs.V[n, :m] = v
+            qs.sumsq[:m] += v * v
+            qs.Vt_alpha[:m] += v[:, None] * a_new[None, :]
+            qs.Vt_beta[:m] += v * b_new
+        self.n = n + 1
 
     def _truncate(self, n0: int) -> None:
         """Drop samples past ``n0`` (after a failed multi-chunk add): refactorise."""
