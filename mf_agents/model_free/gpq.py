@@ -151,6 +151,12 @@ class GPQMFRL(MultiFidelityAlgorithm):
         refresh_every: Sparse GPs: samples at a level between refits of the hyperparameters
             (paper: 10; with ``hyperparameters="online"``). The inducing set grows with the
             data, bounded by ``inducing_fraction`` (see [`SparseGP`][mf_agents.gp.SparseGP]).
+        local_std: Sparse GPs: a pair is known by the exact GP's std given its ``local_std``
+            nearest samples of the level (an upper bound on the exact GP's std, O(m³) per
+            query), not by the sparse GP's std, which at a sample that is not an inducing point
+            stays near the prior in many dimensions (LaserNav180: median 678 at 5 % against
+            σ_th 168, so no window became known); the values are the sparse GP's. ``None``:
+            the sparse GP's std (no sparse run then left LaserNav180's kinematic level).
         hyperparameters: ``"fixed"`` (the kernel as given), ``"batch"`` (fitted once, before
             learning, on ``fit_samples`` random-policy transitions at level ``fit_fidelity``,
             with Monte Carlo returns as targets; these are real samples, counted by the chain
@@ -207,6 +213,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         exploration_initial_eps: float = 1.0,
         inducing_fraction: float | None = None,
         refresh_every: int = 10,
+        local_std: int | None = 50,
         hyperparameters: str = "fixed",
         fit_samples: int = 2000,
         fit_fidelity: int = 0,
@@ -278,6 +285,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
             )
         self.inducing_fraction = inducing_fraction
         self.refresh_every = check_integer("refresh_every", refresh_every, minimum=1)
+        if local_std is not None:
+            local_std = check_integer("local_std", local_std, minimum=1)
+        self.local_std = local_std
         if hyperparameters not in ("fixed", "batch", "online"):
             raise ValueError(
                 f"hyperparameters must be 'fixed', 'batch' or 'online', got {hyperparameters!r}"
@@ -437,6 +447,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
                 refresh_every=self.refresh_every,
                 fit_every=self.fit_every,
                 prior=prior,
+                local_std=getattr(self, "local_std", None),  # archives saved before it: None
             )
 
     def _make_q_function(self, level: int, obs_dim: int) -> Any:

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from mf_agents.gp import ExactGP, SEKernel
 
-__all__ = ["LowerLevelPrior", "PriorMean", "QFunctionGP", "bootstrap_targets"]
+__all__ = ["LowerLevelPrior", "PriorMean", "QFunctionGP", "bootstrap_targets", "local_exact_std"]
 
 FloatArray = NDArray[np.float64]
 
@@ -57,6 +57,52 @@ def bootstrap_targets(
     hi = max(float(r.max()), 0.0) / (1.0 - gamma)
     best = np.clip(np.asarray(next_values).max(axis=1), lo, hi)
     return r + gamma * best * ~np.asarray(terminal, dtype=bool)
+
+
+def local_exact_std(
+    kernel: SEKernel, X: FloatArray, queries: FloatArray, m: int, chunk: int = 256
+) -> FloatArray:
+    """The exact GP's posterior std at each query given only its ``m`` nearest samples (nearest
+    in the kernel's metric), shape ``(q,)``.
+
+    Conditioning on more data never raises a GP's posterior variance, so this is an upper bound
+    on the std of the exact GP over all of ``X``, and close to it when the samples beyond the
+    ``m`` nearest barely correlate with the query. O(n·d) to find the neighbours and O(m³) per
+    query, whatever ``n``.
+
+    Args:
+        kernel: The SE kernel (its output scale and noise included).
+        X: The samples' inputs, ``(n, d)``.
+        queries: ``(q, d)``.
+        m: Neighbours per query (all samples when ``n <= m``).
+        chunk: Queries handled at once (bounds the ``(chunk, m, d)`` temporaries).
+    """
+    Q = np.asarray(queries, dtype=np.float64)
+    n = len(X)
+    if n == 0:
+        return np.full(len(Q), np.sqrt(kernel.outputscale))
+    ls = kernel.lengthscales(X.shape[1])
+    Z = X / ls
+    z2 = (Z * Z).sum(1)
+    m = min(int(m), n)
+    out = np.empty(len(Q))
+    for start in range(0, len(Q), chunk):
+        Zq = Q[start : start + chunk] / ls
+        d2 = (Zq * Zq).sum(1)[:, None] + z2[None, :] - 2.0 * Zq @ Z.T
+        if m < n:
+            idx = np.argpartition(d2, m - 1, axis=1)[:, :m]
+        else:
+            idx = np.tile(np.arange(n), (len(Zq), 1))
+        Zn = Z[idx]  # (c, m, d)
+        sq = z2[idx]
+        D2 = sq[:, :, None] + sq[:, None, :] - 2.0 * np.einsum("qid,qjd->qij", Zn, Zn)
+        K = kernel.outputscale * np.exp(-0.5 * np.maximum(D2, 0.0))
+        K += kernel.noise * np.eye(m)[None]
+        near = np.take_along_axis(d2, idx, 1)
+        kx = kernel.outputscale * np.exp(-0.5 * np.maximum(near, 0.0))
+        v = np.linalg.solve(np.linalg.cholesky(K), kx[:, :, None])[:, :, 0]  # L⁻¹ k_x
+        out[start : start + chunk] = kernel.outputscale - (v * v).sum(1)
+    return np.sqrt(np.maximum(out, 0.0))
 
 
 class PriorMean(Protocol):
@@ -115,6 +161,12 @@ class QFunctionGP:
             keeps them fixed.
         prior: A [`PriorMean`][mf_agents.model_free.qmodel.PriorMean] in place of the constant
             ``q_init`` (which is then unused).
+        local_std: Sparse GP: the std `predict_all` reports (what decides whether a pair is
+            known) is the exact GP's given the ``local_std`` nearest samples
+            (`local_exact_std`), not the sparse GP's, whose std at a sample that is not an
+            inducing point keeps what the inducing set cannot represent (in 181 dimensions
+            nearly all of the prior). ``None``: the sparse GP's own std. The mean is the
+            sparse GP's either way.
 
     Example:
         >>> q = QFunctionGP(1, 2, SEKernel([1.0, 0.5], 100.0, 1.0), q_init=0.0, gamma=0.9)
@@ -136,8 +188,10 @@ class QFunctionGP:
         refresh_every: int = 10,
         fit_every: int | None = None,
         prior: PriorMean | None = None,
+        local_std: int | None = None,
     ) -> None:
         self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
+        self.local_std = None if local_std is None else int(local_std)
         self.q_init, self.gamma = float(q_init), float(gamma)
         self.prior = prior
         # the GP's constant mean: q_init, or 0 when it models the residual from a prior
@@ -241,18 +295,27 @@ class QFunctionGP:
         (`sync_prior`), so its values always agree with the level below.
         """
         self.sync_prior()
-        mean, std = self.gp.predict(self.inputs(obs))
+        X = self.inputs(obs)
+        mean, std = self.gp.predict(X)
         s = np.asarray(obs, dtype=np.float64).reshape(1, -1)
-        return np.asarray(mean)[:, 0] + self._prior_at(s)[0], np.asarray(std)
+        return np.asarray(mean)[:, 0] + self._prior_at(s)[0], self._std(X, std)
+
+    def _std(self, X: FloatArray, std: Any) -> FloatArray:
+        """The std that says whether a pair is known: the GP's, or for a sparse GP with
+        ``local_std`` the exact GP's on that many nearest samples (`local_exact_std`)."""
+        if self.exact or self.local_std is None:
+            return np.asarray(std)
+        return local_exact_std(self.kernel, self.gp.X[: self.n], X, self.local_std)
 
     def predict_many(self, obs: Any) -> tuple[FloatArray, FloatArray]:
         """`predict_all` at many observations ``(k, d)`` in one GP call: mean and std, each
         ``(k, A)``."""
         self.sync_prior()
         S = np.asarray(obs, dtype=np.float64).reshape(-1, self.obs_dim)
-        mean, std = self.gp.predict(np.concatenate([self.inputs(s) for s in S]))
+        X = np.concatenate([self.inputs(s) for s in S])
+        mean, std = self.gp.predict(X)
         shape = (len(S), self.n_actions)
-        return np.asarray(mean)[:, 0].reshape(shape) + self._prior_at(S), np.asarray(std).reshape(
+        return np.asarray(mean)[:, 0].reshape(shape) + self._prior_at(S), self._std(X, std).reshape(
             shape
         )
 

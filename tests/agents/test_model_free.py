@@ -206,6 +206,40 @@ def test_a_given_kernel_is_never_stretched() -> None:
 
 
 # ---------------------------------------------------------------------- sparse
+def test_local_exact_std_bounds_the_exact_gps_std_and_meets_it_with_all_samples() -> None:
+    from mf_agents.gp import ExactGP
+    from mf_agents.model_free.qmodel import local_exact_std
+
+    rng = np.random.default_rng(0)
+    X = rng.uniform(size=(300, 3))
+    kernel = SEKernel([0.3, 0.3, 0.3], 4.0, 0.01)
+    gp = ExactGP(3, 1, kernel=kernel, mean=0.0)
+    gp.add(X, np.sin(X.sum(1)))
+    queries = np.concatenate([rng.uniform(size=(20, 3)), X[:5]])
+    _, exact = gp.predict(queries)
+    few, many, every = (local_exact_std(kernel, X, queries, m) for m in (10, 50, 300))
+    assert np.all(few >= exact - 1e-9) and np.all(many >= exact - 1e-9)
+    assert np.all(many <= few + 1e-9)  # more neighbours, never a larger std
+    np.testing.assert_allclose(every, exact, atol=1e-9)
+    np.testing.assert_allclose(local_exact_std(kernel, X[:0], queries, 5), 2.0)  # the prior
+
+
+def test_sparse_pairs_are_known_by_their_local_exact_std_on_lasernav180() -> None:
+    # the VFE std at a sample that is not an inducing point stays near the prior in 181
+    # dimensions, so without local_std only about the inducing points (5 %) are ever known
+    known = {}
+    for local in (50, None):
+        model = GPQMFRL(
+            _make("mf_gym/LaserNav180-v0"), inducing_fraction=0.05, local_std=local, seed=0
+        ).learn(250)
+        q = model.models[0]
+        pairs = q.gp.X[q.n - 100 : q.n]
+        _, std = q.predict_many(pairs[:, :-1])
+        acts = np.round(pairs[:, -1]).astype(int)
+        known[local] = float(np.mean(std[np.arange(len(pairs)), acts] <= model.sigma_th))
+    assert known[50] > 0.9 > 0.2 > known[None]
+
+
 def test_sparse_on_lasernav180_keeps_the_inducing_set_bounded() -> None:
     env = _make("mf_gym/LaserNav180-v0")
     pytest.importorskip("mf_agents.gp.sparse")
