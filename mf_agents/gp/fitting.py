@@ -92,8 +92,8 @@ def fit_se_kernel(
             noise = min(noise, 0.9 * max_noise)
         raw_noise = float(noise_t.inverse(np.array([noise]))[0])
     kept_os = None if fit_outputscale else float(init.outputscale)  # type: ignore[union-attr]
-    # pairwise squared differences per dimension, (d, n, n)
-    D2 = (X.T[:, :, None] - X.T[:, None, :]) ** 2
+    Xc = X - X.mean(axis=0)  # differences are what matter; centred, the expansions below
+    Xc2 = Xc**2  # lose no precision to a large offset
 
     def unpack(theta: FloatArray) -> tuple[FloatArray, float, float]:
         ls = ls_t.forward(theta[:d])
@@ -103,7 +103,10 @@ def fit_se_kernel(
 
     def objective(theta: FloatArray) -> tuple[float, FloatArray]:
         ls, os_, nz = unpack(theta)
-        Kse = np.exp(-0.5 * np.tensordot(1.0 / ls**2, D2, axes=1)) * os_
+        Z = Xc / ls
+        zz = np.einsum("ij,ij->i", Z, Z)
+        sq = np.maximum(zz[:, None] + zz[None, :] - 2.0 * (Z @ Z.T), 0.0)
+        Kse = np.exp(-0.5 * sq) * os_
         K = Kse + nz * np.eye(n)
         try:
             L = _cholesky(K)
@@ -115,8 +118,10 @@ def fit_se_kernel(
         Kinv = scipy.linalg.cho_solve((L, True), np.eye(n), check_finite=False)
         W = 0.5 * (p * Kinv - A @ A.T) / n  # d value / d K
         WK = W * Kse
+        # Σ_ik WK_ik (x_ij - x_kj)² per dimension j, without the (d, n, n) differences
+        spread = 2.0 * (Xc2.T @ WK.sum(axis=1)) - 2.0 * np.einsum("ij,ij->j", Xc, WK @ Xc)
         grad = np.empty_like(theta)
-        grad[:d] = np.tensordot(D2, WK, axes=([1, 2], [0, 1])) / ls**3 * ls_t.slope(theta[:d])
+        grad[:d] = spread / ls**3 * ls_t.slope(theta[:d])
         if kept_os is None:
             grad[d] = WK.sum() / os_ * os_t.slope(theta[d : d + 1])[0]
         grad[-1] = np.trace(W) * noise_t.slope(theta[-1:])[0]
