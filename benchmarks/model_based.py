@@ -7,8 +7,9 @@ planning (everything the learner does to replan after the sample: reading the mo
 and the planner). GP-VI-MFRL runs once with each planner of ``--planners`` (default both: the
 incremental ``prioritised`` one, the learners' default, and full ``value-iteration``), one after
 the other for every seed in the same process, so the two splits are measured under the same
-load; the other learners run with the default planner. Prints a table and writes
-``model_based.csv``.
+load; the other learners run with the default planner. GP-VI-MFRL runs as each variant of
+``--variants`` (default both: its defaults, and ``PAPER_ALGORITHM``, the paper's Algorithm 1
+with a fixed kernel and no self-correction). Prints a table and writes ``model_based.csv``.
 
 With ``--readings`` it measures instead what planning on LaserNav's laser readings costs
 (`mf_gym.envs.lasernav.readings`: 3 bins per beam, 3^7 = 2187 cells × 19 actions): the memory
@@ -45,11 +46,14 @@ import numpy as np
 import mf_gym  # noqa: F401  (registers the chains)
 from mf_agents.model_based import GPVI, GPVIMFRL, RMax, RMaxMFRL
 from mf_agents.model_based.base import ModelBasedAlgorithm
+from mf_agents.model_based.gpvi import PAPER_ALGORITHM
 from mf_agents.model_based.planner import DEFAULT_PLANNER, PLANNERS
 
 LEARNERS: dict[str, type[ModelBasedAlgorithm]] = {
     c.__name__: c for c in (GPVIMFRL, RMaxMFRL, GPVI, RMax)
 }
+#: GP-VI-MFRL's variants ``--variants`` can name: its defaults, and the paper's Algorithm 1.
+VARIANTS: dict[str, dict[str, Any]] = {"default": {}, "paper": PAPER_ALGORITHM}
 
 
 class _Timed:
@@ -101,10 +105,12 @@ class _Timed:
         return timed
 
 
-def run(cls: type[ModelBasedAlgorithm], steps: int, seed: int, planner: str) -> dict[str, Any]:
+def run(
+    cls: type[ModelBasedAlgorithm], steps: int, seed: int, planner: str, variant: str = "default"
+) -> dict[str, Any]:
     env = gym.make("mf_gym/GridNav-v0")
     t0 = time.perf_counter()
-    model = cls(env, seed=seed, planner=planner)
+    model = cls(env, seed=seed, planner=planner, **VARIANTS[variant])
     setup = time.perf_counter() - t0
     timer = _Timed(model)
     t0, c0 = time.perf_counter(), time.process_time()
@@ -113,6 +119,7 @@ def run(cls: type[ModelBasedAlgorithm], steps: int, seed: int, planner: str) -> 
     env.close()
     return {
         "learner": cls.__name__,
+        "variant": variant,
         "planner": planner,
         "seed": seed,
         "steps": model.num_timesteps,
@@ -252,6 +259,13 @@ def main(argv: list[str] | None = None) -> None:
         help="GP-VI-MFRL's planners to time, one run each per seed (default: all)",
     )
     parser.add_argument(
+        "--variants",
+        nargs="+",
+        choices=list(VARIANTS),
+        default=list(VARIANTS),
+        help="GP-VI-MFRL's variants: its defaults and the paper's Algorithm 1 (default: both)",
+    )
+    parser.add_argument(
         "--learners",
         nargs="+",
         choices=list(LEARNERS),
@@ -283,8 +297,11 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for seed in args.seeds:
         for name in args.learners:
-            planners = args.planners if name == "GPVIMFRL" else [DEFAULT_PLANNER]
-            rows += [run(LEARNERS[name], args.steps, seed, p) for p in planners]
+            if name != "GPVIMFRL":
+                rows.append(run(LEARNERS[name], args.steps, seed, DEFAULT_PLANNER))
+                continue
+            for variant in args.variants:
+                rows += [run(GPVIMFRL, args.steps, seed, p, variant) for p in args.planners]
     _write(rows, args.out / "model_based.csv")
 
 
