@@ -291,3 +291,26 @@ def test_cell_expectation_refuses_three_dimensions() -> None:
     grid = Grid(low=np.zeros(3), high=np.ones(3) * 3, shape=(3, 3, 3))
     with pytest.raises(ValueError, match="1 or 2 dimensions"):
         gaussian_cell_expectation(grid, np.zeros((1, 3)), np.ones(1), np.zeros(27))
+
+
+def test_float32_tables_and_pairs_that_stop_being_known() -> None:
+    """A large grid's float32 next-cell table, and a mask that loses pairs (GP-VI-MFRL's
+    doubted pairs plan as unknown): still value iteration's answer after every update."""
+    options, P64, known = _problem(2, per_cell_reward=False, seed=5)
+    P = [p.astype(np.float32) for p in P64]
+    rng = np.random.default_rng(5)
+    n, A = GRID.n_cells, len(MOVES)
+    for k in range(2):
+        known[k][rng.random((n, A)) < 0.5] = True
+    planner = PrioritisedSweeping(**options, tol=TOL)  # type: ignore[arg-type]
+    planner.plan(P, known)
+    for step in range(20):
+        k, a = step % 2, int(rng.integers(A))
+        P[k][:, a, :] = _rows(rng, a, 0.05, np.full(n, 0.35)).astype(np.float32)
+        flip = rng.random(n) < 0.2
+        known[k][flip, a] = ~known[k][flip, a]  # some pairs become known, others unknown
+        planner.plan(P, known, {k: [a]})
+        exact = _exact(options, P, known)
+        for i in range(2):
+            np.testing.assert_allclose(planner.Q[i], exact[i], rtol=0.0, atol=BOUND)
+        assert _residual(planner, known) <= GAMMA * TOL + 1e-9
