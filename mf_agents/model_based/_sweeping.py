@@ -305,6 +305,12 @@ def settle(
 
 
 @numba.njit(cache=True, nogil=True)
+def _edge_index(x: float, n: int) -> int:
+    """``x`` (a whole number, possibly huge) clamped to ``[-2, n + 1]`` as an int."""
+    return int(min(max(x, -2.0), n + 1.0))
+
+
+@numba.njit(cache=True, nogil=True)
 def cell_probabilities(low: Any, width: Any, shape: Any, mean: Any, std: Any, out: Any) -> None:
     """``out[r, cell] = Π_k (Φ((e_k⁺ - μ_rk) / σ_rk) - Φ((e_k⁻ - μ_rk) / σ_rk))`` over the
     dimensions ``k`` of the cell (C order), ``e⁻, e⁺`` its edges, the outer edges at ±∞;
@@ -328,13 +334,13 @@ def cell_probabilities(low: Any, width: Any, shape: Any, mean: Any, std: Any, ou
             n = shape[k]
             mu, sd, lo, w = mean[r, k], std[r, k], low[k], width[k]
             # inner edges e_j = lo + w·(j + 1), j = 0 … n - 2; those within TAIL·σ of μ
-            first = int(np.ceil((mu - TAIL * sd - lo) / w)) - 1
-            last = int(np.floor((mu + TAIL * sd - lo) / w)) - 1
+            first = _edge_index(np.ceil((mu - TAIL * sd - lo) / w) - 1.0, n)
+            last = _edge_index(np.floor((mu + TAIL * sd - lo) / w) - 1.0, n)
             first, last = max(first, 0), min(last, n - 2)
             probs[k, :n] = 0.0
             before = 0.0
             if first > last:  # no inner edge near μ: all the mass in μ's cell
-                cell = min(max(int(np.floor((mu - lo) / w)), 0), n - 1)
+                cell = min(max(_edge_index(np.floor((mu - lo) / w), n), 0), n - 1)
                 probs[k, cell] = 1.0
                 continue
             for j in range(first, last + 1):
@@ -369,10 +375,10 @@ def _window(mu: float, sd: float, lo: float, w: float, n: int, out: Any) -> Any:
     """One dimension's cell probabilities of ``N(mu, sd²)`` into ``out[:n]``, nonzero only in
     the returned cells ``[start, stop)`` (Φ within `TAIL` std of ``mu``, 0 or 1 beyond)."""
     root = 1.0 / np.sqrt(2.0)
-    first = max(int(np.ceil((mu - TAIL * sd - lo) / w)) - 1, 0)
-    last = min(int(np.floor((mu + TAIL * sd - lo) / w)) - 1, n - 2)
+    first = max(_edge_index(np.ceil((mu - TAIL * sd - lo) / w) - 1.0, n), 0)
+    last = min(_edge_index(np.floor((mu + TAIL * sd - lo) / w) - 1.0, n), n - 2)
     if first > last:
-        cell = min(max(int(np.floor((mu - lo) / w)), 0), n - 1)
+        cell = min(max(_edge_index(np.floor((mu - lo) / w), n), 0), n - 1)
         out[cell] = 1.0
         return cell, cell + 1
     before = 0.0

@@ -37,6 +37,21 @@ __all__ = [
 ]
 
 
+def _checked_std(mean: NDArray[Any], std: NDArray[Any], d: int) -> NDArray[np.float64]:
+    """The std as ``(m, d)`` floored at 1e-9, after checking both are finite."""
+    m = mean.shape[0]
+    s = np.asarray(std, dtype=np.float64)
+    if mean.shape != (m, d) or s.shape not in ((m,), (m, d)):
+        raise ValueError(
+            f"mean must have shape (m, {d}) and std (m,) or (m, {d}), got {mean.shape} and "
+            f"{s.shape}"
+        )
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(s))):
+        raise ValueError("mean and std of the next states must be finite (NaN or inf given)")
+    s = np.maximum(s, 1e-9)
+    return np.ascontiguousarray(np.broadcast_to(s[:, None] if s.ndim == 1 else s, (m, d)))
+
+
 def gaussian_cell_probabilities(
     grid: Grid,
     mean: NDArray[np.float64],
@@ -60,8 +75,7 @@ def gaussian_cell_probabilities(
         Shape ``(m, n_cells)``, rows summing to one (``out`` when given).
     """
     m, d = mean.shape[0], len(grid.shape)
-    s = np.maximum(np.asarray(std, dtype=np.float64), 1e-9)
-    s = np.ascontiguousarray(np.broadcast_to(s[:, None] if s.ndim == 1 else s, (m, d)))
+    s = _checked_std(mean, std, d)
     if out is None:
         out = np.empty((m, grid.n_cells))
     _sweeping.cell_probabilities(
@@ -106,8 +120,7 @@ def gaussian_cell_expectation(
         raise ValueError(
             f"values must have shape {(grid.n_cells,)} or {(m, grid.n_cells)}, got {values.shape}"
         )
-    s = np.maximum(np.asarray(std, dtype=np.float64), 1e-9)
-    s = np.ascontiguousarray(np.broadcast_to(s[:, None] if s.ndim == 1 else s, (m, d)))
+    s = _checked_std(mean, std, d)
     out: NDArray[np.float64] = _sweeping.cell_expectation(
         np.asarray(grid.low, dtype=np.float64),
         np.asarray(grid.width, dtype=np.float64),

@@ -314,3 +314,17 @@ def test_float32_tables_and_pairs_that_stop_being_known() -> None:
         for i in range(2):
             np.testing.assert_allclose(planner.Q[i], exact[i], rtol=0.0, atol=BOUND)
         assert _residual(planner, known) <= GAMMA * TOL + 1e-9
+
+
+def test_cell_probabilities_far_means_and_bad_input() -> None:
+    grid = Grid(low=[0.0, 0.0], high=[5.0, 5.0], shape=(5, 5))
+    mean = np.array([[1e300, -1e300], [2.5, 2.5]])
+    rows = gaussian_cell_probabilities(grid, mean, np.array([1.0, 1e-12]))
+    assert rows[0, 4 * 5 + 0] == 1.0 and rows[0].sum() == 1.0  # far away: the border cell
+    assert rows[1, 2 * 5 + 2] == 1.0  # a point mass in its own cell
+    with pytest.raises(ValueError, match="finite"):
+        gaussian_cell_probabilities(grid, np.array([[np.nan, 1.0]]), np.ones(1))
+    with pytest.raises(ValueError, match="finite"):
+        gaussian_cell_expectation(grid, np.ones((1, 2)), np.array([np.inf]), np.zeros(25))
+    with pytest.raises(ValueError, match="shape"):
+        gaussian_cell_probabilities(grid, np.ones((2, 3)), np.ones(2))
