@@ -385,9 +385,10 @@ def value_trials(
     trials = []
     runs: list[tuple[str, dict[str, Any], str]] = [(learner, {}, "") for learner in VALUE_LEARNERS]
     runs.insert(2, ("rmax-mfrl", {"m": 2}, "rmax-mfrl m=2"))  # is a pair known after one visit?
-    # the paper's Algorithm 1 and GP-VI with the fixed kernel, beside the defaults
+    # the paper's Algorithm 1 and GP-VI as the paper has it (fixed kernel, no self-correction),
+    # beside the defaults
     runs.insert(1, ("gpvi-mfrl", PAPER, f"gpvi-mfrl {PAPER_LABEL}"))
-    runs.insert(5, ("gpvi", {"fit_kernel": False}, "gpvi fixed kernel"))
+    runs.insert(5, ("gpvi", PAPER, f"gpvi {PAPER_LABEL}"))
     for learner, params, label in runs:
         mf = learner.endswith("-mfrl")
         for s in seeds:
@@ -445,7 +446,7 @@ def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> 
         for learner in ("gpvi-mfrl", paper)
         for baseline in ("gpvi", "rmax", "rmax-mfrl", "rmax-mfrl m=2")
     ]
-    pairs += [("gpvi-mfrl", paper), (paper, "gpvi fixed kernel"), ("rmax-mfrl", "rmax")]
+    pairs += [("gpvi-mfrl", paper), (paper, f"gpvi {PAPER_LABEL}"), ("rmax-mfrl", "rmax")]
     pairs = [(a, b) for a, b in pairs if a in groups and b in groups]
     ratios = ratio_rows(means, pairs, PAPER_MODEL_BASED)
     to_best = ratio_rows(mean_samples_to_best(groups), pairs, PAPER_MODEL_BASED)

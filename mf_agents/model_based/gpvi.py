@@ -391,11 +391,16 @@ class GPVIMFRL(ModelBasedAlgorithm):
         return out
 
 
-class GPVI(ModelBasedAlgorithm):
+class GPVI(GPVIMFRL):
     """GP-VI: GP-VI-MFRL's transition GPs and planner at the top level only (a baseline).
 
     The same learner as [`GPVIMFRL`][mf_agents.model_based.GPVIMFRL] with ``top_only=True``: it
-    never leaves the top level, so it has no switching thresholds of its own to set.
+    never leaves the top level, so it has no switching thresholds of its own to set. It shares
+    GP-VI-MFRL's knowledge rule too (``self_correcting``; with one level, a doubted pair plans
+    with the action's typical move until it has a sample of its own): with fitted kernels and
+    without it, GridNav's top level fitted a length scale of 10.5 cells along the x = 14 wall
+    for the east move, believed every east move from x = 13 blocked, south of the wall as
+    well, and settled on a greedy return of 0 in 2 of 3 `value` runs.
 
     Args:
         env: The chain; only its top level is used.
@@ -404,6 +409,8 @@ class GPVI(ModelBasedAlgorithm):
         kernel: Kernel of the transition GPs in cell units: fixed, or the start of the fits
             (as GP-VI-MFRL's).
         fit_kernel: Fit the kernels by marginal likelihood as the data grow (as GP-VI-MFRL).
+        self_correcting: Doubt generalised predictions worse than the typical move (as
+            GP-VI-MFRL).
         **kwargs: See [`ModelBasedAlgorithm`][mf_agents.model_based.base.ModelBasedAlgorithm].
 
     Raises:
@@ -418,6 +425,7 @@ class GPVI(ModelBasedAlgorithm):
         gamma: float = 0.95,
         kernel: SEKernel | None = None,
         fit_kernel: bool = True,
+        self_correcting: bool = True,
         **kwargs: Any,
     ) -> None:
         if not kwargs.pop("top_only", True):
@@ -427,20 +435,16 @@ class GPVI(ModelBasedAlgorithm):
                 "cross_fidelity needs at least two levels to share data across; GPVI plans the "
                 "top level only (use GPVIMFRL(cross_fidelity=True))"
             )
-        self.kernel = kernel
-        self.fit_kernel = bool(fit_kernel)
-        kwargs.setdefault("sigma_sum_th", 1.5)
-        kwargs.setdefault("window", 5)
-        super().__init__(env, sigma_th=sigma_th, gamma=gamma, top_only=True, **kwargs)
-
-    def _default_model(self, level: int) -> GPTransitionModel:
-        assert self.grid is not None
-        n_actions = int(self.action_space.n)  # type: ignore[attr-defined]
-        return GPTransitionModel(self.grid, n_actions, kernel=self.kernel, fit=self.fit_kernel)
-
-    def _build_models(self) -> None:
-        super()._build_models()
-        _chain_models(self)
+        super().__init__(
+            env,
+            sigma_th=sigma_th,
+            gamma=gamma,
+            kernel=kernel,
+            fit_kernel=fit_kernel,
+            self_correcting=self_correcting,
+            top_only=True,
+            **kwargs,
+        )
 
 
 def _chain_models(learner: ModelBasedAlgorithm) -> None:
