@@ -244,3 +244,47 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         5,
     ),
 )
+
+
+def fixed_kernel_runs(seeds: Sequence[int], samples: int = 600) -> list[dict[str, Any]]:
+    """GPQ-MFRL on LaserNav180 with every GP of `FRACTIONS` and the learner's own default
+    kernel (the reach derived from its first 200 samples, no refits): the samples each run took
+    per level and its CPU time. The experiment's trials refit every 10 samples as the paper
+    does; this is the same comparison without the refits.
+
+    Args:
+        seeds: The seeds.
+        samples: Samples over all levels per run.
+    """
+    import time
+
+    import gymnasium as gym
+
+    from mf_agents.model_free import GPQMFRL
+
+    rows = []
+    for fraction in FRACTIONS:
+        for seed in seeds:
+            start = time.process_time()
+            model = GPQMFRL(gym.make(LASERNAV180), inducing_fraction=fraction, seed=seed)
+            model.learn(samples)
+            up = next((e.step for e in model.switch_history if e.to_level > e.from_level), None)
+            rows.append(
+                {
+                    "gp": label_of(fraction),
+                    "seed": seed,
+                    "samples_per_level": model.samples_per_fidelity.tolist(),
+                    "first_switch_up": up,
+                    "cpu_s": round(time.process_time() - start, 1),
+                }
+            )
+    return rows
+
+
+if __name__ == "__main__":  # python -m mf_agents.experiments.sparse [seeds] [samples]
+    import sys
+
+    n_seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 5
+    budget = int(sys.argv[2]) if len(sys.argv) > 2 else 600
+    for row in fixed_kernel_runs(range(n_seeds), budget):
+        print(row, flush=True)

@@ -95,7 +95,7 @@ def local_exact_std(
             idx = np.tile(np.arange(n), (len(Zq), 1))
         Zn = Z[idx]  # (c, m, d)
         sq = z2[idx]
-        D2 = sq[:, :, None] + sq[:, None, :] - 2.0 * np.einsum("qid,qjd->qij", Zn, Zn)
+        D2 = sq[:, :, None] + sq[:, None, :] - 2.0 * (Zn @ Zn.transpose(0, 2, 1))
         K = kernel.outputscale * np.exp(-0.5 * np.maximum(D2, 0.0))
         K += kernel.noise * np.eye(m)[None]
         near = np.take_along_axis(d2, idx, 1)

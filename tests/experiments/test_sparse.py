@@ -106,3 +106,13 @@ def test_rows_share_columns_when_runs_stop_at_different_steps(tmp_path: Path) ->
     assert len(rows) == len(FRACTIONS)
     assert rows[0]["wall-clock at 209 samples (s)"] != "—"
     assert rows[1]["wall-clock at 209 samples (s)"] == "—"
+
+
+def test_fixed_kernel_runs_report_every_gp_per_seed() -> None:
+    from mf_agents.experiments.sparse import fixed_kernel_runs
+
+    rows = fixed_kernel_runs([0], samples=30)
+    assert [r["gp"] for r in rows] == [label_of(f) for f in FRACTIONS]
+    for r in rows:
+        assert sum(r["samples_per_level"]) == 30 and r["cpu_s"] >= 0
+        assert r["first_switch_up"] is None  # 30 samples: before the reach is derived
