@@ -444,7 +444,7 @@ def _summary_row(
     learner's real samples to the level against the best top-only learner's."""
     row = {
         "chain": chain,
-        "level (greedy return)": fmt(target, 1),
+        "level (greedy return)": fmt(target, 1) if np.isfinite(target) else "none",
         "best final return": row_name(best),
     }
 
@@ -463,15 +463,21 @@ def _summary_row(
     row["fewest real samples to the level"] = first(0)
     row["cheapest to the level"] = first(1)
     against = {r["learner"]: r for r in ratios}
+    runs = {row_name(k): v for k, v in reached.items()}
     parts = []
     for name in (
         *_MULTI_FIDELITY,
         *sorted({r["learner"] for r in ratios if r["learner"].startswith("AgentSwitching")}),
     ):
         if name in against:
-            r = against[name]
-            parts.append(f"{name} {r['ratio of real samples to the level']} {r['95% CI']}")
-    row["multi-fidelity / best top-only, real samples [95% CI]"] = "; ".join(parts) or "n/a"
+            r, ok = against[name], sum(ok for *_, ok in runs[name])
+            part = f"{name} {ok}/{len(runs[name])}"
+            if ok:  # a ratio of runs that all stop short of the level says nothing
+                part += f", {r['ratio of real samples to the level']} {r['95% CI']}"
+            parts.append(part)
+    row["multi-fidelity learners: runs at the level, real samples / best top-only's [95% CI]"] = (
+        "; ".join(parts) or "n/a"
+    )
     return row
 
 
