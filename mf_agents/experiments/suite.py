@@ -1,7 +1,7 @@
 """Both families on chains made from Gymnasium environments, and on Highway: ``suite``, ``highway``.
 
-``suite`` runs every two-level chain of `mf_gym.suite.SUITE` (`SUITE_BUDGETS`); ``highway`` runs
-``mf_gym/Highway-v0``. On every chain:
+``suite`` runs every two-level chain of `mf_gym.suite.SUITE` and MountainCarMF3
+(`SUITE_BUDGETS`); ``highway`` runs ``mf_gym/Highway-v0``. On every chain:
 
 * the GP learners where they apply: GPQ-MFRL and GPQ (the GP Q learner at the top only) on the
   discrete-action chains whose budget lets a GP Q learner run; GP-VI-MFRL and GP-VI on the chains
@@ -118,6 +118,10 @@ SUITE_BUDGETS: dict[str, ChainBudgets] = {
     "mf_gym/CartPoleMF-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
     "mf_gym/AcrobotMF-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
     "mf_gym/MountainCarMF-v0": ChainBudgets(
+        1_500, 3_000, 4_500, 600, 1_800, 250, None, 1_000, 2_000, 0.99, _PPO
+    ),
+    # the one 3-level chain: both GP-VI learners apply, and its run is among the cheapest
+    "mf_gym/MountainCarMF3-v0": ChainBudgets(
         1_500, 3_000, 4_500, 600, 1_800, 250, None, 1_000, 2_000, 0.99, _PPO
     ),
     "mf_gym/LunarLanderMF-v0": ChainBudgets(1_500, 3_000, 4_500, 0, 0, 500, 400, families=_PPO),
@@ -596,8 +600,8 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "suite",
         "both families on the two-level suite chains (CartPole, Acrobot, MountainCar, "
-        "LunarLander, Pendulum, HalfCheetah, Hopper): real samples and total cost to a "
-        "greedy-return level",
+        "LunarLander, Pendulum, HalfCheetah, Hopper) and MountainCarMF3: real samples and "
+        "total cost to a greedy-return level",
         _suite_trials,
         _suite_analyse,
         5,

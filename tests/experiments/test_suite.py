@@ -68,7 +68,7 @@ def test_every_two_level_suite_chain_has_rows_of_both_families_where_they_apply(
     import mf_gym.suite
 
     two_level = {f"mf_gym/{n}-v0" for n, c in mf_gym.suite.SUITE.items() if len(c.levels) == 2}
-    assert set(SUITE_BUDGETS) == two_level
+    assert set(SUITE_BUDGETS) == two_level | {"mf_gym/MountainCarMF3-v0"}
     for env_id, budgets in SUITE_BUDGETS.items():
         labels = [label for label, *_ in _rows(env_id, budgets)]
         box = "sac" in budgets.families
@@ -81,7 +81,7 @@ def test_every_two_level_suite_chain_has_rows_of_both_families_where_they_apply(
         assert ("GPQ-MFRL" in labels) == (budgets.gp_real > 0) == ("GPQ" in labels)
         # GP-VI needs the chain's planner grid: MountainCar's only
         gpvi = "GP-VI-MFRL" in labels
-        assert gpvi == ("GP-VI" in labels) == (env_id == "mf_gym/MountainCarMF-v0")
+        assert gpvi == ("GP-VI" in labels) == ("MountainCar" in env_id)
     trials = experiment("suite").make_trials([0, 1, 2, 3, 4], False)
     assert {t.env_id for t in trials} == set(SUITE_BUDGETS)
     assert all(t.top_steps is None or t.top_steps <= t.steps for t in trials)
