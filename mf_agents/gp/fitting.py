@@ -102,7 +102,18 @@ def fit_se_kernel(
         return ls, os_, nz
 
     def objective(theta: FloatArray) -> tuple[float, FloatArray]:
+        with np.errstate(all="ignore"):
+            value, grad = evaluate(theta)
+        if not (np.isfinite(value) and np.all(np.isfinite(grad))):
+            # a step to a degenerate kernel (a length scale underflowing to 0, an overflow):
+            # report it as a failed factorisation, so L-BFGS-B backs off
+            return _FAILED, np.zeros_like(theta)
+        return value, grad
+
+    def evaluate(theta: FloatArray) -> tuple[float, FloatArray]:
         ls, os_, nz = unpack(theta)
+        if not (np.all(ls > 0.0) and np.isfinite(os_) and os_ > 0.0 and np.isfinite(nz)):
+            return _FAILED, np.zeros_like(theta)
         Z = Xc / ls
         zz = np.einsum("ij,ij->i", Z, Z)
         sq = np.maximum(zz[:, None] + zz[None, :] - 2.0 * (Z @ Z.T), 0.0)
@@ -135,6 +146,8 @@ def fit_se_kernel(
         objective, theta0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter}
     )
     ls, os_, nz = unpack(res.x)
+    if not (np.all(np.isfinite(ls)) and np.all(ls > 0.0) and np.isfinite(nz) and os_ > 0.0):
+        raise FitError(f"the fit ended at a degenerate kernel (length scales {ls}, noise {nz})")
     return SEKernel(lengthscale=ls.copy(), outputscale=os_, noise=nz)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -86,3 +88,23 @@ def test_unfactorisable_start_raises_fit_error() -> None:
     with pytest.raises(FitError, match="cannot be factorised"):
         fit_se_kernel(X, Y, init=SEKernel(1.0, 1e20, 1e-12), min_noise=1e-12)
     assert issubclass(FitError, RuntimeError)  # the callers' except RuntimeError catches it
+
+
+def test_awkward_scales_give_a_finite_kernel_without_warnings() -> None:
+    """Inputs, targets and starts from 1e-3 to 1e3: a line-search step to a degenerate kernel
+    (a length scale underflowing to 0) is backed off from, never a NaN kernel or a warning."""
+    rng = np.random.default_rng(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for _ in range(40):
+            n, d = int(rng.integers(5, 60)), int(rng.integers(1, 8))
+            X = rng.standard_normal((n, d)) * rng.choice([1e-3, 1.0, 1e3])
+            Y = rng.standard_normal((n, 1)) * rng.choice([1e-3, 1.0, 1e3])
+            init = SEKernel(
+                float(rng.choice([1e-3, 1.0, 1e3])),
+                float(rng.choice([1e-2, 1.0, 1e2])),
+                float(rng.choice([1e-6, 1e-2, 1.0])),
+            )
+            k = fit_se_kernel(X, Y, init=init, max_iter=30)
+            assert np.all(np.isfinite(k.lengthscales(d))) and np.all(k.lengthscales(d) > 0)
+            assert np.isfinite(k.noise) and np.isfinite(k.outputscale)
