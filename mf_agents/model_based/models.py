@@ -79,8 +79,9 @@ class GPTransitionModel:
     `FLOAT64_ENTRIES`, float32 above (3 bins over 7 laser beams, 19 actions: 363 MB).
 
     **Fitted kernels** (``fit=True``). Each action's GP fits its length scales and noise by
-    maximum marginal likelihood (BoTorch, `mf_agents.gp.fitting.fit_se_kernel`) once it holds
-    `FIT_FROM` samples and again each time they double, on at most `FIT_POINTS` of them; the
+    maximum marginal likelihood (`mf_agents.gp.fitting.fit_se_kernel`, GPyTorch's objective in
+    numpy) once it holds `FIT_FROM` samples and again each time they double, on at most
+    `FIT_POINTS` of them; the
     output scale stays the kernel's (the prior std, one cell, is what makes a pair *unknown*).
     Length scales are bounded to [0.5, half the grid's longest side] cells and the noise
     variance to [1e-4, 4] cells². A model placed above another (``below.above = model``) starts
@@ -166,8 +167,6 @@ class GPTransitionModel:
     def _fit(self, a: int) -> None:
         """Fit action ``a``'s length scales and noise on (at most `FIT_POINTS` of) its data and
         hand the kernel to the level above, if it has not fitted that action itself."""
-        from botorch.exceptions import ModelFittingError
-
         from mf_agents.gp.fitting import fit_se_kernel
 
         gp = self.gps[a]
@@ -186,8 +185,8 @@ class GPTransitionModel:
                 fit_outputscale=False,
             )
             gp.set_kernel(kernel)
-        except (ModelFittingError, RuntimeError, ValueError):
-            return  # keep the kernel it had (a failed factorisation is a RuntimeError)
+        except (RuntimeError, ValueError):
+            return  # keep the kernel it had (a failed fit is a FitError, a RuntimeError)
         above = self.above
         while above is not None and above.fitted_at[a] == 0:
             # the length scales (the world's geometry) go up; the noise is each level's own
