@@ -120,10 +120,13 @@ SUITE_BUDGETS: dict[str, ChainBudgets] = {
     "mf_gym/MountainCarMF-v0": ChainBudgets(
         1_500, 3_000, 4_500, 600, 1_800, 250, None, 1_000, 2_000, 0.99, _PPO
     ),
-    # the one 3-level chain: both GP-VI learners apply, and its run is among the cheapest
+    # the 3-level chains take their two-level version's budgets
     "mf_gym/MountainCarMF3-v0": ChainBudgets(
         1_500, 3_000, 4_500, 600, 1_800, 250, None, 1_000, 2_000, 0.99, _PPO
     ),
+    "mf_gym/CartPoleMF3-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
+    "mf_gym/AcrobotMF3-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
+    "mf_gym/PendulumMF3-v0": ChainBudgets(1_000, 1_000, 2_000, 0, 0, 250, families=_SAC),
     "mf_gym/LunarLanderMF-v0": ChainBudgets(1_500, 3_000, 4_500, 0, 0, 500, 400, families=_PPO),
     "mf_gym/PendulumMF-v0": ChainBudgets(1_000, 1_000, 2_000, 0, 0, 250, families=_SAC),
     "mf_gym/HalfCheetahMF-v0": ChainBudgets(

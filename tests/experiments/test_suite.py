@@ -64,11 +64,10 @@ def test_the_learners_that_use_the_cheap_level_are_compared_with_the_best_top_on
     assert rows["Frozen DQN"]["ratio of real samples to the level"] == "0.00"
 
 
-def test_every_two_level_suite_chain_has_rows_of_both_families_where_they_apply() -> None:
+def test_every_suite_chain_has_rows_of_both_families_where_they_apply() -> None:
     import mf_gym.suite
 
-    two_level = {f"mf_gym/{n}-v0" for n, c in mf_gym.suite.SUITE.items() if len(c.levels) == 2}
-    assert set(SUITE_BUDGETS) == two_level | {"mf_gym/MountainCarMF3-v0"}
+    assert set(SUITE_BUDGETS) == {f"mf_gym/{n}-v0" for n in mf_gym.suite.SUITE}
     for env_id, budgets in SUITE_BUDGETS.items():
         labels = [label for label, *_ in _rows(env_id, budgets)]
         box = "sac" in budgets.families
