@@ -1,6 +1,6 @@
 """Both families on chains made from Gymnasium environments, and on Highway: ``suite``, ``highway``.
 
-``suite`` runs every two-level chain of `mf_gym.suite.SUITE` and MountainCarMF3
+``suite`` runs every chain of `mf_gym.suite.SUITE`, two and three levels
 (`SUITE_BUDGETS`); ``highway`` runs ``mf_gym/Highway-v0``. On every chain:
 
 * the GP learners where they apply: GPQ-MFRL and GPQ (the GP Q learner at the top only) on the
@@ -602,9 +602,9 @@ def _highway_analyse(results: Sequence[Result], out: Path) -> list[str]:
 EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "suite",
-        "both families on the two-level suite chains (CartPole, Acrobot, MountainCar, "
-        "LunarLander, Pendulum, HalfCheetah, Hopper) and MountainCarMF3: real samples and "
-        "total cost to a greedy-return level",
+        "both families on the suite chains (CartPole, Acrobot, MountainCar and Pendulum with "
+        "2 and 3 levels, LunarLander, HalfCheetah, Hopper): real samples and total cost to a "
+        "greedy-return level",
         _suite_trials,
         _suite_analyse,
         5,
