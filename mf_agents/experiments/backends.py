@@ -4,11 +4,16 @@ Each finished trial's result is pickled to ``<out>/trials/<trial.key>.pkl``, wri
 temporary file first and moved into place, so an interrupted ``reproduce`` leaves only whole
 files and a rerun skips the trials that finished. A cached file that cannot be read (empty,
 truncated by a full disk, overwritten) is named in a :class:`CorruptResultWarning` and its trial
-runs again.
+runs again. A trial's file name hashes its settings, not the code that ran it: each result
+records `code_version` (a hash of the ``mf_agents`` and ``mf_gym`` sources), and results reused
+from other code are counted in a :class:`StaleResultWarning` (delete them, or give a new
+``--out``, to run them again).
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
 import pickle
 import warnings
@@ -18,13 +23,41 @@ from typing import Any
 
 from mf_agents.experiments.trials import Result, Trial, run_trial
 
-__all__ = ["BACKENDS", "CorruptResultWarning", "load_result", "result_path", "run_trials"]
+__all__ = [
+    "BACKENDS",
+    "CorruptResultWarning",
+    "StaleResultWarning",
+    "code_version",
+    "load_result",
+    "result_path",
+    "run_trials",
+]
 
 BACKENDS = ("local", "ray")
 
 
 class CorruptResultWarning(UserWarning):
     """A cached trial result could not be read; the trial runs again."""
+
+
+class StaleResultWarning(UserWarning):
+    """Cached trial results were run with other code than this one's; they are reused."""
+
+
+@functools.cache
+def code_version() -> str:
+    """A hash of the Python sources of ``mf_agents`` and ``mf_gym`` (what a trial's result
+    depends on besides its settings and seed)."""
+    import mf_agents
+    import mf_gym
+
+    digest = hashlib.sha1()
+    for package in (mf_agents, mf_gym):
+        root = Path(str(package.__file__)).parent
+        for path in sorted(root.rglob("*.py")):
+            digest.update(path.relative_to(root.parent).as_posix().encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
 
 
 def result_path(out_dir: Path, trial: Trial) -> Path:
@@ -59,6 +92,7 @@ def _read_cached(path: Path) -> Result | None:
 
 
 def _write_atomic(path: Path, result: Result) -> None:
+    result = {**result, "code": code_version()}
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with tmp.open("wb") as f:
@@ -99,6 +133,8 @@ def run_trials(
 
     Warns:
         CorruptResultWarning: For each cached result that cannot be read (its trial runs again).
+        StaleResultWarning: Once, when cached results were run with other code (they are
+            reused; how many and where is in the message).
 
     Raises:
         ValueError: For an unknown backend.
@@ -107,6 +143,15 @@ def run_trials(
         raise ValueError(f"unknown backend {backend!r}; choose from: {', '.join(BACKENDS)}")
     cached = {t.key: r for t in trials if (r := _read_cached(result_path(out_dir, t))) is not None}
     todo = [t for t in trials if t.key not in cached]
+    stale = sum(r.get("code") != code_version() for r in cached.values())
+    if stale:
+        warnings.warn(
+            f"{stale} of the {len(cached)} cached trials under {out_dir / 'trials'} were run "
+            f"with other mf_agents / mf_gym code than this one ({code_version()}); their results "
+            "are reused: delete those files, or give a new --out, to run them again",
+            StaleResultWarning,
+            stacklevel=2,
+        )
     from tqdm.auto import tqdm
 
     bar = tqdm(

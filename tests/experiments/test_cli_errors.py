@@ -13,7 +13,13 @@ from pathlib import Path
 import pytest
 
 from mf_agents.common import SwitchEvent
-from mf_agents.experiments.backends import CorruptResultWarning, result_path, run_trials
+from mf_agents.experiments.backends import (
+    CorruptResultWarning,
+    StaleResultWarning,
+    code_version,
+    result_path,
+    run_trials,
+)
 from mf_agents.experiments.callbacks import SwitchLog
 from mf_agents.experiments.cli import main, reproduce
 from mf_agents.experiments.registry import learner_spec, parse_params
@@ -184,6 +190,23 @@ def test_unreadable_trial_cache_is_named_and_rerun(tmp_path: Path, content: byte
     ran.clear()
     run_trials([trial], tmp_path, progress=False, on_run=ran.append)  # now cached, whole
     assert ran == []
+
+
+def test_results_cached_by_other_code_are_reused_and_counted(tmp_path: Path) -> None:
+    import warnings
+
+    trial = Trial("t", "gpq-mfrl", "mf_gym/ChainWalk-v0", 30, 0, eval_every=10)
+    run_trials([trial], tmp_path, progress=False)
+    path = result_path(tmp_path, trial)
+    assert pickle.loads(path.read_bytes())["code"] == code_version()
+    ran: list[Trial] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StaleResultWarning)  # the same code: no warning
+        run_trials([trial], tmp_path, progress=False, on_run=ran.append)
+    path.write_bytes(pickle.dumps({**pickle.loads(path.read_bytes()), "code": "other"}))
+    with pytest.warns(StaleResultWarning, match=r"1 of the 1 cached trials .* other"):
+        (again,) = run_trials([trial], tmp_path, progress=False, on_run=ran.append)
+    assert ran == [] and again["code"] == "other"  # the cached file, not a new run
 
 
 def test_reproduce_warns_in_one_line_on_an_empty_cache_file(
