@@ -474,6 +474,38 @@ def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> 
     )
 
 
+# ---------------------------------------------------------------------- gridnav3
+GRIDNAV3 = "mf_gym/GridNav3-v0"
+
+
+def _gridnav3_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
+    """GP-VI-MFRL (``steps`` over the three levels) and GP-VI (``steps`` at the top), defaults."""
+    steps, every = (60, 20) if smoke else (3000, 100)
+    return [
+        Trial("gridnav3", learner, GRIDNAV3, steps, s, eval_every=every)
+        for learner in ("gpvi-mfrl", "gpvi")
+        for s in seeds
+    ]
+
+
+def _gridnav3_analyse(results: Sequence[Result], out: Path) -> list[str]:
+    files = value_analyse(results, out, name="gridnav3")
+    rows = []
+    for label, rs in by_label(results).items():
+        spf = np.array([r["samples_per_fidelity"] for r in rs], dtype=np.float64)
+        share = 100.0 * spf / spf.sum(axis=1, keepdims=True)
+        rows.append(
+            {
+                "learner": label,
+                **{f"level {k} share (%)": mean_std(share[:, k], 1) for k in range(spf.shape[1])},
+            }
+        )
+    with (out / "summary.md").open("a") as f:
+        f.write("\nShare of each level's samples over the whole budget, mean ± std over seeds:\n\n")
+        f.write(markdown_table(rows) + "\n")
+    return files
+
+
 # ---------------------------------------------------------------------- kernel
 #: (length scale, σ_th, σ_th^sum) in cells: the old default (0.7, 0.3, 1.0), then the longer ones
 #: with the thresholds the default uses.
@@ -635,6 +667,13 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         value_trials,
         value_analyse,
         3,
+    ),
+    Experiment(
+        "gridnav3",
+        "GP-VI-MFRL vs GP-VI on GridNav3 (grid, pymunk, pybullet): top-level samples to the goal",
+        _gridnav3_trials,
+        _gridnav3_analyse,
+        5,
     ),
     Experiment(
         "kernel",

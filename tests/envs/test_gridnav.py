@@ -85,15 +85,27 @@ def test_spaces_match_across_levels(level: GridNavLevel) -> None:
 
 
 def test_chains_expose_what_planners_need() -> None:
-    for factory, d in ((make_gridnav, 2), (make_gridnav3, 3)):
+    # GridNav3 plans on half cells: pybullet's robot drifts inside its cell
+    for factory, d, cells in ((make_gridnav, 2, 21), (make_gridnav3, 3, 42)):
         chain = factory()
         assert chain.n_fidelities == d
         np.testing.assert_array_equal(chain.costs, GRIDNAV_COSTS[:d])
-        assert chain.grid is not None and chain.grid.shape == (21, 21)
+        assert chain.grid is not None and chain.grid.shape == (cells, cells)
+        np.testing.assert_array_equal(chain.grid.high - chain.grid.low, [21.0, 21.0])
         assert chain.reward_fn is not None and chain.terminal_fn is not None
         assert chain.terminal_fn(np.array([19.5, 19.5]))
         assert not chain.terminal_fn(np.array([1.5, 1.5]))
         chain.close()
+
+
+def test_gridnav3_planner_resolution_is_a_whole_number_of_cells() -> None:
+    chain = make_gridnav3(planner_resolution=1)
+    assert chain.grid is not None and chain.grid.shape == (21, 21)
+    chain.close()
+    with pytest.raises(ValueError, match="planner_resolution must be at least 1, got 0"):
+        make_gridnav3(planner_resolution=0)
+    with pytest.raises(TypeError, match=r"planner_resolution must be a whole number, got 1\.5"):
+        make_gridnav3(planner_resolution=1.5)  # type: ignore[arg-type]
 
 
 def test_diagonals_give_eight_actions() -> None:
@@ -131,13 +143,13 @@ def test_same_state_maps_consistently_at_every_level(chain3: mf_gym.MultiFidelit
     free = TOP.free_cell_centers()
     for centre in free[rng.choice(len(free), 30, replace=False)]:
         s = centre + rng.uniform(-0.2, 0.2, 2)  # a free pose, clear of every wall
-        expected = {2: s, 1: s, 0: chain3.grid.snap(s)}  # type: ignore[union-attr]
+        expected = {2: s, 1: s, 0: TOP.grid.snap(s)}  # the grid level's own cells
         for k, want in expected.items():
             mapped = chain3.map_state(s, 2, k)
             np.testing.assert_allclose(mapped, want, atol=1e-12)
             chain3.reset(seed=0, options={"fidelity": k, "state": mapped})
             np.testing.assert_allclose(chain3.get_state(), want, atol=1e-9)
-            assert chain3.grid.cell_of(chain3.get_state()) == chain3.grid.cell_of(s)  # type: ignore[union-attr]
+            assert TOP.grid.cell_of(chain3.get_state()) == TOP.grid.cell_of(s)
 
 
 def test_state_inside_a_wall_is_moved_to_the_nearest_free_pose(level: GridNavLevel) -> None:

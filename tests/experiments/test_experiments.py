@@ -164,6 +164,7 @@ def test_registry_collects_each_module_experiments_once() -> None:
         "fidelity",
         "thresholds",
         "value",
+        "gridnav3",
         "kernel",
         "reward",
         "value-change",

@@ -52,11 +52,12 @@ from mf_gym.envs.gridnav.layout import (
     GridNavLayout,
 )
 from mf_gym.envs.gridnav.physics import GridNavPhysics
-from mf_gym.spaces import CellCenterMap, IdentityMap
+from mf_gym.spaces import CellCenterMap, Grid, IdentityMap
 
 __all__ = [
     "ALL_WALLS",
     "GOAL_REWARD",
+    "GRIDNAV3_PLANNER_RESOLUTION",
     "GRIDNAV_COSTS",
     "GRID_WALLS",
     "HIT_REWARD",
@@ -109,10 +110,18 @@ def make_gridnav(
     return chain
 
 
+#: Planner cells per grid cell along each axis on GridNav3: pybullet's robot moves about 0.93
+#: cells a step and drifts inside its cell, and whether a move ends against a wall depends on
+#: where in the cell it starts, which a planner on whole cells cannot see; half-cell planner
+#: cells resolve it (docs/results.md, "GridNav3").
+GRIDNAV3_PLANNER_RESOLUTION = 2
+
+
 def make_gridnav3(
     noise: float = 0.0,
     diagonals: bool = False,
     render_mode: str | None = None,
+    planner_resolution: int = GRIDNAV3_PLANNER_RESOLUTION,
     **chain_kwargs: Any,
 ) -> MultiFidelityEnv:
     """Three levels: the grid world, pymunk, then pybullet (ground friction, lag, sensor noise).
@@ -121,6 +130,8 @@ def make_gridnav3(
         noise: Displacement noise of the grid level, in cells.
         diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
         render_mode: ``None`` or ``"rgb_array"``, for every level.
+        planner_resolution: Planner cells per grid cell along each axis (the chain's ``grid``,
+            which the model-based learners plan on); 1 plans on the grid's own cells.
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
             defaults to ``(1, 10, 100)``).
 
@@ -129,19 +140,25 @@ def make_gridnav3(
         ``switch_penalty`` and ``max_consecutive_switches`` too (see
         [`make_chain`][mf_gym.wrappers.make_chain]).
     """
+    if isinstance(planner_resolution, bool) or not isinstance(planner_resolution, int):
+        raise TypeError(f"planner_resolution must be a whole number, got {planner_resolution!r}")
+    if planner_resolution < 1:
+        raise ValueError(f"planner_resolution must be at least 1, got {planner_resolution}")
     layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
     envs = [
         GridNavGrid(noise, diagonals=diagonals, render_mode=render_mode),
         GridNavPhysics(diagonals=diagonals, render_mode=render_mode),
         GridNavBullet(diagonals=diagonals, render_mode=render_mode),
     ]
+    g = layout.grid
+    planner_grid = Grid(g.low, g.high, [n * planner_resolution for n in g.shape])
     chain_kwargs.setdefault("costs", GRIDNAV_COSTS)
     chain = MultiFidelityEnv(
         envs,
         state_maps=[CellCenterMap(layout.grid), IdentityMap()],
         reward_fn=layout.reward,
         terminal_fn=layout.terminal,
-        grid=layout.grid,
+        grid=planner_grid,
         **chain_kwargs,
     )
     return chain
