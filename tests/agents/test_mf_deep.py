@@ -50,12 +50,11 @@ def test_mf_sac_keeps_the_contract(case: str, tmp_path: Path) -> None:
 
 
 def test_mf_sac_logger_keys(tmp_path: Path) -> None:
-    """test_contract's logger check, on PendulumMF under a chain-wide time limit: the suite's
-    levels truncate their own episodes, and a switch starts the level's count again, so a
-    learner that switches often would finish no episode in 300 samples."""
+    """test_contract's logger check, on PendulumMF: the chain's time limit (200 steps) counts
+    across switches, so an episode ends within the 300 samples however often MF-SAC switches."""
     from stable_baselines3.common.logger import configure
 
-    env = gym.wrappers.TimeLimit(gym.make("mf_gym/PendulumMF-v0"), 100)
+    env = gym.make("mf_gym/PendulumMF-v0")
     model = MFSAC(env, seed=0, **SMALL)
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(300, log_interval=1)
