@@ -31,12 +31,14 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
 import mf_gym
+from mf_agents.baselines import PinnedFidelity
 from mf_agents.gp import ExactGP, SEKernel, SparseGP
 
 FRACTIONS = (0.05, 0.15, 0.25)
@@ -138,39 +140,155 @@ def compare_learners(steps: int, seed: int = 0) -> dict[str, float]:
     return results
 
 
-def long_run(samples: int, chunk: int, cpu_budget: float, seed: int = 0) -> list[dict[str, float]]:
-    """Part 3: GPQ-MFRL with 5 % sparse GPs for up to ``samples`` samples or ``cpu_budget``
-    CPU seconds; returns one row per ``chunk`` samples (samples so far, per level, CPU and wall
-    seconds so far, inducing points per level)."""
+def long_options(
+    model: Any, max_inducing: int | None = None, retrain_every: int = 1, factored: bool = True
+) -> None:
+    """Rebuild an unlearned GPQ-MFRL's sparse Q functions with the long-run options of
+    :class:`~mf_agents.model_free.qmodel.QFunctionGP` (``max_inducing``, ``retrain_every``,
+    ``factored``), wired as GPQ-MFRL wires them (same kernel, prior from below, ``local_std``),
+    so that the learner's own defaults, the derived kernel reach included, stay in force (a
+    ``q_function`` factory would switch that derivation off).
+
+    Raises:
+        ValueError: If the learner already holds data or uses exact GPs.
+    """
+    from mf_agents.model_free.qmodel import LowerLevelPrior, QFunctionGP
+
+    if model.inducing_fraction is None or any(q.n for q in model.models.values()):
+        raise ValueError("long_options needs an unlearned GPQ-MFRL with sparse GPs")
+    models: dict[int, QFunctionGP] = {}
+    for k in model.levels:
+        below = models.get(k - 1)
+        prior = None
+        if model.prior_from_below and below is not None:
+            prior = LowerLevelPrior(below, float(model.beta[k]))
+        old = model.models[k]
+        models[k] = QFunctionGP(
+            old.obs_dim,
+            old.n_actions,
+            model.kernel.copy(),
+            q_init=model.q_init,
+            gamma=model.gamma,
+            action_scale=model.action_scale,
+            inducing_fraction=model.inducing_fraction,
+            refresh_every=model.refresh_every,
+            fit_every=model.fit_every,
+            prior=prior,
+            local_std=model.local_std,
+            max_inducing=max_inducing,
+            retrain_every=retrain_every,
+            factored=factored,
+        )
+    model.models = models
+    model._cache.clear()
+
+
+def _inducing(q: Any) -> int:
+    return int(q.gp.num_inducing)
+
+
+def greedy_return(model: Any, seed: int, max_steps: int) -> tuple[float, int]:
+    """The greedy policy's return on a separate copy of the chain pinned at the top level
+    (those samples are not counted), at most ``max_steps`` steps; returns (return, steps)."""
+    env = PinnedFidelity(gym.make("mf_gym/LaserNav180-v0"), model.top)
+    obs, _ = env.reset(seed=seed + 10_000)
+    total, t = 0.0, 0
+    while t < max_steps:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, r, term, trunc, _ = env.step(int(np.asarray(action)))
+        total, t = total + float(r), t + 1
+        if term or trunc:
+            break
+    env.close()
+    return total, t
+
+
+def long_run(
+    real_samples: int,
+    chunk: int,
+    cpu_budget: float,
+    seed: int = 0,
+    fraction: float = 0.05,
+    max_inducing: int | None = None,
+    retrain_every: int = 1,
+    factored: bool = True,
+    eval_every: int = 2000,
+    eval_steps: int = 100,
+    log: str | None = None,
+) -> list[dict[str, Any]]:
+    """Part 3: GPQ-MFRL with sparse GPs until ``real_samples`` top-level (real) samples or
+    ``cpu_budget`` CPU seconds, whichever comes first.
+
+    Every ``chunk`` samples (all levels) it records the samples per level, CPU and wall seconds
+    so far, CPU ms per sample over the chunk, inducing points and data per level, the peak
+    resident memory, and the mean reward of the real samples taken in the chunk; every
+    ``eval_every`` real samples also the greedy return at the top (`greedy_return`, not counted).
+    Rows are printed and, with ``log``, appended to that file as JSON lines.
+    """
+    import json
+    import resource
+
     from stable_baselines3.common.callbacks import BaseCallback
 
     from mf_agents.model_free import GPQMFRL
 
-    model = GPQMFRL(gym.make("mf_gym/LaserNav180-v0"), inducing_fraction=0.05, seed=seed)
-    rows: list[dict[str, float]] = []
+    model = GPQMFRL(gym.make("mf_gym/LaserNav180-v0"), inducing_fraction=fraction, seed=seed)
+    long_options(model, max_inducing, retrain_every, factored)
+    top = model.top
+    rows: list[dict[str, Any]] = []
     cpu0, wall0 = time.process_time(), time.perf_counter()
+    state: dict[str, Any] = {"cpu": 0.0, "n": 0, "top": 0, "next_eval": eval_every}
+
+    def record(n: int, cpu: float, final: bool = False) -> None:
+        per_level = model.samples_per_fidelity.tolist()
+        top_q: Any = model.models[top]
+        r_top = np.asarray(top_q._rewards[state["top"] :], dtype=np.float64)
+        row: dict[str, Any] = {
+            "samples": n,
+            "per_level": per_level,
+            "cpu_s": round(cpu, 2),
+            "wall_s": round(time.perf_counter() - wall0, 2),
+            "cpu_ms_per_sample": round(1000 * (cpu - state["cpu"]) / max(n - state["n"], 1), 2),
+            "data": [q.n for q in model.models.values()],
+            "inducing": [_inducing(q) for q in model.models.values()],
+            "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+            "top_reward_per_sample": float(r_top.mean()) if len(r_top) else None,
+            "switches": len(model.switch_history),
+        }
+        if per_level[top] >= state["next_eval"] or final:
+            t = time.process_time()
+            row["greedy_return"], row["greedy_steps"] = greedy_return(model, seed, eval_steps)
+            row["eval_cpu_s"] = round(time.process_time() - t, 2)
+            while state["next_eval"] <= per_level[top]:
+                state["next_eval"] += eval_every
+        state.update(cpu=cpu, n=n, top=top_q.n)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+        if log is not None:
+            with open(log, "a") as fh:
+                fh.write(json.dumps(row) + "\n")
 
     class Clock(BaseCallback):
         def _on_step(self) -> bool:
             n = int(model.samples_per_fidelity.sum())
             cpu = time.process_time() - cpu0
             if n % chunk == 0:
-                per_level = model.samples_per_fidelity.tolist()
-                gps = [getattr(q, "gp", None) for q in model.models.values()]
-                inducing = [getattr(gp, "num_inducing", 0) for gp in gps]
-                rows.append({"samples": n, "cpu_s": cpu, "wall_s": time.perf_counter() - wall0})
-                print(
-                    f"  {n:>6} samples {per_level}: CPU {cpu:8.1f} s, "
-                    f"inducing points per level {inducing}",
-                    flush=True,
-                )
-            return cpu < cpu_budget
+                record(n, cpu)
+            return cpu < cpu_budget and int(model.samples_per_fidelity[top]) < real_samples
 
-    print(f"Part 3: GPQ-MFRL, 5 % sparse GPs, up to {samples} samples or {cpu_budget:.0f} CPU s")
-    model.learn(total_timesteps=samples, callback=Clock())
+    cap = "no cap" if max_inducing is None else f"at most {max_inducing}"
+    print(
+        f"Part 3: GPQ-MFRL, {fraction:.0%} sparse GPs ({cap} inducing points, retrain every "
+        f"{retrain_every}, factored={factored}), until {real_samples} real samples or "
+        f"{cpu_budget:.0f} CPU s",
+        flush=True,
+    )
+    model.learn(total_timesteps=10**9, callback=Clock())
+    record(int(model.samples_per_fidelity.sum()), time.process_time() - cpu0, final=True)
     print(
         f"  stopped at {int(model.samples_per_fidelity.sum())} samples "
-        f"{model.samples_per_fidelity.tolist()} after {time.process_time() - cpu0:.1f} CPU s"
+        f"{model.samples_per_fidelity.tolist()} after {time.process_time() - cpu0:.1f} CPU s",
+        flush=True,
     )
     return rows
 
@@ -181,7 +299,24 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--samples", type=int, default=1000, help="training transitions")
     parser.add_argument("--test", type=int, default=300, help="held-out transitions")
     parser.add_argument("--steps", type=int, default=300, help="GPQ-MFRL samples in part 2")
-    parser.add_argument("--long", type=int, default=0, help="samples of part 3 (0: skip)")
+    parser.add_argument(
+        "--long", type=int, default=0, help="part 3: real (top-level) samples (0: skip)"
+    )
+    parser.add_argument("--fraction", type=float, default=0.05, help="part 3: inducing fraction")
+    parser.add_argument(
+        "--max-inducing", type=int, default=None, help="part 3: cap on inducing points"
+    )
+    parser.add_argument(
+        "--retrain-every", type=int, default=1, help="part 3: samples between target sweeps"
+    )
+    parser.add_argument(
+        "--query-set",
+        action="store_true",
+        help="part 3: the sparse GP's query set for next-state values (not factored)",
+    )
+    parser.add_argument("--eval-every", type=int, default=2000, help="part 3: real samples")
+    parser.add_argument("--eval-steps", type=int, default=100, help="part 3: greedy steps")
+    parser.add_argument("--log", default=None, help="part 3: append JSON rows to this file")
     parser.add_argument("--chunk", type=int, default=250, help="part 3: samples per report")
     parser.add_argument("--cpu-budget", type=float, default=600.0, help="part 3: CPU seconds")
     parser.add_argument("--seed", type=int, default=0)
@@ -189,13 +324,26 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.smoke:
         args.samples, args.test, args.steps = 120, 40, 20
-        args.long, args.chunk = 40, 20
+        args.long, args.chunk, args.eval_every, args.eval_steps = 5, 20, 5, 5
+        args.cpu_budget = min(args.cpu_budget, 3.0)
     if args.samples:
         compare_regression(args.samples, args.test, seed=args.seed)
     if args.steps:
         compare_learners(args.steps, seed=args.seed)
     if args.long:
-        long_run(args.long, args.chunk, args.cpu_budget, seed=args.seed)
+        long_run(
+            args.long,
+            args.chunk,
+            args.cpu_budget,
+            seed=args.seed,
+            fraction=args.fraction,
+            max_inducing=args.max_inducing,
+            retrain_every=args.retrain_every,
+            factored=not args.query_set,
+            eval_every=args.eval_every,
+            eval_steps=args.eval_steps,
+            log=args.log,
+        )
 
 
 if __name__ == "__main__":

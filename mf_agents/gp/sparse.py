@@ -590,6 +590,23 @@ class SparseGP(PicklesByStateDict):
         var = self.kernel.outputscale - sumsq + quad
         return mean, np.sqrt(np.maximum(var, 0.0))
 
+    def mean_coefficients(self) -> tuple[FloatArray, FloatArray]:
+        """``(c, α)`` with ``mean(x) = c + K(x, Z) α`` for every input ``x``: the prior mean
+        ``c (p,)`` and ``α = Lu⁻ᵀ B⁻¹ Aᵀ (y - c) / ω``, shape ``(u, p)`` (O(u²·p)).
+
+        A caller that keeps ``K(x, Z)`` for its own fixed points (or a factor of it, as GPQ's
+        product kernel allows) reads the mean there in O(u·p) a point, without the query set's
+        ``Lu⁻¹`` solve and variance terms.
+        """
+        u = self.u
+        c = self.prior_mean()
+        if not u:
+            return c, np.zeros((0, self.output_dim))
+        alpha: FloatArray = scipy.linalg.solve_triangular(
+            self._Lu[:u, :u], self._weights(), lower=True, trans="T", check_finite=False
+        )
+        return c, alpha
+
     def predict(self, X: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Posterior ``mean (m, p)`` and latent ``std (m,)`` at ``X (m, d)``: O(u²·m)."""
         Xs = as_inputs(X, self.input_dim, "X")

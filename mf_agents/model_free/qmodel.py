@@ -27,7 +27,14 @@ from numpy.typing import NDArray
 
 from mf_agents.gp import ExactGP, SEKernel
 
-__all__ = ["LowerLevelPrior", "PriorMean", "QFunctionGP", "bootstrap_targets", "local_exact_std"]
+__all__ = [
+    "LowerLevelPrior",
+    "ObservationKernels",
+    "PriorMean",
+    "QFunctionGP",
+    "bootstrap_targets",
+    "local_exact_std",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -60,7 +67,13 @@ def bootstrap_targets(
 
 
 def local_exact_std(
-    kernel: SEKernel, X: FloatArray, queries: FloatArray, m: int, chunk: int = 256
+    kernel: SEKernel,
+    X: FloatArray,
+    queries: FloatArray,
+    m: int,
+    chunk: int = 256,
+    scaled: tuple[FloatArray, FloatArray] | None = None,
+    shared_obs: bool = False,
 ) -> FloatArray:
     """The exact GP's posterior std at each query given only its ``m`` nearest samples (nearest
     in the kernel's metric), shape ``(q,)``.
@@ -76,19 +89,35 @@ def local_exact_std(
         queries: ``(q, d)``.
         m: Neighbours per query (all samples when ``n <= m``).
         chunk: Queries handled at once (bounds the ``(chunk, m, d)`` temporaries).
+        scaled: ``(X / lengthscales, row sums of its squares)`` when the caller keeps them
+            (`QFunctionGP` does, one row per sample), so a query costs no O(n·d) rescaling.
+        shared_obs: The queries differ only in their last input (the action at one
+            observation, as in `QFunctionGP.predict_all`): the squared distances are then one
+            O(n·d) product for the observation plus O(q·n) for the action, not O(q·n·d)
+            (the same up to rounding).
     """
     Q = np.asarray(queries, dtype=np.float64)
     n = len(X)
     if n == 0:
         return np.full(len(Q), np.sqrt(kernel.outputscale))
     ls = kernel.lengthscales(X.shape[1])
-    Z = X / ls
-    z2 = (Z * Z).sum(1)
+    if scaled is None:
+        Z = X / ls
+        z2 = (Z * Z).sum(1)
+    else:
+        Z, z2 = scaled
     m = min(int(m), n)
     out = np.empty(len(Q))
+    d2_obs = None
+    if shared_obs and len(Q):
+        zo = Q[0, :-1] / ls[:-1]
+        d2_obs = zo @ zo + (z2 - Z[:, -1] ** 2) - 2.0 * (Z[:, :-1] @ zo)  # (n,)
     for start in range(0, len(Q), chunk):
         Zq = Q[start : start + chunk] / ls
-        d2 = (Zq * Zq).sum(1)[:, None] + z2[None, :] - 2.0 * Zq @ Z.T
+        if d2_obs is not None:
+            d2 = d2_obs[None, :] + (Zq[:, -1:] - Z[None, :, -1]) ** 2
+        else:
+            d2 = (Zq * Zq).sum(1)[:, None] + z2[None, :] - 2.0 * Zq @ Z.T
         if m < n:
             idx = np.argpartition(d2, m - 1, axis=1)[:, :m]
         else:
@@ -103,6 +132,90 @@ def local_exact_std(
         v = np.linalg.solve(np.linalg.cholesky(K), kx[:, :, None])[:, :, 0]  # L⁻¹ k_x
         out[start : start + chunk] = kernel.outputscale - (v * v).sum(1)
     return np.sqrt(np.maximum(out, 0.0))
+
+
+class ObservationKernels:
+    """Observations ``S (k, d)`` and, for each sparse Q function that reads its mean at them,
+    ``K_s(S, Z_s)``: the observation part of the SE kernel between ``S`` and that GP's inducing
+    observations, kept up to date lazily.
+
+    A new observation adds one row per GP (O(u·d)); a new inducing point one column (O(k·d));
+    only new hyperparameters or a re-chosen inducing set recompute a block (O(k·u·d)). The mean
+    of every action at every row is then ``c + K_s(S, Z_s) (α ⊙ K_a)``: O(k·u·A), with no
+    ``(k·A) × u`` query cache and no O(u²) solve per point (see `QFunctionGP`'s ``factored``).
+
+    Args:
+        obs_dim: ``d``.
+    """
+
+    def __init__(self, obs_dim: int) -> None:
+        self.obs_dim = int(obs_dim)
+        self._S = np.zeros((0, self.obs_dim))
+        self.k = 0
+        # id(q) -> [q.gp, kernel key, inducing index done (u0,), rows done, block (kcap, ucap)]
+        self._blocks: dict[int, list[Any]] = {}
+
+    @property
+    def S(self) -> FloatArray:
+        """The observations, ``(k, d)`` (a view)."""
+        return self._S[: self.k]
+
+    def append(self, S_new: Any) -> None:
+        """Add observations ``(j, d)`` (their rows of every block follow at the next read)."""
+        S_new = np.asarray(S_new, dtype=np.float64).reshape(-1, self.obs_dim)
+        j = len(S_new)
+        if self.k + j > len(self._S):
+            grown = np.zeros((max(self.k + j, int(len(self._S) * 1.5) + 64), self.obs_dim))
+            grown[: self.k] = self._S[: self.k]
+            self._S = grown
+        self._S[self.k : self.k + j] = S_new
+        self.k += j
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the observations and the blocks."""
+        return int(self._S.nbytes + sum(e[4].nbytes for e in self._blocks.values()))
+
+    def block(self, q: QFunctionGP) -> FloatArray:
+        """``K_s(S, Z)`` for the sparse Q function ``q``'s current inducing points, ``(k, u)``
+        (a view, valid until the next call)."""
+        gp, k = q.gp, self.k
+        u = int(gp.num_inducing)
+        zidx = gp._zidx[:u]
+        k_s, _ = q._split_kernel()
+        key = (k_s.lengthscales(self.obs_dim).tobytes(), k_s.outputscale)
+        entry = self._blocks.get(id(q))
+        fresh = (
+            entry is None
+            or entry[0] is not gp
+            or entry[1] != key
+            or len(entry[2]) > u
+            or not np.array_equal(entry[2], zidx[: len(entry[2])])
+        )
+        if entry is None or fresh:
+            entry = [gp, key, np.zeros(0, dtype=np.intp), 0, np.zeros((0, 0))]
+            self._blocks[id(q)] = entry
+        _, _, done, rows, K = entry
+        u0 = len(done)
+        if K.shape[0] < k or K.shape[1] < u:
+            grown = np.zeros(
+                (max(k, int(K.shape[0] * 1.25) + 64), max(u, int(K.shape[1] * 1.25) + 16))
+            )
+            grown[:rows, :u0] = K[:rows, :u0]
+            K = entry[4] = grown
+        Zs = gp._X[zidx, : self.obs_dim]
+        for s in range(0, rows, _ROWS):  # new inducing points: new columns of the old rows
+            e = min(rows, s + _ROWS)
+            if u > u0:
+                K[s:e, u0:u] = k_s(self._S[s:e], Zs[u0:])
+        for s in range(rows, k, _ROWS):  # new observations: whole rows
+            e = min(k, s + _ROWS)
+            K[s:e, :u] = k_s(self._S[s:e], Zs)
+        entry[2], entry[3] = zidx.copy(), k
+        return np.asarray(K[:k, :u])
+
+
+#: Rows per block when `ObservationKernels` fills a block (bounds the temporaries).
+_ROWS = 4096
 
 
 class PriorMean(Protocol):
@@ -130,6 +243,11 @@ class LowerLevelPrior:
 
     def values(self, obs: FloatArray) -> FloatArray:
         return self.below.mean_all(obs) + self.beta
+
+    def values_at(self, rows: ObservationKernels) -> FloatArray:
+        """`values` at the rows of ``rows``, ``(k, A)``, through their cached kernel blocks
+        when the level below is a factored sparse Q function (else as `values`)."""
+        return self.below.mean_all(rows.S, rows=rows) + self.beta
 
     def version(self) -> Hashable:
         return self.below.revision
@@ -167,6 +285,27 @@ class QFunctionGP:
             inducing point keeps what the inducing set cannot represent (in 181 dimensions
             nearly all of the prior). ``None``: the sparse GP's own std. The mean is the
             sparse GP's either way.
+        max_inducing: Sparse GP: a hard cap on its inducing points (``None``: the fraction
+            alone). In 181 inputs no sample is ever covered, so ``u`` is the fraction of ``n``
+            and every step's cost grows with ``n·u``; a cap bounds it for long runs.
+        retrain_every: Sweep all targets every so many samples (1: after every sample, the
+            paper's batch retraining). Between sweeps a new sample joins with its own target
+            bootstrapped from the current posterior and the old targets stay as they are
+            (incremental retraining); a prior change or a new kernel still sweeps at once.
+        factored: Sparse GP: read the mean at the next observations (and, above the lowest
+            level, the prior at the level's own observations) through the SE kernel's product
+            structure, ``c + K_s(S', Z_s) (α ⊙ K_a)`` with blocks kept by
+            [`ObservationKernels`][mf_agents.model_free.qmodel.ObservationKernels], as the exact
+            GP does: O(n·u·A) per sweep and O(n·u) memory instead of a query set over all
+            ``n·A`` pairs (O(n·A·u) memory, O(n·A·u) per sample for its variance terms, and an
+            O(n·A·u²) rebuild of the prior whenever the level below learns); with
+            ``local_std``, `predict_all` finds the neighbours of all ``A`` actions with one
+            O(n·d) product (``shared_obs`` of `local_exact_std`). The same values up to
+            rounding; ``False`` keeps the query set.
+
+    Raises:
+        ValueError: On ``retrain_every < 1``, or ``max_inducing`` / ``factored`` with an exact
+            GP (``max_inducing < 1`` is refused by ``SparseGP``).
 
     Example:
         >>> q = QFunctionGP(1, 2, SEKernel([1.0, 0.5], 100.0, 1.0), q_init=0.0, gamma=0.9)
@@ -189,14 +328,30 @@ class QFunctionGP:
         fit_every: int | None = None,
         prior: PriorMean | None = None,
         local_std: int | None = None,
+        max_inducing: int | None = None,
+        retrain_every: int = 1,
+        factored: bool = False,
     ) -> None:
+        if isinstance(retrain_every, bool) or int(retrain_every) != retrain_every:
+            raise ValueError(f"retrain_every must be an integer >= 1, got {retrain_every!r}")
+        if int(retrain_every) < 1:
+            raise ValueError(f"retrain_every must be an integer >= 1, got {retrain_every!r}")
+        if inducing_fraction is None and (max_inducing is not None or factored):
+            raise ValueError(
+                "max_inducing and factored apply to sparse GPs: set inducing_fraction too"
+            )
+        self.retrain_every = int(retrain_every)
+        self.max_inducing = max_inducing
+        self.factored = bool(factored)
         self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
         self.local_std = None if local_std is None else int(local_std)
         self.q_init, self.gamma = float(q_init), float(gamma)
         self.prior = prior
         # the GP's constant mean: q_init, or 0 when it models the residual from a prior
         self._base = 0.0 if prior is not None else self.q_init
-        self._prior_version: Hashable = None
+        self._prior_version: Hashable = None  # the prior the stored values were computed with
+        self._seen_version: Hashable = None  # the last prior version counted as a change
+        self._pending = 0  # samples and prior changes since the last sweep (retrain_every)
         self._prior_x = np.zeros(0)  # prior at the data's (s_j, a_j)
         self._prior_next = np.zeros((0, int(n_actions)))  # prior at (s'_j, ·)
         self.action_scale = float(action_scale)
@@ -205,8 +360,18 @@ class QFunctionGP:
         self.fit_every = fit_every
         self.gp: Any = self._make_gp(kernel)
         self._qid = -1
-        if not self.exact:
+        if not self.exact and not self.factored:
             self._qid = self.gp.register_queries(np.zeros((0, self.input_dim)))
+        # factored: the level's observations and next observations, with kernel blocks
+        self._rows = ObservationKernels(self.obs_dim)
+        self._next_rows = ObservationKernels(self.obs_dim)
+        # local_std: (X / lengthscales, squared norms, rows done, length scales' bytes)
+        self._scaled: tuple[FloatArray, FloatArray, int, bytes] = (
+            np.zeros((0, self.input_dim)),
+            np.zeros(0),
+            0,
+            b"",
+        )
         self._rewards: list[float] = []
         self._terminal: list[bool] = []
         self._next_obs: list[FloatArray] = []
@@ -247,6 +412,7 @@ class QFunctionGP:
             inducing_fraction=self.inducing_fraction,
             refresh_every=self.refresh_every,
             refit_on_refresh=self.fit_every is not None,
+            max_inducing=self.max_inducing,
         )
 
     def inputs(self, obs: Any) -> FloatArray:
@@ -271,22 +437,47 @@ class QFunctionGP:
 
     def sync_prior(self, retrain: bool = True) -> None:
         """Recompute the stored prior values and retrain when the prior has changed
-        (``retrain=False``: the targets already agree with it, as after a load)."""
+        (``retrain=False``: the targets already agree with it, as after a load).
+
+        With ``retrain_every = k > 1`` a change of the prior counts as one pending change, as a
+        sample does, and the level resynchronises (prior values and a sweep) once ``k`` are
+        pending; until then its targets keep the prior they were computed with, while queries
+        add the current prior (`predict_all`, `mean_all`).
+        """
         if self.prior is None:
             return
         version = self.prior.version()
         if version == self._prior_version:
             return
-        self._prior_version = version
+        if retrain and self.retrain_every > 1 and self._prior_version is not None:
+            if version != self._seen_version:
+                self._seen_version = version
+                self._pending += 1
+            if self._pending < self.retrain_every:
+                return
+        self._refresh_prior(version, retrain)
+
+    def _refresh_prior(self, version: Hashable, retrain: bool) -> None:
+        """Recompute the prior at the level's data and next observations (and sweep)."""
+        self._prior_version = self._seen_version = version
         n = self.n
         if n:
-            S = self.gp.X[:n, : self.obs_dim]
             acts = np.asarray(self.gp.X[:n, self.obs_dim] / self.action_scale).round()
-            self._prior_x = self._prior_at(S)[np.arange(n), acts.astype(np.int64)]
-            S2 = np.asarray(self._next_obs, dtype=np.float64).reshape(n, self.obs_dim)
-            self._prior_next = self._prior_at(S2)
+            if self.factored and hasattr(self.prior, "values_at"):
+                self._prior_x = self._prior_rows(self._rows)[np.arange(n), acts.astype(np.int64)]
+                self._prior_next = self._prior_rows(self._next_rows)
+            else:
+                S = self.gp.X[:n, : self.obs_dim]
+                self._prior_x = self._prior_at(S)[np.arange(n), acts.astype(np.int64)]
+                S2 = np.asarray(self._next_obs, dtype=np.float64).reshape(n, self.obs_dim)
+                self._prior_next = self._prior_at(S2)
             if retrain:
                 self.retarget()
+
+    def _prior_rows(self, rows: ObservationKernels) -> FloatArray:
+        """The prior at every row of ``rows``, ``(k, A)``, through its cached blocks."""
+        values = self.prior.values_at(rows)  # type: ignore[union-attr]
+        return np.asarray(values, dtype=np.float64).reshape(rows.k, self.n_actions)
 
     def predict_all(self, obs: Any) -> tuple[FloatArray, FloatArray]:
         """Posterior mean ``Q̂(s, ·)`` and std of every action at ``obs``, each ``(A,)``.
@@ -298,14 +489,43 @@ class QFunctionGP:
         X = self.inputs(obs)
         mean, std = self.gp.predict(X)
         s = np.asarray(obs, dtype=np.float64).reshape(1, -1)
-        return np.asarray(mean)[:, 0] + self._prior_at(s)[0], self._std(X, std)
+        return np.asarray(mean)[:, 0] + self._prior_at(s)[0], self._std(X, std, shared=True)
 
-    def _std(self, X: FloatArray, std: Any) -> FloatArray:
+    def _std(self, X: FloatArray, std: Any, shared: bool = False) -> FloatArray:
         """The std that says whether a pair is known: the GP's, or for a sparse GP with
         ``local_std`` the exact GP's on that many nearest samples (`local_exact_std`)."""
         if self.exact or self.local_std is None:
             return np.asarray(std)
-        return local_exact_std(self.kernel, self.gp.X[: self.n], X, self.local_std)
+        n = self.n
+        return local_exact_std(
+            self.kernel,
+            self.gp._X[:n],
+            X,
+            self.local_std,
+            scaled=self._scaled_data(),
+            shared_obs=shared and self.factored,
+        )
+
+    def _scaled_data(self) -> tuple[FloatArray, FloatArray]:
+        """The sparse GP's inputs over its length scales and their squared norms, ``(n, d+1)``
+        and ``(n,)``, grown by a row per sample (recomputed when the kernel changes)."""
+        n = self.n
+        ls = self.kernel.lengthscales(self.input_dim)
+        key = ls.tobytes()
+        Z, z2, done, cached = self._scaled
+        if cached != key or done > n:
+            done = 0
+        if len(Z) < n:
+            grown = np.zeros((max(n, int(len(Z) * 1.5) + 64), self.input_dim))
+            grown[:done] = Z[:done]
+            z2_grown = np.zeros(len(grown))
+            z2_grown[:done] = z2[:done]
+            Z, z2 = grown, z2_grown
+        if done < n:
+            Z[done:n] = self.gp._X[done:n] / ls
+            z2[done:n] = (Z[done:n] * Z[done:n]).sum(1)
+        self._scaled = (Z, z2, n, key)
+        return Z[:n], z2[:n]
 
     def predict_many(self, obs: Any) -> tuple[FloatArray, FloatArray]:
         """`predict_all` at many observations ``(k, d)`` in one GP call: mean and std, each
@@ -319,16 +539,30 @@ class QFunctionGP:
             shape
         )
 
-    def mean_all(self, obs: Any) -> FloatArray:
+    def mean_all(self, obs: Any, rows: ObservationKernels | None = None) -> FloatArray:
         """Posterior mean ``Q̂(s, ·)`` at many observations ``(k, d)``, shape ``(k, A)``,
         without the variances (the exact GP reads it off its weights; with a prior, after
-        `sync_prior`, as in `predict_all`)."""
+        `sync_prior`, as in `predict_all`).
+
+        Args:
+            obs: The observations.
+            rows: ``obs`` as an `ObservationKernels` (``rows.S`` is ``obs``): a factored sparse
+                GP then reads ``K_s(obs, Z)`` from its cached block, as does its prior.
+        """
         self.sync_prior()
         S = np.asarray(obs, dtype=np.float64).reshape(-1, self.obs_dim)
-        prior = self._prior_at(S)
+        if rows is not None and self.factored and hasattr(self.prior, "values_at"):
+            prior = self._prior_rows(rows)
+        else:
+            prior = self._prior_at(S)
         n = self.n
         if not n:
             return self._base + prior
+        if self.factored:
+            if rows is not None:
+                return self._factored_mean(rows.block(self)) + prior
+            k_s, _ = self._split_kernel()
+            return self._factored_mean(k_s(S, self.gp.Z[:, : self.obs_dim])) + prior
         if not self.exact:
             X = np.concatenate([self.inputs(s) for s in S])
             mean, _ = self.gp.predict(X)
@@ -348,13 +582,38 @@ class QFunctionGP:
         self._next_obs.append(s_next)
         self._extend_next_states(1)
         exact = self.exact
-        if exact and self.fit_every is not None and self.n % self.fit_every == 0:
+        refit = exact and self.fit_every is not None and self.n % self.fit_every == 0
+        if refit:
             try:
                 self.gp.fit_hyperparameters()
             except Exception as exc:  # botorch's ModelFittingError, a Cholesky failure
                 warnings.warn(f"refitting the Q kernel failed ({exc}); kept it", stacklevel=2)
             self._rebuild_next_states()
-        self.retarget()
+        self._pending += 1
+        if refit or self._pending >= self.retrain_every:
+            if self.prior is not None and self.prior.version() != self._prior_version:
+                self._refresh_prior(self.prior.version(), retrain=False)
+            self.retarget()
+        else:
+            self._retarget_last(1)
+
+    def _retarget_last(self, k: int) -> None:
+        """Incremental retraining: the last ``k`` samples' targets bootstrapped from the current
+        posterior (clipped as in `bootstrap_targets`, over every reward seen), the others kept;
+        O(k·u·A) to read the values, plus the engine's `set_targets`."""
+        n = self.n
+        S2 = np.asarray(self._next_obs[n - k :], dtype=np.float64).reshape(k, self.obs_dim)
+        values = self.mean_all(S2)
+        r = np.asarray(self._rewards, dtype=np.float64)
+        lo = min(float(r.min()), 0.0) / (1.0 - self.gamma)
+        hi = max(float(r.max()), 0.0) / (1.0 - self.gamma)
+        best = np.clip(values.max(axis=1), lo, hi)
+        y = r[n - k :] + self.gamma * best * ~np.asarray(self._terminal[n - k :], dtype=bool)
+        if self.prior is not None:
+            y = y - self._prior_x[n - k : n]
+        Y = np.asarray(self.gp.Y)[:, 0] if self.exact else self.gp._Y[:n, 0].copy()
+        Y[n - k :] = y
+        self.gp.set_targets(Y)
 
     def add_batch(
         self,
@@ -378,7 +637,7 @@ class QFunctionGP:
         self._terminal.extend(bool(t) for t in np.asarray(terminated).reshape(-1))
         self._next_obs.extend(np.array(s) for s in S2)
         self._extend_next_states(len(S2))
-        self.retarget()
+        self.retarget()  # a batch (a load, a warm start) always sweeps
 
     def _append_prior(self, S: FloatArray, acts: Any, S2: FloatArray) -> None:
         if self.prior is None:
@@ -397,6 +656,10 @@ class QFunctionGP:
         """Grow ``M = k_s(S', S)`` by the last ``k`` samples (exact GP) or the query set."""
         n = self.n
         S2_new = np.asarray(self._next_obs[n - k :], dtype=np.float64).reshape(k, self.obs_dim)
+        if self.factored:
+            self._rows.append(self.gp._X[n - k : n, : self.obs_dim])
+            self._next_rows.append(S2_new)
+            return
         if not self.exact:
             self.gp.extend_queries(self._qid, np.concatenate([self.inputs(s) for s in S2_new]))
             return
@@ -425,10 +688,25 @@ class QFunctionGP:
         """``Q̂(s'_j, a)`` for every sample ``j`` and action ``a``, shape ``(n, A)``."""
         n = self.n
         prior = self._prior_next[:n] if self.prior is not None else 0.0
+        if self.factored:
+            return self._factored_mean(self._next_rows.block(self)) + prior
         if not self.exact:
             mean, _ = self.gp.predict_registered(self._qid)
             return np.asarray(mean)[:, 0].reshape(n, self.n_actions) + prior
         return self._base + prior + self._M[:n, :n] @ self._action_weights()
+
+    def _factored_mean(self, K_s: FloatArray) -> FloatArray:
+        """The sparse GP's mean ``c + K_s (α ⊙ K_a)`` (no prior) at the observations whose
+        kernel block against the inducing observations is ``K_s (k, u)``, shape ``(k, A)``."""
+        c, alpha = self.gp.mean_coefficients()
+        u = len(alpha)
+        if not u:
+            return np.full((len(K_s), self.n_actions), float(c[0]))
+        _, l_a = self._split_kernel()
+        acts = np.arange(self.n_actions, dtype=np.float64) * self.action_scale
+        z_a = self.gp._X[self.gp._zidx[:u], self.obs_dim]
+        K_a = np.exp(-0.5 * ((z_a[:, None] - acts[None, :]) / l_a) ** 2)  # (u, A)
+        return np.asarray(float(c[0]) + K_s @ (alpha[:, :1] * K_a))
 
     def _action_weights(self) -> FloatArray:
         """``w ⊙ K_a``: the representer weights times the action kernel, shape ``(n, A)``
@@ -447,6 +725,7 @@ class QFunctionGP:
 
     def retarget(self) -> None:
         """One sweep of batch retraining: recompute all targets and refit the posterior mean."""
+        self._pending = 0
         if self.n:
             y = self.targets()
             self.gp.set_targets(y - self._prior_x[: self.n] if self.prior is not None else y)
@@ -478,6 +757,12 @@ class QFunctionGP:
         self._rewards = [float(r) for r in state["rewards"]]
         self._terminal = [bool(t) for t in state["terminal"]]
         self._next_obs = [np.array(s) for s in state["next_obs"]]
+        self._rows = ObservationKernels(self.obs_dim)
+        self._next_rows = ObservationKernels(self.obs_dim)
+        self._scaled = (np.zeros((0, self.input_dim)), np.zeros(0), 0, b"")
+        if self.factored and self.n:
+            self._rows.append(self.gp.X[: self.n, : self.obs_dim])
+            self._next_rows.append(np.asarray(self._next_obs).reshape(self.n, self.obs_dim))
         self._rebuild_next_states()
         self._prior_version = None  # saved in sync with the prior: recompute its values only
         self.sync_prior(retrain=False)
