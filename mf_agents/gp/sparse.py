@@ -186,6 +186,7 @@ class SparseGP(PicklesByStateDict):
         self._queries: dict[int, _SparseQuerySet] = {}
         self._next_qid = 0
         self._since_refresh = 0
+        self._coef: tuple[FloatArray, FloatArray] | None = None  # mean_coefficients, cached
 
     def _check_kernel(self, kernel: SEKernel) -> None:
         kernel.lengthscales(self.input_dim)
@@ -303,6 +304,7 @@ class SparseGP(PicklesByStateDict):
             "ij,ij->i", Anew, Anew
         )
         self.n = n + k
+        self._coef = None
         if u:
             self._absorb_rows(Anew, Y)
         self._grow_inducing()
@@ -350,6 +352,7 @@ class SparseGP(PicklesByStateDict):
 
     def _add_inducing(self, i: int) -> None:
         """Make sample ``i`` an inducing point: O(n·u + m·u + u²)."""
+        self._coef = None
         n, u = self.n, self.u
         kernel = self.kernel
         omega = math.sqrt(kernel.noise)
@@ -405,6 +408,7 @@ class SparseGP(PicklesByStateDict):
         Raises:
             CholeskyError: if ``Kuu`` cannot be factorised; the GP is then unchanged.
         """
+        self._coef = None
         kernel, n = self.kernel, self.n
         zidx = np.asarray(zidx, dtype=np.intp)
         u = len(zidx)
@@ -539,6 +543,7 @@ class SparseGP(PicklesByStateDict):
     def set_targets(self, Y: ArrayLike) -> None:
         """Replace all targets ``(n, p)``: O(n·u·p)."""
         Yn = as_targets(Y, self.n, self.output_dim, "Y")
+        self._coef = None
         self._Y[: self.n] = Yn
         self._b[: self.u] = self._A[: self.n, : self.u].T @ Yn
 
@@ -596,8 +601,11 @@ class SparseGP(PicklesByStateDict):
 
         A caller that keeps ``K(x, Z)`` for its own fixed points (or a factor of it, as GPQ's
         product kernel allows) reads the mean there in O(u·p) a point, without the query set's
-        ``Lu⁻¹`` solve and variance terms.
+        ``Lu⁻¹`` solve and variance terms. Kept until the data, targets or inducing set change
+        (treat the arrays as read-only).
         """
+        if self._coef is not None:
+            return self._coef
         u = self.u
         c = self.prior_mean()
         if not u:
@@ -605,6 +613,7 @@ class SparseGP(PicklesByStateDict):
         alpha: FloatArray = scipy.linalg.solve_triangular(
             self._Lu[:u, :u], self._weights(), lower=True, trans="T", check_finite=False
         )
+        self._coef = (c, alpha)
         return c, alpha
 
     def predict(self, X: ArrayLike) -> tuple[FloatArray, FloatArray]:

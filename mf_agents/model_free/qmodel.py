@@ -74,6 +74,7 @@ def local_exact_std(
     chunk: int = 256,
     scaled: tuple[FloatArray, FloatArray] | None = None,
     shared_obs: bool = False,
+    groups: list[NDArray[np.intp]] | None = None,
 ) -> FloatArray:
     """The exact GP's posterior std at each query given only its ``m`` nearest samples (nearest
     in the kernel's metric), shape ``(q,)``.
@@ -95,6 +96,10 @@ def local_exact_std(
             observation, as in `QFunctionGP.predict_all`): the squared distances are then one
             O(n·d) product for the observation plus O(q·n) for the action, not O(q·n·d)
             (the same up to rounding).
+        groups: With ``shared_obs``: the sample indices of each distinct last input (each
+            action). Within a group the action term is one constant, so the ``m`` nearest of
+            every query lie among the ``m`` nearest of each group by the observation alone:
+            one O(n) selection instead of one per query.
     """
     Q = np.asarray(queries, dtype=np.float64)
     n = len(X)
@@ -112,22 +117,35 @@ def local_exact_std(
     if shared_obs and len(Q):
         zo = Q[0, :-1] / ls[:-1]
         d2_obs = zo @ zo + (z2 - Z[:, -1] ** 2) - 2.0 * (Z[:, :-1] @ zo)  # (n,)
+    cand: NDArray[np.intp] | None = None
+    if d2_obs is not None and groups is not None and m < n:
+        picks = [
+            g if len(g) <= m else g[np.argpartition(d2_obs[g], m - 1)[:m]] for g in groups if len(g)
+        ]
+        cand = np.concatenate(picks)
     for start in range(0, len(Q), chunk):
         Zq = Q[start : start + chunk] / ls
-        if d2_obs is not None:
-            d2 = d2_obs[None, :] + (Zq[:, -1:] - Z[None, :, -1]) ** 2
+        if cand is not None:
+            assert d2_obs is not None
+            d2c = d2_obs[cand][None, :] + (Zq[:, -1:] - Z[cand, -1][None, :]) ** 2
+            part = np.argpartition(d2c, m - 1, axis=1)[:, :m]
+            idx = cand[part]
+            near = np.take_along_axis(d2c, part, 1)
         else:
-            d2 = (Zq * Zq).sum(1)[:, None] + z2[None, :] - 2.0 * Zq @ Z.T
-        if m < n:
-            idx = np.argpartition(d2, m - 1, axis=1)[:, :m]
-        else:
-            idx = np.tile(np.arange(n), (len(Zq), 1))
+            if d2_obs is not None:
+                d2 = d2_obs[None, :] + (Zq[:, -1:] - Z[None, :, -1]) ** 2
+            else:
+                d2 = (Zq * Zq).sum(1)[:, None] + z2[None, :] - 2.0 * Zq @ Z.T
+            if m < n:
+                idx = np.argpartition(d2, m - 1, axis=1)[:, :m]
+            else:
+                idx = np.tile(np.arange(n), (len(Zq), 1))
+            near = np.take_along_axis(d2, idx, 1)
         Zn = Z[idx]  # (c, m, d)
         sq = z2[idx]
         D2 = sq[:, :, None] + sq[:, None, :] - 2.0 * (Zn @ Zn.transpose(0, 2, 1))
         K = kernel.outputscale * np.exp(-0.5 * np.maximum(D2, 0.0))
         K += kernel.noise * np.eye(m)[None]
-        near = np.take_along_axis(d2, idx, 1)
         kx = kernel.outputscale * np.exp(-0.5 * np.maximum(near, 0.0))
         v = np.linalg.solve(np.linalg.cholesky(K), kx[:, :, None])[:, :, 0]  # L⁻¹ k_x
         out[start : start + chunk] = kernel.outputscale - (v * v).sum(1)
@@ -372,6 +390,12 @@ class QFunctionGP:
             0,
             b"",
         )
+        # factored local std: sample indices per action (n_actions, cap), counts, rows done
+        self._groups: tuple[NDArray[np.intp], list[int], int] = (
+            np.zeros((self.n_actions, 0), np.intp),
+            [0] * self.n_actions,
+            0,
+        )
         self._rewards: list[float] = []
         self._terminal: list[bool] = []
         self._next_obs: list[FloatArray] = []
@@ -487,8 +511,10 @@ class QFunctionGP:
         """
         self.sync_prior()
         X = self.inputs(obs)
-        mean, std = self.gp.predict(X)
         s = np.asarray(obs, dtype=np.float64).reshape(1, -1)
+        if self.factored and self.local_std is not None:  # the sparse GP's std is unused
+            return self.mean_all(s)[0], self._std(X, None, shared=True)
+        mean, std = self.gp.predict(X)
         return np.asarray(mean)[:, 0] + self._prior_at(s)[0], self._std(X, std, shared=True)
 
     def _std(self, X: FloatArray, std: Any, shared: bool = False) -> FloatArray:
@@ -504,7 +530,27 @@ class QFunctionGP:
             self.local_std,
             scaled=self._scaled_data(),
             shared_obs=shared and self.factored,
+            groups=self._action_groups() if shared and self.factored else None,
         )
+
+    def _action_groups(self) -> list[NDArray[np.intp]]:
+        """The sample indices of each action (views), grown by a row per sample."""
+        n = self.n
+        idx, counts, done = self._groups
+        if done > n:
+            idx, counts, done = np.zeros((self.n_actions, 0), np.intp), [0] * self.n_actions, 0
+        if done < n:
+            acts = np.rint(self.gp._X[done:n, self.obs_dim] / self.action_scale).astype(np.intp)
+            need = max(counts[a] + int((acts == a).sum()) for a in range(self.n_actions))
+            if need > idx.shape[1]:
+                grown = np.zeros((self.n_actions, max(need, int(idx.shape[1] * 1.5) + 64)), np.intp)
+                grown[:, : idx.shape[1]] = idx
+                idx = grown
+            for j, a in enumerate(acts.tolist(), start=done):
+                idx[a, counts[a]] = j
+                counts[a] += 1
+        self._groups = (idx, counts, n)
+        return [idx[a, : counts[a]] for a in range(self.n_actions)]
 
     def _scaled_data(self) -> tuple[FloatArray, FloatArray]:
         """The sparse GP's inputs over its length scales and their squared norms, ``(n, d+1)``
@@ -562,7 +608,8 @@ class QFunctionGP:
             if rows is not None:
                 return self._factored_mean(rows.block(self)) + prior
             k_s, _ = self._split_kernel()
-            return self._factored_mean(k_s(S, self.gp.Z[:, : self.obs_dim])) + prior
+            Zs = self.gp._X[self.gp._zidx[: self.gp.num_inducing], : self.obs_dim]
+            return self._factored_mean(k_s(S, Zs)) + prior
         if not self.exact:
             X = np.concatenate([self.inputs(s) for s in S])
             mean, _ = self.gp.predict(X)
@@ -760,6 +807,7 @@ class QFunctionGP:
         self._rows = ObservationKernels(self.obs_dim)
         self._next_rows = ObservationKernels(self.obs_dim)
         self._scaled = (np.zeros((0, self.input_dim)), np.zeros(0), 0, b"")
+        self._groups = (np.zeros((self.n_actions, 0), np.intp), [0] * self.n_actions, 0)
         if self.factored and self.n:
             self._rows.append(self.gp.X[: self.n, : self.obs_dim])
             self._next_rows.append(np.asarray(self._next_obs).reshape(self.n, self.obs_dim))

@@ -235,3 +235,19 @@ def test_default_local_std_is_unchanged_by_the_scaled_cache() -> None:
     X = q.inputs(trs[3][0])
     ref = local_exact_std(q.kernel, q.gp.X, X, 20)
     np.testing.assert_array_equal(q.predict_all(trs[3][0])[1], ref)
+
+
+def test_local_std_action_groups_find_the_same_neighbours() -> None:
+    rng = np.random.default_rng(3)
+    X = np.column_stack([rng.normal(size=(1500, D)), rng.integers(0, A, 1500)])
+    kernel = _kernel()
+    Q = np.column_stack([np.repeat(rng.normal(size=(1, D)), A, 0), np.arange(A, dtype=float)])
+    groups = [np.flatnonzero(X[:, -1] == a) for a in range(A)]
+    plain = local_exact_std(kernel, X, Q, 40)
+    grouped = local_exact_std(kernel, X, Q, 40, shared_obs=True, groups=groups)
+    np.testing.assert_allclose(grouped, plain, rtol=1e-9, atol=1e-9)
+    q = _q(local_std=20, factored=True)
+    for tr in _transitions(200):
+        q.add(*tr)
+    for a, g in enumerate(q._action_groups()):
+        np.testing.assert_array_equal(g, np.flatnonzero(q.gp.X[:, D] == a))
