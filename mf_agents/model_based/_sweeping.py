@@ -1,10 +1,12 @@
-"""The compiled loops of `PrioritisedSweeping` (numba).
+"""The compiled loops of `PrioritisedSweeping` and of GP-VI-MFRL's doubt test (numba).
 
 A level's compiled model is kept in pair order: row ``p = c·A + a`` of a CSR matrix over next
 cells (``ptr``, ``col``, ``val``), its expected reward ``R[p]``, and the transpose of the same
 matrix (``tptr``, ``tpair``, ``tval``: for each next cell, the pairs that reach it and with what
 probability) so that a change of ``V`` at a cell reaches exactly the backups that read it.
 ``watch`` rows (``wptr``, ``wcol``) are the next cells each row watches (see the planner).
+`doubts` is `GPVIMFRL`'s test of the pairs known only from their neighbours, one pass over
+every pair in place of the numpy bookkeeping around the planner.
 
 Every function is compiled on first use and cached on disk (``cache=True``).
 """
@@ -508,3 +510,159 @@ def sources(known: Any) -> Any:
                 best = i
             src[i, p] = best
     return src
+
+
+@numba.njit(cache=True, nogil=True)
+def _gaussian_backup(
+    mean: Any,
+    sd: Any,
+    low: Any,
+    width: Any,
+    shape: Any,
+    stride: Any,
+    reward: Any,
+    row: int,
+    future: Any,
+    probs: Any,
+    start: Any,
+    stop: Any,
+    at: Any,
+    head: Any,
+) -> float:
+    """``Σ_cell P(cell) (reward[row, cell] + future[cell])`` for the cell probabilities of
+    ``N(mean, diag(sd²))`` (``(d,)`` each, ``sd`` floored), each built as `cell_probabilities`
+    builds it (the product of its dimensions' in order), summed in C order over the product of
+    the dimensions' windows; ``probs (d, longest)`` must be zero and is left so."""
+    d = mean.shape[0]
+    for k in range(d):
+        start[k], stop[k] = _window(mean[k], sd[k], low[k], width[k], shape[k], probs[k])
+        at[k] = start[k]
+    acc = 0.0
+    while True:
+        for k in range(d):
+            head[k + 1] = head[k] * probs[k, at[k]]
+        if head[d] != 0.0:
+            cell = 0
+            for k in range(d):
+                cell += at[k] * stride[k]
+            acc += head[d] * (reward[row, cell] + future[cell])
+        k = d - 1
+        while k >= 0:
+            at[k] += 1
+            if at[k] < stop[k]:
+                break
+            at[k] = start[k]
+            k -= 1
+        if k < 0:
+            break
+    for k in range(d):
+        probs[k, start[k] : stop[k]] = 0.0
+    return acc
+
+
+@numba.njit(cache=True, nogil=True)
+def doubts(
+    std: Any,
+    own: Any,
+    means: Any,
+    moves: Any,
+    P: Any,
+    row_std: Any,
+    gaussian_rows: bool,
+    reward: Any,
+    reward_per_cell: bool,
+    future: Any,
+    centers: Any,
+    low: Any,
+    width: Any,
+    shape: Any,
+    sigma_th: float,
+    plan_noise: float,
+    margin: float,
+    out: Any,
+) -> int:
+    """GP-VI-MFRL's doubted pairs of one level into ``out (n_cells, n_actions)``; returns how
+    many.
+
+    A pair is doubted when it is known (``std <= sigma_th``) without a sample of its own
+    (``own == 0``), its predicted mean move ``means[c, a]`` (``(n, A, d)``, cells) is more than
+    ``sigma_th`` from the action's typical move ``moves[a]`` in some dimension, and its backup
+    with its own row ``P[c, a]`` is below ``margin`` under the backup it would have with the
+    typical move: the Gaussian of mean ``centers[c] + moves[a]·width`` and std
+    ``sqrt(std² + plan_noise)·width`` projected on the grid as `cell_probabilities` does. A
+    backup is ``Σ_c' P(c') (reward(c, a, c') + future(c'))``; ``reward`` is ``(1, n)`` with
+    ``reward_per_cell`` (a reward per next cell), else ``(n·A, n)`` in pair order.
+
+    With ``gaussian_rows`` the rows of ``P`` are known to be `cell_probabilities` of mean
+    ``centers[c] + means[c, a]·width`` and std ``row_std[c, a]·width`` (a GP model's): the own
+    backup then sums the same products over the Gaussian's window instead of reading the row.
+    """
+    n, A = std.shape
+    d = moves.shape[1]
+    longest = 1
+    for k in range(d):
+        longest = max(longest, shape[k])
+    probs = np.zeros((d, longest))
+    start = np.zeros(d, dtype=np.int64)
+    stop = np.zeros(d, dtype=np.int64)
+    at = np.zeros(d, dtype=np.int64)
+    head = np.ones(d + 1)
+    stride = np.ones(d, dtype=np.int64)
+    for k in range(d - 2, -1, -1):
+        stride[k] = stride[k + 1] * shape[k + 1]
+    mu = np.empty(d)
+    sd = np.empty(d)
+    count = 0
+    for c in range(n):
+        for a in range(A):
+            out[c, a] = False
+            if not std[c, a] <= sigma_th or own[c, a] != 0:
+                continue
+            apart = False
+            for k in range(d):
+                gap = abs(means[c, a, k] - moves[a, k])
+                if gap != gap:  # a NaN mean is never apart (as numpy's max would say)
+                    apart = False
+                    break
+                if gap > sigma_th:
+                    apart = True
+            if not apart:
+                continue
+            row = 0 if reward_per_cell else c * A + a
+            if gaussian_rows:
+                for k in range(d):
+                    mu[k] = centers[c, k] + means[c, a, k] * width[k]
+                    sd[k] = max(row_std[c, a] * width[k], 1e-9)
+                predicted = _gaussian_backup(
+                    mu,
+                    sd,
+                    low,
+                    width,
+                    shape,
+                    stride,
+                    reward,
+                    row,
+                    future,
+                    probs,
+                    start,
+                    stop,
+                    at,
+                    head,
+                )
+            else:
+                predicted = 0.0
+                for j in range(n):
+                    x = np.float64(P[c, a, j])
+                    if x != 0.0:
+                        predicted += x * (reward[row, j] + future[j])
+            spread = np.sqrt(std[c, a] * std[c, a] + plan_noise)
+            for k in range(d):
+                mu[k] = centers[c, k] + moves[a, k] * width[k]
+                sd[k] = max(spread * width[k], 1e-9)
+            typical = _gaussian_backup(
+                mu, sd, low, width, shape, stride, reward, row, future, probs, start, stop, at, head
+            )
+            if predicted < typical - margin:
+                out[c, a] = True
+                count += 1
+    return count

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from mf_agents.common.base import MultiFidelityAlgorithm
 from mf_agents.common.protocols import PlannerFactory, TransitionModel, TransitionModelFactory
 from mf_agents.common.validation import check_finite, check_integer
-from mf_agents.model_based.planner import DEFAULT_PLANNER, planner_class
+from mf_agents.model_based.planner import DEFAULT_PLANNER, cell_index, planner_class
 from mf_gym import Grid
 
 __all__ = [
@@ -344,7 +344,7 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
     # ------------------------------------------------------------------ the four hooks
     def _cell(self, obs: Any) -> int:
         assert self.grid is not None
-        return int(self.grid.cell_of(np.asarray(obs, dtype=np.float64)))
+        return cell_index(self.grid, obs)
 
     def _argmax(
         self,

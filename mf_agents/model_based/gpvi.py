@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from mf_agents.gp import SEKernel
 from mf_agents.gp.ar1 import check_cross_fidelity_options
+from mf_agents.model_based import _sweeping
 from mf_agents.model_based.base import ModelBasedAlgorithm
 from mf_agents.model_based.cross_fidelity import (
     CrossFidelityTransitionModel,
@@ -52,6 +53,47 @@ def _mask_changes(
         k: {int(a) for a in np.flatnonzero(np.any(m != o, axis=0))}
         for k, (m, o) in enumerate(zip(new, old, strict=True))
     }
+
+
+class _SortedMoves:
+    """One action's displacements over every level, each dimension kept sorted, so that its
+    median after a sample costs an insertion instead of a partition of all of them.
+
+    `update` takes the action's displacements per level, ``(n_k, d)`` each, oldest first (as
+    `GPTransitionModel.displacements` gives them): the rows past those it has seen are
+    inserted; a level with fewer rows than seen (its data replaced) sorts everything again.
+    """
+
+    def __init__(self, d: int) -> None:
+        self.seen: list[int] = []
+        self.sorted = [np.empty(0) for _ in range(d)]
+
+    def update(self, per_level: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+        """The median displacement per dimension (``np.median``'s, to the bit), zero without
+        samples."""
+        counts = [len(x) for x in per_level]
+        shrunk = len(counts) != len(self.seen) or any(
+            n < s for n, s in zip(counts, self.seen, strict=True)
+        )
+        if shrunk:
+            rows = np.concatenate(per_level) if per_level else np.empty((0, len(self.sorted)))
+            self.sorted = [np.sort(rows[:, k]) for k in range(len(self.sorted))]
+        else:
+            new = [x[s:] for x, s in zip(per_level, self.seen, strict=True) if len(x) > s]
+            if new:
+                rows = np.concatenate(new)
+                for k, column in enumerate(self.sorted):
+                    add = np.sort(rows[:, k])
+                    self.sorted[k] = np.insert(column, np.searchsorted(column, add), add)
+        self.seen = counts
+        n = len(self.sorted[0]) if self.sorted else 0
+        out = np.zeros(len(self.sorted))
+        if n:
+            h = n // 2
+            for k, column in enumerate(self.sorted):
+                # np.median: the middle value, or the mean of the two middle ones
+                out[k] = column[h] if n % 2 else (column[h - 1] + column[h]) / 2.0
+        return out
 
 
 class GPVIMFRL(ModelBasedAlgorithm):
@@ -207,7 +249,7 @@ class GPVIMFRL(ModelBasedAlgorithm):
         super()._setup_model()
 
     def _live(self) -> list[str]:
-        return [*super()._live(), "_joint", "_P0"]
+        return [*super()._live(), "_joint", "_P0", "_moves", "_sorted", "_centers", "_doubt_inputs"]
 
     def _default_model(self, level: int) -> GPTransitionModel | CrossFidelityTransitionModel:
         assert self.grid is not None
@@ -231,6 +273,11 @@ class GPVIMFRL(ModelBasedAlgorithm):
         self._mask: list[NDArray[np.bool_]] | None = None
         self._untrusted: list[NDArray[np.bool_]] | None = None
         self._P0: NDArray[np.float64] | None = None
+        self._moves: NDArray[np.float64] | None = None
+        self._sorted: list[_SortedMoves] = []
+        self._doubt_inputs: tuple[Any, ...] | None = None
+        assert self.grid is not None
+        self._centers = self.grid.centers()
         super()._build_models()
         _chain_models(self)
 
@@ -244,7 +291,12 @@ class GPVIMFRL(ModelBasedAlgorithm):
         self, changed: int | Sequence[int] | None = None, action: int | None = None
     ) -> None:
         """Plan with the paper's known pairs, less those known only from neighbours whose
-        prediction is worse than the action's typical move (they plan as unknown)."""
+        prediction is worse than the action's typical move (they plan as unknown).
+
+        The doubt test runs compiled over every pair (`_sweeping.doubts`, on the previous
+        plan's values); the typical moves are kept between calls and recomputed for
+        ``action`` only (the one action whose data the sample changed; all with ``action=None``).
+        """
         if not getattr(self, "models", None) or not self._correcting():
             super()._replan(changed, action)
             return
@@ -255,24 +307,15 @@ class GPVIMFRL(ModelBasedAlgorithm):
             rows = None if action is None else [int(action)]
             levels = [changed] if isinstance(changed, int) else list(changed)
             todo = {self._plan_index(k): rows for k in levels if k in self.models}
-        moves = self._typical_moves(models)
+        moves = self._moves_now(models, action)
         mask, untrusted = [], []
         for i, m in enumerate(models):
-            known = m.std() <= self.sigma_th
-            cells, acts = np.nonzero(known & (m.own_counts() == 0))  # type: ignore[attr-defined]
-            # doubt a prediction whose mean leaves the typical move by over σ_th cells (a hit
-            # where the action moves a cell) and is worth less
-            apart = np.abs(m.means()[cells, acts] - moves[acts]).max(axis=1) > self.sigma_th  # type: ignore[attr-defined]
-            cells, acts = cells[apart], acts[apart]
+            std = np.ascontiguousarray(m.std(), dtype=np.float64)
+            known = std <= self.sigma_th
             doubt = np.zeros_like(known)
-            if i == 0 and P[0].size > FLOAT64_ENTRIES:
-                cells = cells[:0]  # no copy of a table this large: the paper's rule here
-            if len(cells):
-                V = self.planner.values(i)
-                predicted = self._backup(P[i], cells, acts, V)
-                typical = self._typical_value(moves, m.std()[cells, acts], cells, acts, V)
-                worse = predicted < typical - 1e-6 * max(1.0, abs(self.v_max))
-                doubt[cells[worse], acts[worse]] = True
+            # no copy of a table this large for the typical rows: the paper's rule at the lowest
+            if not (i == 0 and P[0].size > FLOAT64_ENTRIES):
+                self._doubts(m, P[i], std, moves, self.planner.values(i), doubt)
             untrusted.append(doubt)
             # the lowest level plans a doubted pair with the typical move (its "unknown" value,
             # v_max, would make every doubt there an optimistic prior for the levels above)
@@ -285,12 +328,64 @@ class GPVIMFRL(ModelBasedAlgorithm):
         else:
             redo |= set(todo.get(0) or [])
         if redo:
-            P[0] = self._overlay(P[0], untrusted[0], sorted(redo), moves, models[0].std())
             todo = _merge_changed(todo, {0: redo})
+        if redo and (self._P0 is not None or untrusted[0].any()):
+            P[0] = self._overlay(P[0], untrusted[0], sorted(redo), moves, models[0].std())
         elif self._P0 is not None:
             P[0] = self._P0
         self.planner.plan(P, mask, todo)
         self._mask, self._untrusted = mask, untrusted
+
+    def _doubts(
+        self,
+        model: Any,
+        P: NDArray[np.float64],
+        std: NDArray[np.float64],
+        moves: NDArray[np.float64],
+        V: NDArray[np.float64],
+        out: NDArray[np.bool_],
+    ) -> None:
+        """The pairs ``model`` knows only from neighbours whose prediction is more than σ_th
+        cells from the action's typical move and worth less than that move would be, into
+        ``out`` (``(n_cells, n_actions)``): `_sweeping.doubts` with this learner's reward,
+        terminal cells and values ``V`` (a doubt compares means, not the risk an uncertain
+        prediction carries, so the typical move keeps the pair's own spread). A model whose
+        rows are Gaussians it can describe (``row_std``, float64 rows) has its own backups
+        summed over their footprints, the others read their rows."""
+        if self._doubt_inputs is None:
+            assert self.grid is not None
+            R = self._reward_table
+            self._doubt_inputs = (
+                np.ascontiguousarray(R.reshape(1 if R.ndim == 1 else -1, self.grid.n_cells)),
+                R.ndim == 1,
+                np.asarray(self.grid.low, dtype=np.float64),
+                np.asarray(self.grid.width, dtype=np.float64),
+                np.asarray(self.grid.shape, dtype=np.int64),
+                1e-6 * max(1.0, abs(self.v_max)),
+            )
+        reward, per_cell, low, width, shape, margin = self._doubt_inputs
+        gaussian = hasattr(model, "row_std") and P.dtype == np.float64
+        row_std = np.ascontiguousarray(model.row_std(), dtype=np.float64) if gaussian else std
+        _sweeping.doubts(
+            std,
+            np.ascontiguousarray(model.own_counts()),
+            np.ascontiguousarray(model.means(), dtype=np.float64),
+            moves,
+            P,
+            row_std,
+            gaussian,
+            reward,
+            per_cell,
+            self.gamma * V * ~self._terminal,
+            self._centers,
+            low,
+            width,
+            shape,
+            float(self.sigma_th),
+            PLAN_NOISE,
+            margin,
+            out,
+        )
 
     def _overlay(
         self,
@@ -301,7 +396,8 @@ class GPVIMFRL(ModelBasedAlgorithm):
         std: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """The lowest level's next-cell table with the doubted pairs' rows moved to the typical
-        move; only ``actions``' columns are copied again."""
+        move; only ``actions``' columns are copied again (the copy is made the first time a
+        pair there is doubted: a large table without doubts is never copied)."""
         if self._P0 is None or self._P0.shape != P.shape:
             self._P0 = np.array(P)
         for a in actions:
@@ -312,26 +408,44 @@ class GPVIMFRL(ModelBasedAlgorithm):
                 self._P0[cells, a, :] = self._typical_rows(moves, std[cells, a], cells, acts)
         return self._P0
 
+    def _moves_now(self, models: Sequence[Any], action: int | None) -> NDArray[np.float64]:
+        """`_typical_moves`, kept between calls: after a sample only its action's median moves,
+        and that from its samples kept sorted (`_SortedMoves`)."""
+        d = models[0].grid.ndim
+        if action is None or self._moves is None:
+            self._sorted = [_SortedMoves(d) for _ in range(models[0].n_actions)]
+            self._moves = np.zeros((models[0].n_actions, d))
+            actions = list(range(models[0].n_actions))
+        else:
+            actions = [int(action)]
+        for a in actions:
+            self._moves[a] = self._sorted[a].update([m.displacements(a) for m in models])
+        return self._moves
+
     def _uncertainty(self, obs: Any, action: int, level: int) -> float:
         """The pair's std, or just above σ_th where its generalised prediction is doubted: the
         switching rules then treat it as unknown there, so it is retried at that level (or
         below, by the down rule)."""
-        std = super()._uncertainty(obs, action, level)
+        cell = self._cell(obs)
+        std = float(self.models[level].std()[cell, int(action)])
         doubts = getattr(self, "_untrusted", None)
-        if doubts is not None and doubts[self._plan_index(level)][self._cell(obs), int(action)]:
+        if doubts is not None and doubts[self._plan_index(level)][cell, int(action)]:
             return max(std, float(np.nextafter(self.sigma_th, np.inf)))
         return std
 
     @staticmethod
-    def _typical_moves(models: Sequence[Any]) -> NDArray[np.float64]:
+    def _typical_moves(
+        models: Sequence[Any], actions: Sequence[int] | None = None
+    ) -> NDArray[np.float64]:
         """Each action's typical move, in cells, ``(n_actions, d)``: the median displacement
         (per dimension) over the action's samples at every level, zero for an action without
-        samples. A median, not a mean: the samples that hit a wall (or that a noisy level's
-        noise cancelled) are a minority, and a mean would drag the typical move toward the
-        very predictions the doubt test is there to catch."""
+        samples (rows of actions outside ``actions``, when given, are zero too). A median, not
+        a mean: the samples that hit a wall (or that a noisy level's noise cancelled) are a
+        minority, and a mean would drag the typical move toward the very predictions the doubt
+        test is there to catch."""
         n_actions, d = models[0].n_actions, models[0].grid.ndim
         out = np.zeros((n_actions, d))
-        for a in range(n_actions):
+        for a in range(n_actions) if actions is None else actions:
             moves = np.concatenate([m.displacements(a) for m in models])
             if len(moves):
                 out[a] = np.median(moves, axis=0)
@@ -348,47 +462,11 @@ class GPVIMFRL(ModelBasedAlgorithm):
         in cells) as mean, with their own spread (latent ``std`` and `PLAN_NOISE`, in cells),
         shape ``(len(cells), n_cells)``."""
         assert self.grid is not None
-        centers, width = self.grid.centers(), self.grid.width
+        width = self.grid.width
         spread = np.sqrt(std**2 + PLAN_NOISE)[:, None] * width
-        return gaussian_cell_probabilities(self.grid, centers[cells] + moves[acts] * width, spread)
-
-    def _typical_value(
-        self,
-        moves: NDArray[np.float64],
-        std: NDArray[np.float64],
-        cells: NDArray[np.int64],
-        acts: NDArray[np.int64],
-        V: NDArray[np.float64],
-    ) -> NDArray[np.float64]:
-        """The pairs' backups with `_typical_rows` (so a doubt compares means, not the risk an
-        uncertain prediction carries)."""
-        R, alive = self._reward_table, ~self._terminal
-        future = self.gamma * V * alive
-        out = np.empty(len(cells))
-        for j in range(0, len(cells), 1024):
-            c, a = cells[j : j + 1024], acts[j : j + 1024]
-            rows = self._typical_rows(moves, std[j : j + 1024], c, a)
-            target = (R[None, :] if R.ndim == 1 else R[c, a, :]) + future[None, :]
-            out[j : j + 1024] = np.einsum("mc,mc->m", rows, target)
-        return out
-
-    def _backup(
-        self,
-        P: NDArray[np.float64],
-        cells: NDArray[np.int64],
-        acts: NDArray[np.int64],
-        V: NDArray[np.float64],
-    ) -> NDArray[np.float64]:
-        """``Σ_c' P(c' | c, a) [R(c, a, c') + γ V(c')]`` for each listed pair, in chunks."""
-        R, alive = self._reward_table, ~self._terminal
-        future = self.gamma * V * alive
-        out = np.empty(len(cells))
-        for j in range(0, len(cells), 1024):
-            c, a = cells[j : j + 1024], acts[j : j + 1024]
-            rows = np.asarray(P[c, a, :], dtype=np.float64)
-            target = (R[None, :] if R.ndim == 1 else R[c, a, :]) + future[None, :]
-            out[j : j + 1024] = np.einsum("mc,mc->m", rows, target)
-        return out
+        return gaussian_cell_probabilities(
+            self.grid, self._centers[cells] + moves[acts] * width, spread
+        )
 
 
 class GPVI(GPVIMFRL):

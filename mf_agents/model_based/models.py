@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mf_agents.gp import ExactGP, SEKernel
-from mf_agents.model_based.planner import gaussian_cell_probabilities
+from mf_agents.model_based.planner import cell_index, gaussian_cell_probabilities
 from mf_gym import Grid
 
 __all__ = [
@@ -139,6 +139,7 @@ class GPTransitionModel:
         self._P = np.zeros((n, self.n_actions, n), dtype=dtype)
         self._own = np.zeros((n, self.n_actions), dtype=np.int64)
         self._mean = np.zeros((n, self.n_actions, d))
+        self._row_std = np.zeros((n, self.n_actions))
         #: Samples each action had at its last fit (0: not fitted on its own data yet).
         self.fitted_at = np.zeros(self.n_actions, dtype=np.int64)
         #: The model of the level above, which starts from this one's fitted kernels.
@@ -157,7 +158,7 @@ class GPTransitionModel:
         a = int(action)
         x = self._scaled(state)
         self.gps[a].add(x, self._scaled(next_state) - x)
-        self._own[int(self.grid.cell_of(np.asarray(state, dtype=np.float64))), a] += 1
+        self._own[cell_index(self.grid, state), a] += 1
         self.changed_levels = [self.level]
         n = self.gps[a].n
         if self.fit and n >= FIT_FROM and n >= 2 * self.fitted_at[a]:
@@ -207,6 +208,14 @@ class GPTransitionModel:
         """Posterior mean displacement per pair, in cells, ``(n_cells, n_actions, d)``."""
         return self._mean
 
+    def row_std(self) -> NDArray[np.float64]:
+        """The std, in cells, of the Gaussian behind each pair's next-cell row, ``(n_cells,
+        n_actions)``: the row of ``(c, a)`` is `gaussian_cell_probabilities` of mean
+        ``centre(c) + means()[c, a] · width`` and std ``row_std()[c, a] · width`` (`PLAN_NOISE`'s
+        root with ``fit``, else the predictive std), so a backup can sum the row over its
+        Gaussian's footprint instead of reading it."""
+        return self._row_std
+
     def own_counts(self) -> NDArray[np.int64]:
         """Samples taken in each (cell, action) pair itself, shape ``(n_cells, n_actions)``."""
         return self._own
@@ -228,9 +237,10 @@ class GPTransitionModel:
             predictive = np.full_like(std, np.sqrt(PLAN_NOISE))
         else:
             predictive = np.sqrt(std**2 + noise)
+        self._row_std[:, a] = predictive
         next_cells = self._centers + mean * self.grid.width
         scaled_std = predictive[:, None] * self.grid.width
-        self._P[:, a, :] = gaussian_cell_probabilities(self.grid, next_cells, scaled_std)
+        gaussian_cell_probabilities(self.grid, next_cells, scaled_std, out=self._P[:, a, :])
 
     def probabilities(self) -> NDArray[np.float64]:
         """Next-cell distribution per pair, shape ``(n_cells, n_actions, n_cells)`` (float32
@@ -286,6 +296,7 @@ class GPTransitionModel:
         for a in empty[1:]:
             self._mean[:, a] = self._mean[:, empty[0]]
             self._std[:, a] = self._std[:, empty[0]]
+            self._row_std[:, a] = self._row_std[:, empty[0]]
             self._P[:, a, :] = self._P[:, empty[0], :]
 
     @property

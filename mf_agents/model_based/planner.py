@@ -37,6 +37,20 @@ __all__ = [
 ]
 
 
+def cell_index(grid: Grid, state: NDArray[np.float64]) -> int:
+    """``int(grid.cell_of(state))`` for one state ``(d,)``: the same floor, clip to the box and
+    C-order index, without the batch machinery that made it a visible part of a learner's
+    step (any other grid type, or shape, goes to its own ``cell_of``)."""
+    s = np.asarray(state, dtype=np.float64)
+    if type(grid) is not Grid or s.shape != (len(grid.shape),):
+        return int(grid.cell_of(s))
+    flat = 0
+    index = np.floor((s - grid.low) / grid.width).astype(np.int64).tolist()
+    for i, n in zip(index, grid.shape, strict=True):
+        flat = flat * n + min(max(i, 0), n - 1)
+    return flat
+
+
 def _checked_std(mean: NDArray[Any], std: NDArray[Any], d: int) -> NDArray[np.float64]:
     """The std as ``(m, d)`` floored at 1e-9, after checking both are finite."""
     m = mean.shape[0]
