@@ -547,6 +547,22 @@ class SparseGP(PicklesByStateDict):
         self._Y[: self.n] = Yn
         self._b[: self.u] = self._A[: self.n, : self.u].T @ Yn
 
+    def update_targets(self, idx: ArrayLike, Y: ArrayLike) -> None:
+        """Replace the targets of samples ``idx (k,)`` by ``Y (k, p)``: O(k·u·p), a low-rank
+        change of ``Aᵀ Y`` (`set_targets` recomputes it over all samples).
+
+        Raises:
+            ValueError: on wrong shapes, non-finite values or indices out of range.
+        """
+        index = np.asarray(idx, dtype=np.intp).reshape(-1)
+        if index.size and (index.min() < 0 or index.max() >= self.n):
+            raise ValueError(f"idx must index the {self.n} samples, got {index.tolist()}")
+        Yk = as_targets(Y, len(index), self.output_dim, "Y")
+        u = self.u
+        self._coef = None
+        self._b[:u] += self._A[index, :u].T @ (Yk - self._Y[index])
+        self._Y[index] = Yk
+
     def set_kernel(self, kernel: SEKernel) -> None:
         """New hyperparameters: rebuild with the same inducing points, O(n·u²), then grow the
         set if the new kernel leaves samples uncovered (old kernel kept on failure).

@@ -115,8 +115,8 @@ def local_exact_std(
     out = np.empty(len(Q))
     d2_obs = None
     if shared_obs and len(Q):
-        zo = Q[0, :-1] / ls[:-1]
-        d2_obs = zo @ zo + (z2 - Z[:, -1] ** 2) - 2.0 * (Z[:, :-1] @ zo)  # (n,)
+        zo = np.append(Q[0, :-1] / ls[:-1], 0.0)  # the whole rows of Z: a contiguous product
+        d2_obs = zo @ zo + (z2 - Z[:, -1] ** 2) - 2.0 * (Z @ zo)  # (n,)
     cand: NDArray[np.intp] | None = None
     if d2_obs is not None and groups is not None and m < n:
         picks = [
@@ -396,6 +396,9 @@ class QFunctionGP:
             [0] * self.n_actions,
             0,
         )
+        self._split: tuple[SEKernel, SEKernel, float] | None = None  # (kernel, k_s, l_a)
+        # factored: (the sparse GP's coefficients, the GP, `_factored_weights`)
+        self._fweights: tuple[Any, Any, tuple[float, FloatArray, FloatArray]] | None = None
         self._rewards: list[float] = []
         self._terminal: list[bool] = []
         self._next_obs: list[FloatArray] = []
@@ -608,8 +611,7 @@ class QFunctionGP:
             if rows is not None:
                 return self._factored_mean(rows.block(self)) + prior
             k_s, _ = self._split_kernel()
-            Zs = self.gp._X[self.gp._zidx[: self.gp.num_inducing], : self.obs_dim]
-            return self._factored_mean(k_s(S, Zs)) + prior
+            return self._factored_mean(k_s(S, self._factored_weights()[2])) + prior
         if not self.exact:
             X = np.concatenate([self.inputs(s) for s in S])
             mean, _ = self.gp.predict(X)
@@ -658,9 +660,12 @@ class QFunctionGP:
         y = r[n - k :] + self.gamma * best * ~np.asarray(self._terminal[n - k :], dtype=bool)
         if self.prior is not None:
             y = y - self._prior_x[n - k : n]
-        Y = np.asarray(self.gp.Y)[:, 0] if self.exact else self.gp._Y[:n, 0].copy()
-        Y[n - k :] = y
-        self.gp.set_targets(Y)
+        if self.exact:
+            Y = np.asarray(self.gp.Y)[:, 0]
+            Y[n - k :] = y
+            self.gp.set_targets(Y)
+        else:
+            self.gp.update_targets(np.arange(n - k, n), y)
 
     def add_batch(
         self,
@@ -696,8 +701,14 @@ class QFunctionGP:
     # ------------------------------------------------------------------ next-state values
     def _split_kernel(self) -> tuple[SEKernel, float]:
         """The observation part of the kernel (with the output scale) and the action length."""
-        ls = self.kernel.lengthscales(self.input_dim)
-        return SEKernel(ls[: self.obs_dim], self.kernel.outputscale, self.kernel.noise), ls[-1]
+        kernel = self.kernel
+        cached = self._split
+        if cached is not None and cached[0] is kernel:
+            return cached[1], cached[2]
+        ls = kernel.lengthscales(self.input_dim)
+        k_s = SEKernel(ls[: self.obs_dim], kernel.outputscale, kernel.noise)
+        self._split = (kernel, k_s, float(ls[-1]))
+        return k_s, float(ls[-1])
 
     def _extend_next_states(self, k: int) -> None:
         """Grow ``M = k_s(S', S)`` by the last ``k`` samples (exact GP) or the query set."""
@@ -745,15 +756,27 @@ class QFunctionGP:
     def _factored_mean(self, K_s: FloatArray) -> FloatArray:
         """The sparse GP's mean ``c + K_s (α ⊙ K_a)`` (no prior) at the observations whose
         kernel block against the inducing observations is ``K_s (k, u)``, shape ``(k, A)``."""
-        c, alpha = self.gp.mean_coefficients()
+        c0, W, _ = self._factored_weights()
+        if not len(W):
+            return np.full((len(K_s), self.n_actions), c0)
+        return np.asarray(c0 + K_s @ W)
+
+    def _factored_weights(self) -> tuple[float, FloatArray, FloatArray]:
+        """``(c, α ⊙ K_a (u, A), Z_s (u, d))``: the factored mean's constant, weights and the
+        inducing observations, kept until the sparse GP's coefficients change."""
+        coef = self.gp.mean_coefficients()
+        cached = self._fweights
+        if cached is not None and cached[0] is coef and cached[1] is self.gp:
+            return cached[2]
+        c, alpha = coef
         u = len(alpha)
-        if not u:
-            return np.full((len(K_s), self.n_actions), float(c[0]))
         _, l_a = self._split_kernel()
         acts = np.arange(self.n_actions, dtype=np.float64) * self.action_scale
-        z_a = self.gp._X[self.gp._zidx[:u], self.obs_dim]
-        K_a = np.exp(-0.5 * ((z_a[:, None] - acts[None, :]) / l_a) ** 2)  # (u, A)
-        return np.asarray(float(c[0]) + K_s @ (alpha[:, :1] * K_a))
+        z = self.gp._X[self.gp._zidx[:u]]
+        K_a = np.exp(-0.5 * ((z[:, self.obs_dim, None] - acts[None, :]) / l_a) ** 2)  # (u, A)
+        out = (float(c[0]), alpha[:, :1] * K_a, z[:, : self.obs_dim])
+        self._fweights = (coef, self.gp, out)
+        return out
 
     def _action_weights(self) -> FloatArray:
         """``w ⊙ K_a``: the representer weights times the action kernel, shape ``(n, A)``

@@ -33,3 +33,26 @@ def test_max_inducing_caps_u_with_the_fraction_asking_for_more() -> None:
     assert gp.target_inducing() == 9 and gp.num_inducing == 9
     with pytest.raises(ValueError, match="max_inducing"):
         SparseGP(3, max_inducing=0)
+
+
+def test_update_targets_equals_set_targets_and_checks_its_indices() -> None:
+    rng = np.random.default_rng(2)
+    X, y = rng.normal(size=(150, 4)), rng.normal(size=150)
+    a = SparseGP(4, 1, kernel=SEKernel(1.0, 1.0, 0.1), inducing_fraction=0.2, mean="constant")
+    b = SparseGP(4, 1, kernel=SEKernel(1.0, 1.0, 0.1), inducing_fraction=0.2, mean="constant")
+    a.add(X, y)
+    b.add(X, y)
+    new = y.copy()
+    new[[3, 77, 149]] = [5.0, -2.0, 0.5]
+    a.set_targets(new)
+    b.mean_coefficients()  # cached coefficients must not survive the update
+    b.update_targets([3, 77, 149], [5.0, -2.0, 0.5])
+    np.testing.assert_array_equal(b.Y[:, 0], new)
+    Xq = rng.normal(size=(20, 4))
+    np.testing.assert_allclose(b.predict(Xq)[0], a.predict(Xq)[0], rtol=1e-10, atol=1e-12)
+    c, alpha = b.mean_coefficients()
+    np.testing.assert_allclose(c + SEKernel(1.0, 1.0, 0.1)(Xq, b.Z) @ alpha, a.predict(Xq)[0])
+    with pytest.raises(ValueError, match="idx"):
+        b.update_targets([150], [1.0])
+    with pytest.raises(ValueError):
+        b.update_targets([1, 2], [1.0])
