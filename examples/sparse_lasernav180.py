@@ -16,14 +16,20 @@ transitions of each.
 Part 2 trains GPQ-MFRL itself on the chain with exact and sparse Q functions
 (``inducing_fraction``) for a short budget and prints the time each took.
 
-Part 3 (``--long N``) is one long GPQ-MFRL run with 5 % sparse GPs: it prints the CPU time of
-every ``--chunk`` samples and stops at ``N`` samples or after ``--cpu-budget`` CPU seconds,
-whichever comes first.
+Part 3 (``--long N``) is one long GPQ-MFRL run with sparse GPs until ``N`` real (top-level)
+samples or ``--cpu-budget`` CPU seconds, whichever comes first. Its Q functions take the long-run
+options of :class:`~mf_agents.model_free.qmodel.QFunctionGP`: ``factored`` (always, unless
+``--query-set``), ``--max-inducing`` and ``--retrain-every``. Every ``--chunk`` samples it prints
+(and with ``--log`` appends as a JSON line) the samples per level, CPU and wall seconds, CPU ms
+per sample over the chunk, inducing points, peak memory and the mean reward of the real samples
+of the chunk; every ``--eval-every`` real samples also the greedy return of a ``--eval-steps``
+step episode at the top level (not counted as samples).
 
 Run::
 
     python examples/sparse_lasernav180.py --samples 1000 --steps 300
-    python examples/sparse_lasernav180.py --samples 0 --steps 0 --long 20000 --cpu-budget 600
+    python examples/sparse_lasernav180.py --samples 0 --steps 0 --long 20000 --chunk 1000
+    (add --cpu-budget 20000 --max-inducing 1000 --retrain-every 10 --log long.jsonl)
     python examples/sparse_lasernav180.py --smoke     # seconds
 """
 
