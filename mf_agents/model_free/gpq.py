@@ -18,6 +18,7 @@ from mf_agents.common.validation import check_finite, check_integer
 from mf_agents.gp import SEKernel
 from mf_agents.gp.ar1 import check_cross_fidelity_options
 from mf_agents.model_free.cross_fidelity import CrossFidelityQFunction, CrossFidelityQFunctions
+from mf_agents.model_free.known_targets import KnownTargetsQFunctionGP
 from mf_agents.model_free.qmodel import LowerLevelPrior, QFunctionGP
 from mf_agents.model_free.scales import QScale, reach_factor
 
@@ -90,7 +91,12 @@ class GPQMFRL(MultiFidelityAlgorithm):
     β (``prior_from_below``): a pair without data of its own at level ``i`` is worth ``Q̂_{i-1} +
     β_i`` in the targets as in ``chooseAction`` (with the paper's constant prior the targets
     value every untried action at ``q_init`` while ``chooseAction`` values it from below, so the
-    tried actions look better than they are and the others are never tried). ``predict`` exploits:
+    tried actions look better than they are and the others are never tried). With
+    ``known_targets`` (default) the targets and ``chooseAction`` also agree on the pairs a level
+    has data near but does not know: both value them by the prior, not by the GP's mean, which
+    there extrapolates the explored region's values (on PondWalk's three-level chain the top
+    level carried "the goal is out of reach" from the walls it had walked into the unexplored
+    part, and walked the walls for 2662 samples). ``predict`` exploits:
     it takes the best action among those some level knows (``chooseAction``'s values when none
     is known).
 
@@ -140,7 +146,15 @@ class GPQMFRL(MultiFidelityAlgorithm):
             fitted hyperparameters, ``cross_fidelity`` or ``q_function``.
         prior_from_below: The prior mean of each level's GP above the lowest is the level
             below's estimate plus β, ``Q̂_{i-1} + β_i`` (see the class); ``False``: the paper's
-            constant ``q_init`` at every level (Algorithm 2 as published).
+            constant ``q_init`` at every level (Algorithm 2 as published, with the paper's
+            targets whatever ``known_targets`` says).
+        known_targets: Above the lowest level (with ``prior_from_below`` and exact GPs), the
+            bootstrapped targets value a next pair the level does not know (std > σ_th) by
+            the level's prior ``Q̂_{i-1} + β_i`` instead of the GP's extrapolated mean, and
+            ``chooseAction`` values a pair no level from ``i`` up knows by that same prior
+            (`mf_agents.model_free.known_targets.KnownTargetsQFunctionGP`;
+            see the class). ``False``: the posterior mean in every target and the paper's
+            recursive ``chooseAction``.
         action_scale: Scale of the action input.
         epsilon: Final ε of ε-greedy exploration (0: greedy).
         exploration_fraction: Fraction of ``total_timesteps`` over which ε falls linearly from
@@ -207,6 +221,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         reward_probe: int = 200,
         reach_samples: int | None = 200,
         prior_from_below: bool = True,
+        known_targets: bool = True,
         action_scale: float = 1.0,
         epsilon: float = 0.0,
         exploration_fraction: float = 0.0,
@@ -268,6 +283,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         self.reach_samples = reach_samples
         self.reach_stretch: float | None = None  # set once the default kernel's reach is derived
         self.prior_from_below = bool(prior_from_below)
+        self.known_targets = bool(known_targets)
         self.probe_samples_taken = 0
         self.scale: QScale | None = None
         self._scale_pending = False
@@ -436,7 +452,14 @@ class GPQMFRL(MultiFidelityAlgorithm):
             prior = None
             if self.prior_from_below and isinstance(below, QFunctionGP):
                 prior = LowerLevelPrior(below, float(self.beta[k]))
-            self.models[k] = QFunctionGP(
+            options: dict[str, Any] = {}
+            cls: type[QFunctionGP] = QFunctionGP
+            # above the lowest level only (the lowest has no estimate below it, just the bound
+            # q_init); archives saved before known_targets: the paper's targets
+            known_targets = getattr(self, "known_targets", False)
+            if known_targets and prior is not None and self.inducing_fraction is None:
+                cls, options = KnownTargetsQFunctionGP, {"sigma_th": self.sigma_th}
+            self.models[k] = cls(
                 obs_dim,
                 self.n_actions,
                 self.kernel.copy(),
@@ -448,6 +471,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
                 fit_every=self.fit_every,
                 prior=prior,
                 local_std=getattr(self, "local_std", None),  # archives saved before it: None
+                **options,
             )
 
     def _make_q_function(self, level: int, obs_dim: int) -> Any:
@@ -482,7 +506,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
 
         The highest level ``k >= level`` that knows ``(s, a)`` gives ``Q̂_k(s, a)``; otherwise the
         highest known level ``j < level`` gives ``Q̂_j(s, a) + β_{j+1} + … + β_level``; pairs no
-        level knows take ``Q̂_0(s, a)`` (its optimistic prior) plus all those bonuses.
+        level knows take ``Q̂_0(s, a)`` (its optimistic prior) plus all those bonuses. With
+        ``known_targets`` (above the lowest level) a pair no level ``k >= level`` knows takes
+        the level's prior ``Q̂_{level-1}(s, a) + β_level``, the value its targets give it.
         """
         return self._q_and_known(obs, level)[0]
 
@@ -499,14 +525,22 @@ class GPQMFRL(MultiFidelityAlgorithm):
             known = (std <= self.sigma_th) & ~done
             q[known] = mean[known]
             done |= known
+        # With known targets the level's targets value a pair it does not know by its prior,
+        # Q̂_{level-1} + β_level: chooseAction takes the same value, so that the values the
+        # targets rest on are those of the actions the learner takes.
+        consistent = isinstance(self.models[level], KnownTargetsQFunctionGP)
+        if consistent:
+            q[~done] = self._predict(obs, level - 1)[0][~done] + float(self.beta[level])
         bonus = 0.0
         for j in range(level - 1, -1, -1):
             bonus += float(self.beta[j + 1])
             mean, std = self._predict(obs, j)
             known = (std <= self.sigma_th) & ~done
-            q[known] = mean[known] + bonus
+            if not consistent:
+                q[known] = mean[known] + bonus
             done |= known
-        q[~done] = self._predict(obs, 0)[0][~done] + float(self.beta[1 : level + 1].sum())
+        if not consistent:
+            q[~done] = self._predict(obs, 0)[0][~done] + float(self.beta[1 : level + 1].sum())
         return q, done
 
     def _argmax(self, q: NDArray[np.float64], deterministic: bool) -> int:

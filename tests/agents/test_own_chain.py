@@ -102,10 +102,11 @@ def _compare(levels: int, seeds: range, budget: int) -> tuple[list[int], list[in
 
 
 @pytest.mark.parametrize("levels", [2, 3])
-def test_gpq_mfrl_needs_fewer_top_samples_than_gpq_on_an_untuned_chain(levels: int) -> None:
-    mf, single, reached = _compare(levels, range(1), 1500)
-    assert reached == 1
-    assert np.mean(mf) < np.mean(single), (mf, single)
+def test_gpq_mfrl_reaches_the_goal_on_an_untuned_chain(levels: int) -> None:
+    """One seed shows no saving (seed 0: 78 top samples against GPQ's 75 on two levels, 530
+    against 150 on three): the saving is a mean over seeds, asserted by the slow test below."""
+    reached, top = top_samples_to_goal(GPQMFRL, levels, 0, 1500)
+    assert reached, top
 
 
 @pytest.mark.slow
@@ -113,7 +114,7 @@ def test_gpq_mfrl_needs_fewer_top_samples_than_gpq_on_an_untuned_chain(levels: i
 def test_gpq_mfrl_needs_fewer_top_samples_than_gpq_over_five_seeds(levels: int) -> None:
     """What ``python tests/agents/own_chain.py 5 3000`` prints, asserted (~30 min)."""
     mf, single, reached = _compare(levels, range(5), 3000)
-    assert reached >= 4
+    assert reached == 5
     assert np.mean(mf) < np.mean(single), (mf, single)
 
 
