@@ -373,6 +373,84 @@ def cell_probabilities(low: Any, width: Any, shape: Any, mean: Any, std: Any, ou
 
 
 @numba.njit(cache=True, nogil=True)
+def cell_probabilities_over(
+    low: Any, width: Any, shape: Any, mean: Any, std: Any, out: Any, span: Any
+) -> None:
+    """`cell_probabilities` written over rows that hold an earlier result: ``span (m, 2)``
+    is each row's flat ``[start, stop)`` outside which it is zero (empty for a zero row),
+    updated in place. Only the old span and the new row's box of nonzero cells are stored,
+    each cell the product of its dimensions' probabilities in order: the numbers of a full
+    write with a fraction of its stores (a GP model's table column is rows ``n_cells · A``
+    numbers apart, and the full rows were most of a refresh)."""
+    m, d = mean.shape
+    longest = 1
+    for k in range(d):
+        longest = max(longest, shape[k])
+    probs = np.zeros((d, longest))
+    lo_cell = np.zeros(d, dtype=np.int64)
+    hi_cell = np.zeros(d, dtype=np.int64)
+    at = np.zeros(d, dtype=np.int64)
+    root = 1.0 / np.sqrt(2.0)
+    for r in range(m):
+        for k in range(d):
+            n = shape[k]
+            mu, sd, lo, w = mean[r, k], std[r, k], low[k], width[k]
+            first = _edge_index(np.ceil((mu - TAIL * sd - lo) / w) - 1.0, n)
+            last = _edge_index(np.floor((mu + TAIL * sd - lo) / w) - 1.0, n)
+            first, last = max(first, 0), min(last, n - 2)
+            if first > last:  # no inner edge near μ: all the mass in μ's cell
+                cell = min(max(_edge_index(np.floor((mu - lo) / w), n), 0), n - 1)
+                probs[k, cell] = 1.0
+                lo_cell[k] = cell
+                hi_cell[k] = cell
+                continue
+            before = 0.0
+            for j in range(first, last + 1):
+                z = (lo + w * (j + 1) - mu) / sd
+                cdf = 0.5 * math.erfc(-z * root)
+                probs[k, j] = cdf - before
+                before = cdf
+            probs[k, last + 1] = 1.0 - before
+            lo_cell[k] = first
+            hi_cell[k] = last + 1
+        start = 0
+        stop = 0
+        for k in range(d):
+            start = start * shape[k] + lo_cell[k]
+            stop = stop * shape[k] + hi_cell[k]
+        stop += 1
+        # clear the old and new spans (one range: between two disjoint ones all is zero)
+        for j in range(min(span[r, 0], start), max(span[r, 1], stop)):
+            out[r, j] = 0.0
+        span[r, 0] = start
+        span[r, 1] = stop
+        for k in range(d - 1):
+            at[k] = lo_cell[k]
+        last = d - 1
+        while True:  # the box in C order, a run of the last dimension at a time
+            h = 1.0
+            cell = 0
+            for k in range(last):
+                h = h * probs[k, at[k]]
+                cell = (cell + at[k]) * shape[k + 1]
+            if h != 0.0:
+                for i in range(lo_cell[last], hi_cell[last] + 1):
+                    out[r, cell + i] = h * probs[last, i]
+            k = last - 1
+            while k >= 0:
+                at[k] += 1
+                if at[k] <= hi_cell[k]:
+                    break
+                at[k] = lo_cell[k]
+                k -= 1
+            if k < 0:
+                break
+        for k in range(d):
+            for j in range(lo_cell[k], hi_cell[k] + 1):
+                probs[k, j] = 0.0
+
+
+@numba.njit(cache=True, nogil=True)
 def _window(mu: float, sd: float, lo: float, w: float, n: int, out: Any) -> Any:
     """One dimension's cell probabilities of ``N(mu, sd²)`` into ``out[:n]``, nonzero only in
     the returned cells ``[start, stop)`` (Φ within `TAIL` std of ``mu``, 0 or 1 beyond)."""
@@ -666,3 +744,15 @@ def doubts(
                 out[c, a] = True
                 count += 1
     return count
+
+
+@numba.njit(cache=True, nogil=True)
+def changed_columns(new: Any, old: Any) -> Any:
+    """Which columns of two ``(n, A)`` tables differ somewhere, ``(A,)`` bool (numpy's
+    ``(new != old).any(axis=0)`` without its cost on small tables)."""
+    out = np.zeros(new.shape[1], dtype=np.bool_)
+    for c in range(new.shape[0]):
+        for a in range(new.shape[1]):
+            if new[c, a] != old[c, a]:
+                out[a] = True
+    return out

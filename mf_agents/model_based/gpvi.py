@@ -50,7 +50,7 @@ def _mask_changes(
     if old is None:
         return {k: set(range(m.shape[1])) for k, m in enumerate(new)}
     return {
-        k: {int(a) for a in np.flatnonzero(np.any(m != o, axis=0))}
+        k: set(np.flatnonzero(_sweeping.changed_columns(m, o)).tolist())
         for k, (m, o) in enumerate(zip(new, old, strict=True))
     }
 

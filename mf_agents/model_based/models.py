@@ -14,7 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mf_agents.gp import ExactGP, SEKernel
-from mf_agents.model_based.planner import cell_index, gaussian_cell_probabilities
+from mf_agents.model_based import _sweeping
+from mf_agents.model_based.planner import cell_index
 from mf_gym import Grid
 
 __all__ = [
@@ -140,6 +141,15 @@ class GPTransitionModel:
         self._own = np.zeros((n, self.n_actions), dtype=np.int64)
         self._mean = np.zeros((n, self.n_actions, d))
         self._row_std = np.zeros((n, self.n_actions))
+        # each row's flat [start, stop) of next cells outside which it is zero
+        self._span = np.zeros((n, self.n_actions, 2), dtype=np.int64)
+        self._grid_arrays = (
+            np.asarray(grid.low, dtype=np.float64),
+            np.asarray(grid.width, dtype=np.float64),
+            np.asarray(grid.shape, dtype=np.int64),
+        )
+        plan_std = np.full(n, np.sqrt(PLAN_NOISE))
+        self._plan_spread = (plan_std, np.maximum(plan_std[:, None] * grid.width, 1e-9))
         #: Samples each action had at its last fit (0: not fitted on its own data yet).
         self.fitted_at = np.zeros(self.n_actions, dtype=np.int64)
         #: The model of the level above, which starts from this one's fitted kernels.
@@ -232,15 +242,26 @@ class GPTransitionModel:
         mean, std = self.gps[a].predict_registered(self._qids[a])
         self._std[:, a] = std
         self._mean[:, a, :] = mean
-        noise = self.gps[a].kernel.noise
+        width = self.grid.width
         if self.fit:  # the posterior mean, spread by PLAN_NOISE only (see the class)
-            predictive = np.full_like(std, np.sqrt(PLAN_NOISE))
+            predictive, spread = self._plan_spread
         else:
-            predictive = np.sqrt(std**2 + noise)
+            predictive = np.sqrt(std**2 + self.gps[a].kernel.noise)
+            spread = np.maximum(predictive[:, None] * width, 1e-9)
         self._row_std[:, a] = predictive
-        next_cells = self._centers + mean * self.grid.width
-        scaled_std = predictive[:, None] * self.grid.width
-        gaussian_cell_probabilities(self.grid, next_cells, scaled_std, out=self._P[:, a, :])
+        next_cells = self._centers + mean * width
+        if not (np.isfinite(next_cells).all() and np.isfinite(spread).all()):
+            raise ValueError(f"action {a}'s GP predicts a non-finite mean or std")
+        # gaussian_cell_probabilities, with the grid's arrays and the std floor made once
+        out = self._P[:, a, :]
+        if self.fit:
+            # rows of 0.1 cells' spread hold a few cells: write over their nonzero spans only
+            # (this model alone writes its table); wide rows are written faster in full
+            _sweeping.cell_probabilities_over(
+                *self._grid_arrays, next_cells, spread, out, self._span[:, a, :]
+            )
+        else:
+            _sweeping.cell_probabilities(*self._grid_arrays, next_cells, spread, out)
 
     def probabilities(self) -> NDArray[np.float64]:
         """Next-cell distribution per pair, shape ``(n_cells, n_actions, n_cells)`` (float32
@@ -297,6 +318,7 @@ class GPTransitionModel:
             self._mean[:, a] = self._mean[:, empty[0]]
             self._std[:, a] = self._std[:, empty[0]]
             self._row_std[:, a] = self._row_std[:, empty[0]]
+            self._span[:, a] = self._span[:, empty[0]]
             self._P[:, a, :] = self._P[:, empty[0], :]
 
     @property

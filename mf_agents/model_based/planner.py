@@ -295,7 +295,12 @@ class MultiFidelityValueIteration:
 
     def values(self, level: int) -> NDArray[np.float64]:
         """``V_level(c)`` for every cell, shape ``(n_cells,)`` (zero at terminal cells)."""
-        return self.Q[level].max(axis=1) * (~self.terminal)
+        Q = self.Q[level]
+        # column by column: numpy's max over a short last axis cost several times more
+        V = np.array(Q[:, 0], dtype=np.float64)
+        for a in range(1, Q.shape[1]):
+            np.maximum(V, Q[:, a], out=V)
+        return V * (~self.terminal)
 
 
 def _segments(starts: NDArray[np.int64], lengths: NDArray[np.int64]) -> NDArray[np.int64]:

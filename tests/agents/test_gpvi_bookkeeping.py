@@ -13,7 +13,11 @@ import mf_gym  # noqa: F401  (registers the chains)
 from mf_agents.model_based import GPVIMFRL, _sweeping
 from mf_agents.model_based.gpvi import _SortedMoves
 from mf_agents.model_based.models import PLAN_NOISE, GPTransitionModel
-from mf_agents.model_based.planner import cell_index, gaussian_cell_probabilities
+from mf_agents.model_based.planner import (
+    MultiFidelityValueIteration,
+    cell_index,
+    gaussian_cell_probabilities,
+)
 from mf_gym import Grid
 
 
@@ -235,3 +239,52 @@ def test_a_run_keeps_the_numpy_doubts_and_typical_moves_at_every_step() -> None:
     model._doubts = checking  # type: ignore[method-assign]
     model.learn(400)
     assert checked["calls"] >= 2 * 400 and checked["doubts"] > 0
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("name", list(GRIDS))
+def test_writing_over_the_spans_gives_the_full_rows(name: str, dtype: type) -> None:
+    """A table column rewritten again and again over its rows' spans equals the full write,
+    for narrow rows and wide ones, means inside and far outside the box."""
+    grid = GRIDS[name]
+    n, d = grid.n_cells, grid.ndim
+    arrays = (grid.low, grid.width, np.asarray(grid.shape, dtype=np.int64))
+    rng = np.random.default_rng(5)
+    full = np.zeros((n, 3, n), dtype=dtype)
+    over = np.zeros((n, 3, n), dtype=dtype)
+    span = np.zeros((n, 3, 2), dtype=np.int64)
+    for sd in (0.1, 0.1, 0.6, 0.05, 2.0, 0.1, 1e-9):
+        mean = grid.centers() + rng.normal(0.0, 1.5, size=(n, d)) * grid.width
+        mean[0] += 100.0  # far outside: the border cell
+        std = np.full((n, d), sd) * rng.uniform(0.5, 1.5, size=(n, 1)) * grid.width
+        _sweeping.cell_probabilities(*arrays, mean, std, full[:, 1, :])
+        _sweeping.cell_probabilities_over(*arrays, mean, std, over[:, 1, :], span[:, 1, :])
+        np.testing.assert_array_equal(over, full)
+        np.testing.assert_allclose(over[:, 1, :].sum(axis=1), 1.0, rtol=1e-5)
+        inside = np.zeros((n, n), dtype=bool)
+        for r, (start, stop) in enumerate(span[:, 1]):
+            inside[r, start:stop] = True
+        assert not np.any(over[:, 1, :][~inside]), "zero outside the recorded spans"
+
+
+def test_changed_columns_is_numpys_any_over_cells() -> None:
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        new = rng.uniform(size=(30, 5)) < 0.5
+        old = new.copy()
+        flip = rng.integers(0, 30, size=int(rng.integers(0, 4))), rng.integers(0, 5, size=1)
+        old[flip] = ~old[flip]
+        np.testing.assert_array_equal(
+            _sweeping.changed_columns(new, old), np.any(new != old, axis=0)
+        )
+
+
+def test_values_are_the_max_over_actions_zero_at_terminal_cells() -> None:
+    grid = GRIDS["2-D"]
+    rng = np.random.default_rng(6)
+    terminal = rng.uniform(size=grid.n_cells) < 0.2
+    planner = MultiFidelityValueIteration(
+        grid, 3, np.zeros(grid.n_cells), terminal, 0.9, np.zeros(1), 1.0
+    )
+    planner.Q[0] = rng.normal(size=(grid.n_cells, 3))
+    np.testing.assert_array_equal(planner.values(0), planner.Q[0].max(axis=1) * ~terminal)
