@@ -112,7 +112,7 @@ def test_gpq_mfrl_reaches_the_goal_on_an_untuned_chain(levels: int) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("levels", [2, 3])
 def test_gpq_mfrl_needs_fewer_top_samples_than_gpq_over_five_seeds(levels: int) -> None:
-    """What ``python tests/agents/own_chain.py 5 3000`` prints, asserted (~30 min)."""
+    """What ``python tests/agents/own_chain.py 5 3000`` prints, asserted (about 90 s of CPU)."""
     mf, single, reached = _compare(levels, range(5), 3000)
     assert reached == 5
     assert np.mean(mf) < np.mean(single), (mf, single)
