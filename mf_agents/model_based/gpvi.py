@@ -84,7 +84,11 @@ class _SortedMoves:
                 rows = np.concatenate(new)
                 for k, column in enumerate(self.sorted):
                     add = np.sort(rows[:, k])
-                    self.sorted[k] = np.insert(column, np.searchsorted(column, add), add)
+                    if len(add) == 1:  # the usual case, without np.insert's overhead
+                        i = int(np.searchsorted(column, add[0]))
+                        self.sorted[k] = np.concatenate((column[:i], add, column[i:]))
+                    else:
+                        self.sorted[k] = np.insert(column, np.searchsorted(column, add), add)
         self.seen = counts
         n = len(self.sorted[0]) if self.sorted else 0
         out = np.zeros(len(self.sorted))
