@@ -43,6 +43,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+# mf_agents.gp.fitting imported here, not in the first run's first kernel fit (its scipy
+# import, about 0.2 s of CPU, would be charged to whichever row runs first)
+import mf_agents.gp.fitting  # noqa: F401
 import mf_gym  # noqa: F401  (registers the chains)
 from mf_agents.model_based import GPVI, GPVIMFRL, RMax, RMaxMFRL
 from mf_agents.model_based.base import ModelBasedAlgorithm
