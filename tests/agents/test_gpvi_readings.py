@@ -41,7 +41,12 @@ def test_gpvi_mfrl_runs_on_lasernav_with_its_defaults(n_beams: int) -> None:
     assert model.num_timesteps == 30
     level0 = model.models[0]
     assert level0.n == model.samples_per_fidelity[0] > 0
-    # the pairs it tried are known at its level, and the planner backs them up with the model
+    # the pairs it tried become known at its level within a few hundred samples (the kernel is
+    # fitted at 20 samples, and its fitted noise keeps a pair unknown for its first few visits:
+    # on 7 beams, seed 0, the first pair is known after 60), and the planner backs them up
+    # with the model
+    while not np.any(level0.std() <= model.sigma_th) and model.num_timesteps < 300:
+        model.learn(10, reset_num_timesteps=False)
     assert np.any(level0.std() <= model.sigma_th)
     assert model.planner._T[0][int(np.argmax([T.nnz for T in model.planner._T[0]]))].nnz > 0
     obs, _ = gym.make(env_id, n_beams=n_beams).reset(seed=1)
