@@ -171,6 +171,15 @@ class GPQMFRL(MultiFidelityAlgorithm):
             stays near the prior in many dimensions (LaserNav180: median 678 at 5 % against
             σ_th 168, so no window became known); the values are the sparse GP's. ``None``:
             the sparse GP's std (no sparse run then left LaserNav180's kinematic level).
+        max_inducing: Sparse GPs: a hard cap on each level's inducing points (``None``: the
+            fraction alone; in 181 inputs no sample is ever covered, so u stays
+            ``inducing_fraction`` of n and long runs need a cap).
+        retrain_every: Sweep a level's targets every so many samples or prior changes there
+            (1: after every sample, the paper's batch retraining); between sweeps each new
+            sample's own target is bootstrapped
+            ([`QFunctionGP`][mf_agents.model_free.qmodel.QFunctionGP]).
+        factored: Sparse GPs: read means through the SE kernel's product structure (same
+            values up to rounding; O(n·u) memory instead of a query set over all n·A pairs).
         hyperparameters: ``"fixed"`` (the kernel as given), ``"batch"`` (fitted once, before
             learning, on ``fit_samples`` random-policy transitions at level ``fit_fidelity``,
             with Monte Carlo returns as targets; these are real samples, counted by the chain
@@ -229,6 +238,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
         inducing_fraction: float | None = None,
         refresh_every: int = 10,
         local_std: int | None = 50,
+        max_inducing: int | None = None,
+        retrain_every: int = 1,
+        factored: bool = False,
         hyperparameters: str = "fixed",
         fit_samples: int = 2000,
         fit_fidelity: int = 0,
@@ -304,6 +316,15 @@ class GPQMFRL(MultiFidelityAlgorithm):
         if local_std is not None:
             local_std = check_integer("local_std", local_std, minimum=1)
         self.local_std = local_std
+        if max_inducing is not None:
+            max_inducing = check_integer("max_inducing", max_inducing, minimum=1)
+        self.max_inducing = max_inducing
+        self.retrain_every = check_integer("retrain_every", retrain_every, minimum=1)
+        self.factored = bool(factored)
+        if inducing_fraction is None and (max_inducing is not None or self.factored):
+            raise ValueError(
+                "max_inducing and factored apply to sparse GPs: set inducing_fraction too"
+            )
         if hyperparameters not in ("fixed", "batch", "online"):
             raise ValueError(
                 f"hyperparameters must be 'fixed', 'batch' or 'online', got {hyperparameters!r}"
@@ -471,6 +492,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
                 fit_every=self.fit_every,
                 prior=prior,
                 local_std=getattr(self, "local_std", None),  # archives saved before it: None
+                max_inducing=getattr(self, "max_inducing", None),
+                retrain_every=getattr(self, "retrain_every", 1),
+                factored=getattr(self, "factored", False),
                 **options,
             )
 

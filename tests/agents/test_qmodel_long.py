@@ -251,3 +251,44 @@ def test_local_std_action_groups_find_the_same_neighbours() -> None:
         q.add(*tr)
     for a, g in enumerate(q._action_groups()):
         np.testing.assert_array_equal(g, np.flatnonzero(q.gp.X[:, D] == a))
+
+
+def test_gpq_mfrl_passes_the_long_run_options_to_every_level() -> None:
+    import gymnasium as gym
+
+    import mf_gym  # noqa: F401  (registers the chains)
+    from mf_agents.model_free import GPQMFRL
+
+    model = GPQMFRL(
+        gym.make("mf_gym/LaserNav180-v0"),
+        inducing_fraction=0.05,
+        max_inducing=8,
+        retrain_every=5,
+        factored=True,
+        seed=0,
+    )
+    model.learn(300)
+    assert model.samples_per_fidelity[0] > 200  # the cap binds: 5 % of them is above 8
+    for q in model.models.values():
+        assert q.gp.num_inducing <= 8
+        assert q.retrain_every == 5
+        assert q.factored
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"max_inducing": 10}, "apply to sparse GPs"),
+        ({"factored": True}, "apply to sparse GPs"),
+        ({"retrain_every": 0}, "retrain_every"),
+        ({"inducing_fraction": 0.05, "max_inducing": 0}, "max_inducing"),
+    ],
+)
+def test_gpq_mfrl_refuses_bad_long_run_options(options: dict[str, Any], match: str) -> None:
+    import gymnasium as gym
+
+    import mf_gym  # noqa: F401
+    from mf_agents.model_free import GPQMFRL
+
+    with pytest.raises(ValueError, match=match):
+        GPQMFRL(gym.make("mf_gym/LaserNav-v0"), **options)
