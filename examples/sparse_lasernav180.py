@@ -16,14 +16,14 @@ transitions of each.
 Part 2 trains GPQ-MFRL itself on the chain with exact and sparse Q functions
 (``inducing_fraction``) for a short budget and prints the time each took.
 
-Part 3 (``--long N``) is one long GPQ-MFRL run with sparse GPs until ``N`` real (top-level)
-samples or ``--cpu-budget`` CPU seconds, whichever comes first. Its Q functions take the long-run
-options of :class:`~mf_agents.model_free.qmodel.QFunctionGP`: ``factored`` (always, unless
+Part 3 (``--long N``) is one long GPQ-MFRL run with sparse GPs until ``N`` real (top-level) samples
+or ``--cpu-budget`` CPU seconds, whichever comes first. It takes GPQ-MFRL's long-run options (passed
+on to each level's :class:`~mf_agents.model_free.qmodel.QFunctionGP`): ``factored`` (always, unless
 ``--query-set``), ``--max-inducing`` and ``--retrain-every``. Every ``--chunk`` samples it prints
-(and with ``--log`` appends as a JSON line) the samples per level, CPU and wall seconds, CPU ms
-per sample over the chunk, inducing points, peak memory and the mean reward of the real samples
-of the chunk; every ``--eval-every`` real samples also the greedy return of a ``--eval-steps``
-step episode at the top level (not counted as samples).
+(and with ``--log`` appends as a JSON line) the samples per level, CPU and wall seconds, CPU ms per
+sample over the chunk, inducing points, peak memory and the mean reward of the real samples of the
+chunk; every ``--eval-every`` real samples also the greedy return of a ``--eval-steps`` step episode
+at the top level (not counted as samples).
 
 Run::
 
@@ -146,49 +146,6 @@ def compare_learners(steps: int, seed: int = 0) -> dict[str, float]:
     return results
 
 
-def long_options(
-    model: Any, max_inducing: int | None = None, retrain_every: int = 1, factored: bool = True
-) -> None:
-    """Rebuild an unlearned GPQ-MFRL's sparse Q functions with the long-run options of
-    :class:`~mf_agents.model_free.qmodel.QFunctionGP` (``max_inducing``, ``retrain_every``,
-    ``factored``), wired as GPQ-MFRL wires them (same kernel, prior from below, ``local_std``),
-    so that the learner's own defaults, the derived kernel reach included, stay in force (a
-    ``q_function`` factory would switch that derivation off).
-
-    Raises:
-        ValueError: If the learner already holds data or uses exact GPs.
-    """
-    from mf_agents.model_free.qmodel import LowerLevelPrior, QFunctionGP
-
-    if model.inducing_fraction is None or any(q.n for q in model.models.values()):
-        raise ValueError("long_options needs an unlearned GPQ-MFRL with sparse GPs")
-    models: dict[int, QFunctionGP] = {}
-    for k in model.levels:
-        below = models.get(k - 1)
-        prior = None
-        if model.prior_from_below and below is not None:
-            prior = LowerLevelPrior(below, float(model.beta[k]))
-        old = model.models[k]
-        models[k] = QFunctionGP(
-            old.obs_dim,
-            old.n_actions,
-            model.kernel.copy(),
-            q_init=model.q_init,
-            gamma=model.gamma,
-            action_scale=model.action_scale,
-            inducing_fraction=model.inducing_fraction,
-            refresh_every=model.refresh_every,
-            fit_every=model.fit_every,
-            prior=prior,
-            local_std=model.local_std,
-            max_inducing=max_inducing,
-            retrain_every=retrain_every,
-            factored=factored,
-        )
-    model.models = models
-    model._cache.clear()
-
-
 def _inducing(q: Any) -> int:
     return int(q.gp.num_inducing)
 
@@ -238,8 +195,14 @@ def long_run(
 
     from mf_agents.model_free import GPQMFRL
 
-    model = GPQMFRL(gym.make("mf_gym/LaserNav180-v0"), inducing_fraction=fraction, seed=seed)
-    long_options(model, max_inducing, retrain_every, factored)
+    model = GPQMFRL(
+        gym.make("mf_gym/LaserNav180-v0"),
+        inducing_fraction=fraction,
+        max_inducing=max_inducing,
+        retrain_every=retrain_every,
+        factored=factored,
+        seed=seed,
+    )
     top = model.top
     rows: list[dict[str, Any]] = []
     cpu0, wall0 = time.process_time(), time.perf_counter()

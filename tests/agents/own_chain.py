@@ -123,14 +123,24 @@ def greedy_reaches_goal(model: Any, n_levels: int, seed: int, max_steps: int = 4
 
 
 def top_samples_to_goal(
-    learner_cls: type[Any], n_levels: int, seed: int, budget: int, every: int = 25
+    learner_cls: type[Any],
+    n_levels: int,
+    seed: int,
+    budget: int,
+    every: int = 25,
+    make_chain: Any = None,
+    reaches_goal: Any = None,
 ) -> tuple[bool, int]:
     """Whether a learner with default settings gets its greedy policy to the goal at the top
     level within ``budget`` samples over all levels (checked every ``every`` samples), and the
-    top-level samples it took until then (all it took when it does not: a lower bound)."""
+    top-level samples it took until then (all it took when it does not: a lower bound).
+    ``make_chain(n_levels)`` and ``reaches_goal(model, n_levels, seed)`` default to this
+    module's (the continuous version passes its own)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    chain = make_pond_chain(n_levels)
+    make_chain = make_chain or make_pond_chain
+    reaches_goal = reaches_goal or greedy_reaches_goal
+    chain = make_chain(n_levels)
     model = learner_cls(chain, seed=seed)
 
     class Check(BaseCallback):
@@ -147,7 +157,7 @@ def top_samples_to_goal(
             if chain.total_samples % every or top == self.last_top:
                 return True
             self.last_top = top
-            if greedy_reaches_goal(model, n_levels, seed):
+            if reaches_goal(model, n_levels, seed):
                 self.reached = top
                 return False
             return True

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import own_chain
 from own_chain import GOAL, POND_CENTRE, POND_RADIUS, STEP, PondLevel
 
 from mf_gym import MultiFidelityEnv
@@ -68,36 +69,18 @@ def greedy_reaches_goal(model: Any, n_levels: int, seed: int, max_steps: int = 4
 def top_samples_to_goal(
     learner_cls: type[Any], n_levels: int, seed: int, budget: int, every: int = 100
 ) -> tuple[bool, int]:
-    """Whether a learner with default settings gets its deterministic policy to the goal at the
-    top level within ``budget`` samples over all levels (checked every ``every`` samples once it
-    has new top samples), and the top samples it took until then (all it took when it does not:
-    a lower bound)."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    chain = make_pond_chain_continuous(n_levels)
-    model = learner_cls(chain, seed=seed)
-
-    class Check(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.reached: int | None = None
-            self.last_top = -1
-
-        def _on_step(self) -> bool:
-            top = int(chain.samples_per_fidelity[-1])
-            if chain.total_samples % every or top == self.last_top:
-                return True
-            self.last_top = top
-            if greedy_reaches_goal(model, n_levels, seed):
-                self.reached = top
-                return False
-            return True
-
-    check = Check()
-    model.learn(budget, callback=check)
-    if check.reached is not None:
-        return True, check.reached
-    return False, int(chain.samples_per_fidelity[-1])
+    """`own_chain.top_samples_to_goal` on the continuous chain: whether a learner with default
+    settings gets its deterministic policy to the goal at the top level within ``budget``
+    samples, and the top samples it took until then (all it took when it does not)."""
+    return own_chain.top_samples_to_goal(
+        learner_cls,
+        n_levels,
+        seed,
+        budget,
+        every=every,
+        make_chain=make_pond_chain_continuous,
+        reaches_goal=greedy_reaches_goal,
+    )
 
 
 def _learners() -> dict[str, Any]:
