@@ -330,27 +330,10 @@ def cell_probabilities(low: Any, width: Any, shape: Any, mean: Any, std: Any, ou
     probs = np.zeros((d, longest))
     head = np.empty(total)
     grown = np.empty(total)
-    root = 1.0 / np.sqrt(2.0)
     for r in range(m):
         for k in range(d):
-            n = shape[k]
-            mu, sd, lo, w = mean[r, k], std[r, k], low[k], width[k]
-            # inner edges e_j = lo + w·(j + 1), j = 0 … n - 2; those within TAIL·σ of μ
-            first = _edge_index(np.ceil((mu - TAIL * sd - lo) / w) - 1.0, n)
-            last = _edge_index(np.floor((mu + TAIL * sd - lo) / w) - 1.0, n)
-            first, last = max(first, 0), min(last, n - 2)
-            probs[k, :n] = 0.0
-            before = 0.0
-            if first > last:  # no inner edge near μ: all the mass in μ's cell
-                cell = min(max(_edge_index(np.floor((mu - lo) / w), n), 0), n - 1)
-                probs[k, cell] = 1.0
-                continue
-            for j in range(first, last + 1):
-                z = (lo + w * (j + 1) - mu) / sd
-                cdf = 0.5 * math.erfc(-z * root)
-                probs[k, j] = cdf - before
-                before = cdf
-            probs[k, last + 1] = 1.0 - before
+            probs[k, : shape[k]] = 0.0
+            _window(mean[r, k], std[r, k], low[k], width[k], shape[k], probs[k])
         size = 1
         head[0] = 1.0
         for k in range(d - 1):
@@ -390,29 +373,11 @@ def cell_probabilities_over(
     lo_cell = np.zeros(d, dtype=np.int64)
     hi_cell = np.zeros(d, dtype=np.int64)
     at = np.zeros(d, dtype=np.int64)
-    root = 1.0 / np.sqrt(2.0)
     for r in range(m):
         for k in range(d):
-            n = shape[k]
-            mu, sd, lo, w = mean[r, k], std[r, k], low[k], width[k]
-            first = _edge_index(np.ceil((mu - TAIL * sd - lo) / w) - 1.0, n)
-            last = _edge_index(np.floor((mu + TAIL * sd - lo) / w) - 1.0, n)
-            first, last = max(first, 0), min(last, n - 2)
-            if first > last:  # no inner edge near μ: all the mass in μ's cell
-                cell = min(max(_edge_index(np.floor((mu - lo) / w), n), 0), n - 1)
-                probs[k, cell] = 1.0
-                lo_cell[k] = cell
-                hi_cell[k] = cell
-                continue
-            before = 0.0
-            for j in range(first, last + 1):
-                z = (lo + w * (j + 1) - mu) / sd
-                cdf = 0.5 * math.erfc(-z * root)
-                probs[k, j] = cdf - before
-                before = cdf
-            probs[k, last + 1] = 1.0 - before
+            first, stop = _window(mean[r, k], std[r, k], low[k], width[k], shape[k], probs[k])
             lo_cell[k] = first
-            hi_cell[k] = last + 1
+            hi_cell[k] = stop - 1
         start = 0
         stop = 0
         for k in range(d):
