@@ -8,6 +8,7 @@ switching carries that state across the chain hop by hop through the state maps.
 
 from __future__ import annotations
 
+import numbers
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, SupportsFloat
@@ -30,8 +31,10 @@ class ChainError(ValueError):
 
 
 class InvalidObservationError(RuntimeError):
-    """A level returned an observation that is NaN or outside the observation space, or a
-    reward that is NaN or infinite."""
+    """A level broke its contract while running: an observation that is NaN or outside the
+    observation space (after the dtype cast `MultiFidelityEnv` allows), a reward that is not a
+    finite number (``None``, NaN, infinite), or the old Gym API (a 4-tuple ``step``, a ``reset``
+    without its info dict). The message names the level and the step."""
 
 
 def _level_name(env: gym.Env, k: int) -> str:
@@ -48,6 +51,25 @@ def _pair(value: Any) -> tuple[float, float]:
 
 def _placeable(env: gym.Env) -> bool:
     return callable(getattr(env, "get_state", None))
+
+
+def _time_limit(env: gym.Env) -> int | None:
+    """The step limit of a level: its outermost ``TimeLimit`` wrapper's, else the
+    ``max_episode_steps`` the level itself counts (`ShiftedLevel`), else ``None``."""
+    layer: Any = env
+    while True:
+        if isinstance(layer, gym.wrappers.TimeLimit):
+            return int(layer._max_episode_steps)
+        if not isinstance(layer, gym.Wrapper):
+            break
+        layer = layer.env
+    limit = layer.__dict__.get("max_episode_steps")
+    return int(limit) if isinstance(limit, int | np.integer) else None
+
+
+def _is_number(value: Any) -> bool:
+    """A real number, not a bool or a string (``"1"`` is more often a bug than a cost)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
 class MultiFidelityEnv(gym.Env):
@@ -80,13 +102,19 @@ class MultiFidelityEnv(gym.Env):
             (learners then estimate it from data). A step whose reward falls outside it warns
             once, naming the level.
         check_observations: Raise `InvalidObservationError` when a level returns a NaN or
-            out-of-space observation or a non-finite reward.
+            out-of-space observation or a non-finite reward. An observation whose values are
+            inside the space but whose dtype is not the space's (float64 in a float32 ``Box``)
+            is cast to the space's dtype, warned once per level; one that a cast would change
+            (1.5 for a ``Discrete``) is refused.
 
     Raises:
-        ChainError: At construction, naming the level, when there are fewer than two levels,
-            action or observation spaces differ, a state map's output has the wrong shape,
-            costs are negative or decrease, or an argument is invalid (``initial_fidelity`` not
-            a level index, ``reward_range`` not two finite numbers ``low <= high``, for one).
+        ChainError: At construction, naming the level or the argument, when there are fewer
+            than two levels, a level is not a ``gymnasium.Env``, action or observation spaces
+            differ, the levels' time limits differ, a state map's output has the wrong shape,
+            a cost is not a number (a string, a bool), is negative or costs decrease, or an
+            argument is invalid (``initial_fidelity`` not a level index, ``reward_range`` not
+            two finite numbers ``low <= high``, ``reward_fn`` not callable, for some).
+        InvalidObservationError: While running (see `step`), naming the level and the step.
 
     Example:
         >>> import gymnasium as gym
@@ -115,10 +143,23 @@ class MultiFidelityEnv(gym.Env):
         reward_range: tuple[float, float] | None = None,
         check_observations: bool = True,
     ) -> None:
+        if isinstance(envs, str | bytes | gym.Env) or not isinstance(envs, Sequence):
+            raise ChainError(
+                f"envs must be a list of levels (gymnasium.Env), got {type(envs).__name__}"
+            )
         self.envs: list[gym.Env] = list(envs)
         d = len(self.envs)
         if d < 2:
             raise ChainError(f"a chain needs at least two levels, got {d}")
+        for k, env in enumerate(self.envs):
+            if not isinstance(env, gym.Env):
+                hint = " (make it with gym.make, or use mf_gym.shifted_chain)" * isinstance(
+                    env, str
+                )
+                raise ChainError(
+                    f"envs[{k}] must be a gymnasium.Env (a level), got "
+                    f"{type(env).__name__} {env!r}{hint}"
+                )
         self.n_fidelities = d
 
         base = self.envs[0]
@@ -135,12 +176,24 @@ class MultiFidelityEnv(gym.Env):
                 )
         self.action_space = base.action_space
         self.observation_space = base.observation_space
+        self._check_time_limits()
 
         if costs is None:
             costs = [10.0**k for k in range(d)]
+        if isinstance(costs, str | bytes | Mapping) or not isinstance(costs, Sequence | np.ndarray):
+            raise ChainError(
+                f"costs must be one number per level ({d} numbers), got {type(costs).__name__} "
+                f"{costs!r}"
+            )
+        if len(costs) != d:
+            raise ChainError(f"costs must have one entry per level ({d}), got {len(costs)}")
+        for k, c in enumerate(costs):
+            if not _is_number(c):
+                raise ChainError(
+                    f"costs[{k}] (the cost of level {k}) must be a number, got "
+                    f"{type(c).__name__} {c!r}"
+                )
         self.costs = np.asarray(costs, dtype=np.float64)
-        if self.costs.shape != (d,):
-            raise ChainError(f"costs must have one entry per level ({d}), got {self.costs.shape}")
         for k in range(d):
             if not np.isfinite(self.costs[k]) or self.costs[k] < 0:
                 raise ChainError(f"cost of level {k} must be finite and >= 0, got {self.costs[k]}")
@@ -152,6 +205,11 @@ class MultiFidelityEnv(gym.Env):
 
         if state_maps is None:
             state_maps = [IdentityMap() for _ in range(d - 1)]
+        if isinstance(state_maps, str | bytes) or not isinstance(state_maps, Sequence):
+            raise ChainError(
+                f"state_maps must be a list of {d - 1} StateMap objects, got "
+                f"{type(state_maps).__name__}"
+            )
         self.state_maps: list[StateMap] = list(state_maps)
         if len(self.state_maps) != d - 1:
             raise ChainError(
@@ -165,7 +223,16 @@ class MultiFidelityEnv(gym.Env):
 
         self.initial_fidelity = self._level_index(initial_fidelity, "initial_fidelity")
         self.fidelity = self.initial_fidelity
-        self.check_observations = check_observations
+        for name, fn in (("reward_fn", reward_fn), ("terminal_fn", terminal_fn)):
+            if fn is not None and not callable(fn):
+                raise ChainError(f"{name} must be callable or None, got {type(fn).__name__}")
+        if grid is not None and not isinstance(grid, Grid):
+            raise ChainError(f"grid must be a mf_gym.Grid or None, got {type(grid).__name__}")
+        if not isinstance(check_observations, bool | np.bool_):
+            raise ChainError(
+                f"check_observations must be True or False, got {check_observations!r}"
+            )
+        self.check_observations = bool(check_observations)
         self.reward_fn = reward_fn
         self.terminal_fn = terminal_fn
         self.grid = grid
@@ -181,6 +248,7 @@ class MultiFidelityEnv(gym.Env):
         self.cost_per_fidelity = np.zeros(d, dtype=np.float64)
         self._step_in_episode = 0
         self._warned_unplaceable = False
+        self._warned_cast: set[int] = set()
         self._last_obs: Any = None
         self._has_reset = False
 
@@ -216,6 +284,24 @@ class MultiFidelityEnv(gym.Env):
                 f"reward_range must be two finite numbers with low <= high, got ({lo}, {hi})"
             )
         return (lo, hi)
+
+    def _check_time_limits(self) -> None:
+        """Every level must end episodes after the same number of steps (or none): a switch
+        keeps the episode going, so levels with other limits would end it at whichever level
+        it happens to be in."""
+        limits = [_time_limit(env) for env in self.envs]
+        for k, limit in enumerate(limits[1:], start=1):
+            if limit != limits[0]:
+
+                def say(n: int | None) -> str:
+                    return "has no time limit" if n is None else f"ends episodes after {n} steps"
+
+                raise ChainError(
+                    f"{_level_name(self.envs[k], k)} {say(limit)}, "
+                    f"{_level_name(self.envs[0], 0)} {say(limits[0])}: an episode crosses "
+                    "levels when the learner switches, so every level needs the same time limit "
+                    "(gym.make(..., max_episode_steps=N) on each, or Shift(make_kwargs=...))"
+                )
 
     def _check_state_maps(self) -> None:
         """Each map must send a state of one level to a state of the other's shape."""
@@ -388,10 +474,17 @@ class MultiFidelityEnv(gym.Env):
                 raise ChainError(f"{_level_name(env, k)} was given a non-finite state {s}")
             opts = {"state": s}
         try:
-            obs, info = env.reset(seed=seed, options=opts)
+            out = env.reset(seed=seed, options=opts)
         except (ValueError, TypeError, KeyError) as exc:
             raise ChainError(f"{_level_name(env, k)} refused state {state}: {exc}") from exc
-        self._check_obs(obs, k)
+        if not (isinstance(out, tuple) and len(out) == 2 and isinstance(out[1], Mapping)):
+            raise InvalidObservationError(
+                f"{_level_name(env, k)}'s reset() returned {type(out).__name__} "
+                f"{_short(out)}, not (observation, info): the old Gym API; a Gymnasium level "
+                "returns obs, info (wrap an old Gym env with shimmy's GymV21CompatibilityV0)"
+            )
+        obs, info = out
+        obs = self._check_obs(obs, k)
         self._last_obs = obs
         return obs, dict(info)
 
@@ -436,17 +529,40 @@ class MultiFidelityEnv(gym.Env):
         """Act in the current level: one sample, counted with its cost.
 
         Raises:
-            InvalidObservationError: With ``check_observations``, when the level returns a
-                non-finite or out-of-space observation or a non-finite reward (naming the
-                level and the step).
+            InvalidObservationError: Naming the level and the step, when the level's ``step``
+                returns the old Gym 4-tuple, a reward that is not a number (``None``) or an
+                info that is not a dict; with ``check_observations``, also a non-finite or
+                out-of-space observation (after the dtype cast, see the class) or a non-finite
+                reward.
         """
         self._step_in_episode += 1
         k = self.fidelity
-        obs, reward, terminated, truncated, info = self.current_env.step(action)
-        self._check_obs(obs, k)
-        reward = float(reward)
+        out = self.current_env.step(action)
+        if not (isinstance(out, tuple) and len(out) == 5):
+            n = len(out) if isinstance(out, tuple) else None
+            old = " (obs, reward, done, info): the old Gym API" if n == 4 else ""
+            raise InvalidObservationError(
+                f"{self._where(k)}: step() returned "
+                f"{f'a {n}-tuple' if n is not None else type(out).__name__}{old}; a Gymnasium "
+                "level returns (obs, reward, terminated, truncated, info) (wrap an old Gym env "
+                "with shimmy's GymV21CompatibilityV0)"
+            )
+        obs, reward, terminated, truncated, info = out
+        obs = self._check_obs(obs, k)
+        if not _is_number(reward) and not (
+            isinstance(reward, np.ndarray) and reward.size == 1 and reward.dtype.kind in "iuf"
+        ):
+            raise InvalidObservationError(
+                f"{self._where(k)} returned reward {reward!r} ({type(reward).__name__}), not a "
+                "number"
+            )
+        reward = float(np.asarray(reward).reshape(()))
         if self.check_observations and not np.isfinite(reward):
             raise InvalidObservationError(f"{self._where(k)} returned a non-finite reward {reward}")
+        if not isinstance(info, Mapping):
+            raise InvalidObservationError(
+                f"{self._where(k)} returned info {type(info).__name__} {_short(info)}, not a dict"
+            )
         if self.reward_range is not None and not self._warned_reward_range:
             lo, hi = self.reward_range
             if not lo - 1e-9 * max(1.0, abs(lo)) <= reward <= hi + 1e-9 * max(1.0, abs(hi)):
@@ -469,17 +585,61 @@ class MultiFidelityEnv(gym.Env):
         info["cost"] = cost
         return info
 
-    def _check_obs(self, obs: Any, k: int) -> None:
+    def _check_obs(self, obs: Any, k: int) -> Any:
+        """``obs``, cast to the observation space's dtype when that is all it lacks.
+
+        A level whose observation has another dtype than its space but whose values are inside
+        it (a float64 array in a float32 ``Box``, a whole float in a ``Discrete``) has it cast,
+        as Gymnasium's environment checker suggests, with one warning per level; a cast that
+        would change a value (1.5 to an integer space) or leave the space is refused.
+        """
         if not self.check_observations:
-            return
+            return obs
         where = self._where(k)
-        arr = np.asarray(obs)
+        try:
+            arr = np.asarray(obs)
+        except (TypeError, ValueError):
+            arr = np.asarray(None)
         if arr.dtype.kind in "fc" and not np.all(np.isfinite(arr)):
             raise InvalidObservationError(f"{where} returned a non-finite observation {arr}")
-        if not self.observation_space.contains(obs):
+        space = self.observation_space
+        if space.contains(obs):
+            return obs
+        cast = self._cast_obs(arr)
+        if cast is None:
+            detail = ""
+            if isinstance(space, spaces.Box) and arr.dtype.kind in "iufb":
+                detail = f" (shape {arr.shape}, dtype {arr.dtype})"
             raise InvalidObservationError(
-                f"{where} returned an observation outside {self.observation_space}: {obs}"
+                f"{where} returned an observation outside {space}{detail}: {_short(obs)}"
             )
+        if k not in self._warned_cast:
+            warnings.warn(
+                f"{where} returned an observation of dtype {arr.dtype}; the chain casts it to "
+                f"its observation space's {space.dtype} (values inside the space)",
+                stacklevel=3,
+            )
+            self._warned_cast.add(k)
+        return cast
+
+    def _cast_obs(self, arr: NDArray[Any]) -> Any:
+        """``arr`` in the observation space's dtype, or ``None`` when that changes a value or
+        leaves the space (or the space is neither ``Box``, ``Discrete`` nor ``MultiDiscrete``)."""
+        space = self.observation_space
+        if arr.dtype.kind not in "iufb" or not isinstance(
+            space, spaces.Box | spaces.Discrete | spaces.MultiDiscrete
+        ):
+            return None
+        dtype = np.dtype(space.dtype) if space.dtype is not None else None
+        if dtype is None or arr.shape != space.shape:
+            return None
+        with np.errstate(all="ignore"):
+            cast = arr.astype(dtype)
+        if dtype.kind in "iub" and not np.array_equal(cast, arr):
+            return None
+        if isinstance(space, spaces.Discrete):
+            cast = dtype.type(cast)
+        return cast if space.contains(cast) else None
 
     def _where(self, k: int) -> str:
         return f"{_level_name(self.envs[k], k)} at step {self._step_in_episode} of the episode"
@@ -496,3 +656,9 @@ class MultiFidelityEnv(gym.Env):
     def __repr__(self) -> str:
         names = ", ".join(_level_name(e, k) for k, e in enumerate(self.envs))
         return f"MultiFidelityEnv([{names}])"
+
+
+def _short(value: Any, limit: int = 120) -> str:
+    """``repr(value)``, cut to ``limit`` characters."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

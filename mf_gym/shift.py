@@ -28,6 +28,7 @@ that a switch resets the new level instead of carrying the state (and a clear er
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, SupportsFloat, runtime_checkable
@@ -265,12 +266,23 @@ class Shift:
     modify: Callable[[Any], None] | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.frame_skip, int | np.integer) or self.frame_skip < 1:
-            raise ValueError(f"frame_skip must be a whole number >= 1, got {self.frame_skip!r}")
+        if (
+            not isinstance(self.frame_skip, int | np.integer)
+            or isinstance(self.frame_skip, bool | np.bool_)
+            or self.frame_skip < 1
+        ):
+            raise ChainError(f"frame_skip must be a whole number >= 1, got {self.frame_skip!r}")
         for name in ("obs_noise", "transition_noise"):
             value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+            if not _is_number(value) or not np.isfinite(value) or value < 0:
+                raise ChainError(f"{name} must be a finite number >= 0, got {value!r}")
+        for name in ("params", "make_kwargs"):
+            value = getattr(self, name)
+            if not isinstance(value, Mapping):
+                raise ChainError(f"{name} must be a dict, got {type(value).__name__} {value!r}")
+            bad = [k for k in value if not isinstance(k, str)]
+            if bad:
+                raise ChainError(f"{name} must have string keys (names), got {bad[0]!r}")
         if self.modify is not None and not callable(self.modify):
             raise TypeError(f"modify must be callable, got {type(self.modify).__name__}")
 
@@ -281,6 +293,7 @@ class Shift:
 
         Raises:
             TypeError: For anything else.
+            ChainError: For a field of the wrong type or value (see the class), named.
         """
         if isinstance(spec, Shift):
             return spec
@@ -288,11 +301,29 @@ class Shift:
             raise TypeError(f"a level is a Shift or a dict, got {type(spec).__name__}")
         fields = {"params", "frame_skip", "obs_noise", "transition_noise", "make_kwargs", "modify"}
         own = {k: v for k, v in spec.items() if k in fields}
+        if not isinstance(own.get("params", {}), Mapping):
+            raise ChainError(f"params must be a dict, got {type(own['params']).__name__}")
         params = {
             **dict(own.pop("params", {})),
             **{k: v for k, v in spec.items() if k not in fields},
         }
         return cls(params=params, **own)
+
+
+def _is_number(value: Any) -> bool:
+    """A real number (Python or numpy), not a bool or a string."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def _number_param(name: str, key: str, value: Any, *, positive: bool = False) -> float:
+    """A physics parameter as a finite float (``> 0`` with ``positive``), or a `ChainError`
+    naming the level and the parameter."""
+    if not _is_number(value) or not np.isfinite(float(value)) or (positive and value <= 0):
+        what = "a finite number > 0" if positive else "a finite number"
+        raise ChainError(
+            f"{name}: parameter {key!r} must be {what}, got {type(value).__name__} {value!r}"
+        )
+    return float(value)
 
 
 def _numeric_attributes(obj: Any) -> list[str]:
@@ -312,18 +343,28 @@ def _apply_params(env: gym.Env, params: Mapping[str, Any], name: str) -> None:
     if _is_mujoco(env):
         for key, value in params.items():
             if key == "gravity":
-                g = np.atleast_1d(np.asarray(value, dtype=np.float64))
+                parts = list(value) if isinstance(value, Sequence | np.ndarray) else [value]
+                if isinstance(value, str) or len(parts) not in (1, 3):
+                    raise ChainError(
+                        f"{name}: parameter 'gravity' must be a number (its z component) or "
+                        f"three numbers, got {value!r}"
+                    )
+                g = np.asarray([_number_param(name, "gravity", v) for v in parts])
                 if g.size == 1:
                     u.model.opt.gravity[2] = float(g[0])
                 else:
                     u.model.opt.gravity[:] = g
             elif key == "friction":
-                u.model.geom_friction[:, 0] *= float(value)
+                u.model.geom_friction[:, 0] *= _number_param(name, key, value)
             elif key == "mass":
-                u.model.body_mass[:] *= float(value)
+                u.model.body_mass[:] *= _number_param(name, key, value, positive=True)
             elif key == "timestep":
-                u.model.opt.timestep = float(value)
+                u.model.opt.timestep = _number_param(name, key, value, positive=True)
             elif key == "frame_skip":
+                if not (_is_number(value) and float(value) >= 1 and float(value).is_integer()):
+                    raise ChainError(
+                        f"{name}: parameter 'frame_skip' must be a whole number >= 1, got {value!r}"
+                    )
                 u.frame_skip = int(value)
             else:
                 known = ", ".join(f"{k} ({v})" for k, v in MUJOCO_PARAMS.items())
@@ -336,6 +377,10 @@ def _apply_params(env: gym.Env, params: Mapping[str, Any], name: str) -> None:
                 f"{name}: {type(u).__name__} has no parameter {key!r}; its numeric attributes: "
                 f"{known} (use modify= for anything else)"
             )
+        current = getattr(u, key)
+        if _is_number(current):  # a number stays a number: "0.8" would fail deep in the physics
+            number = _number_param(name, key, value)
+            value = int(number) if isinstance(current, int) and number.is_integer() else number
         setattr(u, key, value)
     if type(u).__name__ == "CartPoleEnv":  # quantities CartPole derives once in __init__
         u.total_mass = u.masspole + u.masscart
@@ -367,8 +412,12 @@ class ShiftedLevel(gym.Env[Any, Any]):
         name: Used in error messages (default ``env_id``).
 
     Raises:
-        ChainError: For an unknown physics parameter (the message lists the known ones), or
-            ``transition_noise`` on a level that cannot be placed.
+        ChainError: For an ``env_id`` that is not a string, an unknown physics parameter (the
+            message lists the known ones), a parameter that is a number in the environment
+            given something else (``{"length": "0.8"}``) or NaN, ``obs_noise`` on an observation
+            space that is not a ``Box`` (noise on a discrete observation is not an observation
+            of it), ``transition_noise`` on a level that cannot be placed, or a
+            ``state_access`` without ``get`` and ``set``.
     """
 
     def __init__(
@@ -378,7 +427,17 @@ class ShiftedLevel(gym.Env[Any, Any]):
         state_access: StateAccess | None = None,
         name: str | None = None,
     ) -> None:
-        self.shift = Shift.of(shift or {})
+        if not isinstance(env_id, str):
+            raise ChainError(
+                f"env_id must be a registered Gymnasium id (a string), got "
+                f"{type(env_id).__name__} {env_id!r}"
+            )
+        if state_access is not None and not isinstance(state_access, StateAccess):
+            raise ChainError(
+                "state_access must have get(env) -> array and set(env, state) -> obs, got "
+                f"{type(state_access).__name__}"
+            )
+        self.shift = Shift.of(shift if shift is not None else {})
         make_kwargs = dict(self.shift.make_kwargs)
         limit = make_kwargs.pop("max_episode_steps", None)
         if limit is None:
@@ -397,6 +456,13 @@ class ShiftedLevel(gym.Env[Any, Any]):
         self.metadata = dict(env.metadata)
         self.render_mode = env.render_mode
         self.name = name or env_id
+        if self.shift.obs_noise and not isinstance(env.observation_space, spaces.Box):
+            env.close()
+            raise ChainError(
+                f"{self.name}: obs_noise needs a Box observation space, this level's is "
+                f"{env.observation_space} (Gaussian noise on a discrete observation is not an "
+                "observation of it); use transition_noise, or modify= for a noise of its own"
+            )
         _apply_params(env, self.shift.params, self.name)
         if self.shift.modify is not None:
             self.shift.modify(env.unwrapped)
@@ -532,9 +598,10 @@ def shifted_chain(
         The chain, identity state maps between levels.
 
     Raises:
-        ChainError: For fewer than two levels, a level that cannot be placed while
-            ``placeable=True`` (naming the family and what is missing), an unknown parameter,
-            or levels whose spaces disagree.
+        ChainError: For fewer than two levels, ``levels`` that are not a list, a level that is
+            neither a `Shift` nor a dict (named ``levels[k]``), a level that cannot be placed
+            while ``placeable=True`` (naming the family and what is missing), a bad parameter
+            or field (see `ShiftedLevel`), or levels whose spaces or time limits disagree.
 
     Example:
         >>> chain = shifted_chain("CartPole-v1", [{"length": 0.8}, {}], costs=[1, 100])
@@ -543,12 +610,29 @@ def shifted_chain(
         >>> bool(np.allclose(chain.envs[0].get_state(), chain.envs[1].get_state()))
         True
     """
+    if isinstance(levels, str | bytes | Mapping | Shift) or not isinstance(levels, Sequence):
+        raise ChainError(
+            "levels must be a list with one Shift or dict per level, got "
+            f"{type(levels).__name__} {levels!r}"
+        )
     if len(levels) < 2:
         raise ChainError(f"a chain needs at least two levels, got {len(levels)}")
-    envs = [
-        ShiftedLevel(env_id, spec, state_access, name=f"{env_id} level {k}")
-        for k, spec in enumerate(levels)
-    ]
+    for k, spec in enumerate(levels):
+        if not isinstance(spec, Shift | Mapping):
+            raise ChainError(
+                f"levels[{k}] must be a Shift or a dict of its shift, got "
+                f"{type(spec).__name__} {spec!r}"
+            )
+    if not isinstance(placeable, bool | np.bool_):
+        raise ChainError(f"placeable must be True or False, got {placeable!r}")
+    envs: list[ShiftedLevel] = []
+    try:
+        for k, spec in enumerate(levels):
+            envs.append(ShiftedLevel(env_id, spec, state_access, name=f"{env_id} level {k}"))
+    except BaseException:
+        for env in envs:
+            env.close()
+        raise
     if placeable and not envs[0].placeable:
         u = envs[0].env.unwrapped
         for env in envs:

@@ -414,3 +414,127 @@ def test_random_sequences_keep_accounting_and_spaces(
         assert info["fidelity"] == chain.fidelity
         assert chain.samples_per_fidelity.tolist() == expected.tolist()
         assert chain.total_cost == pytest.approx(float(expected @ chain.costs))
+
+
+# ---------------------------------------------------------------------- issue 30: arguments
+class _Level(gym.Env):
+    """A level that misbehaves as told: ``mode`` is ``"ok"``, ``"4-tuple"``, ``"none-reward"``,
+    ``"float64"`` (a float64 observation in a float32 Box), ``"outside"`` or ``"old-reset"``."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = spaces.Discrete(2)
+
+    def __init__(self, mode: str = "ok") -> None:
+        self.mode = mode
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        super().reset(seed=seed)
+        if self.mode == "old-reset":
+            return np.zeros(2, np.float32)
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action: Any) -> Any:
+        obs = np.full(2, 0.5, np.float32)
+        if self.mode == "4-tuple":
+            return obs, 0.0, False, {}
+        if self.mode == "none-reward":
+            return obs, None, False, False, {}
+        if self.mode == "float64":
+            return obs.astype(np.float64), 0.0, False, False, {}
+        if self.mode == "outside":
+            return np.full(2, 5.0, np.float64), 0.0, False, False, {}
+        return obs, 0.0, False, False, {}
+
+
+def _at_top(mode: str) -> MultiFidelityEnv:
+    chain = MultiFidelityEnv([_Level(), _Level(mode)])
+    chain.reset(seed=0, options={"fidelity": 1})
+    return chain
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"envs": "CartPole-v1"}, "envs must be a list of levels"),
+        ({"envs": ["CartPole-v1", "CartPole-v1"]}, r"envs\[0\] must be a gymnasium.Env.*gym.make"),
+        ({"envs": [_Level(), None]}, r"envs\[1\] must be a gymnasium.Env"),
+        ({"costs": ["1", "10"]}, r"costs\[0\] \(the cost of level 0\) must be a number"),
+        ({"costs": [1.0, True]}, r"costs\[1\] .* must be a number, got bool"),
+        ({"costs": "1,10"}, "costs must be one number per level"),
+        ({"costs": [1.0]}, "costs must have one entry per level"),
+        ({"state_maps": IdentityMap()}, "state_maps must be a list of 1 StateMap"),
+        ({"reward_fn": 3}, "reward_fn must be callable"),
+        ({"terminal_fn": "done"}, "terminal_fn must be callable"),
+        ({"grid": (1, 2)}, "grid must be a mf_gym.Grid"),
+        ({"check_observations": "yes"}, "check_observations must be True or False"),
+    ],
+)
+def test_a_bad_chain_argument_is_named(kwargs: dict[str, Any], match: str) -> None:
+    args: dict[str, Any] = {"envs": [_Level(), _Level()], **kwargs}
+    with pytest.raises(ChainError, match=match):
+        MultiFidelityEnv(**args)
+
+
+def test_levels_with_other_time_limits_are_refused_naming_both() -> None:
+    levels = [_Level(), gym.wrappers.TimeLimit(_Level(), max_episode_steps=100)]
+    with pytest.raises(ChainError, match=r"level 1 .* after 100 steps, level 0 .* no time limit"):
+        MultiFidelityEnv(levels)
+    same = [gym.wrappers.TimeLimit(_Level(), max_episode_steps=50) for _ in range(2)]
+    assert MultiFidelityEnv(same).n_fidelities == 2
+
+
+@pytest.mark.parametrize(
+    ("mode", "match"),
+    [
+        ("4-tuple", r"level 1 \(_Level\) at step 1 .* 4-tuple .* old Gym API"),
+        ("none-reward", r"level 1 \(_Level\) at step 1 .* reward None .* not a number"),
+        ("outside", r"level 1 .* outside Box.*dtype float64"),
+    ],
+)
+def test_a_level_that_breaks_the_api_is_named(mode: str, match: str) -> None:
+    chain = _at_top(mode)
+    with pytest.raises(InvalidObservationError, match=match):
+        chain.step(0)
+
+
+def test_a_reset_of_the_old_gym_api_is_named() -> None:
+    chain = MultiFidelityEnv([_Level(), _Level("old-reset")])
+    with pytest.raises(InvalidObservationError, match=r"level 1 .*reset\(\) returned ndarray"):
+        chain.reset(options={"fidelity": 1})
+
+
+def test_an_observation_of_another_dtype_inside_the_space_is_cast_and_warned_once() -> None:
+    chain = _at_top("float64")
+    with pytest.warns(UserWarning, match="dtype float64; the chain casts it to .* float32"):
+        obs, *_ = chain.step(0)
+    assert obs.dtype == np.float32 and chain.observation_space.contains(obs)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        chain.step(0)  # once per level
+
+
+def test_a_cast_that_changes_a_value_is_refused_a_whole_one_is_made() -> None:
+    class Cells(gym.Env):
+        observation_space = spaces.Discrete(4)
+        action_space = spaces.Discrete(2)
+
+        def __init__(self, obs: float) -> None:
+            self.obs = obs
+
+        def reset(self, *, seed: int | None = None, options: Any = None) -> Any:
+            return 0, {}
+
+        def step(self, action: Any) -> Any:
+            return self.obs, 0.0, False, False, {}
+
+    for obs, ok in ((2.0, True), (1.5, False)):
+        chain = MultiFidelityEnv([Cells(obs), Cells(obs)])
+        chain.reset(seed=0)
+        if ok:
+            with pytest.warns(UserWarning, match="casts it"):
+                assert chain.step(0)[0] == 2
+        else:
+            with pytest.raises(InvalidObservationError, match=r"outside Discrete\(4\)"):
+                chain.step(0)

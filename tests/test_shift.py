@@ -270,3 +270,51 @@ def test_an_observation_outside_the_declared_bounds_is_clipped_into_them() -> No
     obs, _ = level.reset(seed=0, options={"state": state})
     assert level.observation_space.contains(obs)
     assert obs[1] == pytest.approx(2.5)
+
+
+# ---------------------------------------------------------------------- issue 30: arguments
+@pytest.mark.parametrize(
+    ("levels", "kwargs", "match"),
+    [
+        ([{"length": "0.8"}, {}], {}, r"level 0: parameter 'length' must be a finite number"),
+        ([{}, {"gravity": float("nan")}], {}, r"level 1: parameter 'gravity' must be a finite"),
+        ([{"obs_noise": "0.1"}, {}], {}, "obs_noise must be a finite number >= 0, got '0.1'"),
+        ([{"frame_skip": True}, {}], {}, "frame_skip must be a whole number >= 1"),
+        ([{"params": [1, 2]}, {}], {}, "params must be a dict"),
+        ([{"make_kwargs": "x"}, {}], {}, "make_kwargs must be a dict"),
+        ("ab", {}, "levels must be a list with one Shift or dict per level"),
+        ({"length": 0.8}, {}, "levels must be a list"),
+        ([{}, "real"], {}, r"levels\[1\] must be a Shift or a dict"),
+        ([{}, {}], {"costs": ["1", "100"]}, r"costs\[0\] .* must be a number, got str"),
+        ([{}, {}], {"placeable": "no"}, "placeable must be True or False"),
+        ([{}, {}], {"state_access": object()}, "state_access must have get"),
+    ],
+)
+def test_a_bad_level_dict_or_chain_argument_is_named(
+    levels: Any, kwargs: dict[str, Any], match: str
+) -> None:
+    with pytest.raises(ChainError, match=match):
+        mf_gym.shifted_chain("CartPole-v1", levels, **kwargs)
+
+
+def test_a_bad_env_id_is_named() -> None:
+    with pytest.raises(ChainError, match="env_id must be a registered Gymnasium id"):
+        ShiftedLevel(3)  # type: ignore[arg-type]
+
+
+def test_noise_on_a_discrete_observation_space_is_refused() -> None:
+    with pytest.raises(
+        ChainError, match=r"obs_noise needs a Box observation space.*Discrete\(16\)"
+    ):
+        mf_gym.shifted_chain("FrozenLake-v1", [{"obs_noise": 0.5}, {}], placeable=False)
+
+
+def test_a_mujoco_parameter_of_the_wrong_kind_is_named() -> None:
+    pytest.importorskip("mujoco")
+    with pytest.raises(ChainError, match="parameter 'mass' must be a finite number > 0"):
+        ShiftedLevel("Hopper-v5", {"mass": "heavy"})
+
+
+def test_levels_with_other_time_limits_are_refused() -> None:
+    with pytest.raises(ChainError, match=r"level 1 .* after 100 steps, level 0 .* after 500"):
+        mf_gym.shifted_chain("CartPole-v1", [{}, {"make_kwargs": {"max_episode_steps": 100}}])
