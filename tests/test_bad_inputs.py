@@ -162,3 +162,57 @@ def test_set_env_onto_a_chain_of_other_levels_keeps_the_model_usable() -> None:
     assert model.samples_per_fidelity.tolist() == before
     model.learn(10)
     assert model.num_timesteps == 40
+
+
+# ---------------------------------------------------------------------- archives (issue 30)
+@pytest.fixture(scope="module")
+def archives(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """A learner's archive and files that are not one: a plain SB3 archive, a zip of something
+    else, a truncated archive, a text file."""
+    import zipfile
+
+    from stable_baselines3 import DQN
+
+    folder = tmp_path_factory.mktemp("archives")
+    good = folder / "good.zip"
+    GPQMFRL(chain(), seed=0).learn(10).save(good)
+    DQN("MlpPolicy", "CartPole-v1", learning_starts=0).save(folder / "sb3.zip")
+    with zipfile.ZipFile(folder / "other.zip", "w") as z:
+        z.writestr("notes.txt", "not a model")
+    (folder / "truncated.zip").write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    (folder / "text.zip").write_text("hello")
+    return {p.stem: p for p in folder.iterdir()}
+
+
+@pytest.mark.parametrize(
+    ("name", "match"),
+    [
+        ("sb3", r"sb3.zip: an SB3 archive of DQN .* load it with stable_baselines3.DQN.load"),
+        ("other", r"other.zip: a zip archive but not a saved model \(it holds notes.txt"),
+        ("truncated", r"truncated.zip: not a zip archive \(truncated"),
+        ("text", r"text.zip: not a zip archive"),
+        ("missing", r"missing.zip: no such file"),
+    ],
+)
+def test_loading_what_is_not_a_learners_archive_names_the_file(
+    archives: dict[str, Path], name: str, match: str
+) -> None:
+    from mf_agents.common.base import ArchiveError
+
+    path = archives.get(name, archives["good"].with_name(f"{name}.zip"))
+    with pytest.raises(ArchiveError, match=match):
+        GPQMFRL.load(path, env=chain())
+    assert GPQMFRL.load(archives["good"], env=chain()).num_timesteps == 10
+
+
+def test_a_path_without_suffix_loads_its_zip_or_names_both(archives: dict[str, Path]) -> None:
+    from mf_agents.common.base import ArchiveError
+
+    assert GPQMFRL.load(archives["good"].with_suffix("")).num_timesteps == 10
+    with pytest.raises(ArchiveError, match=r"nothing \(nor .*nothing.zip\): no such file"):
+        GPQMFRL.load(archives["good"].with_name("nothing"))
+
+
+def test_a_vector_env_given_to_a_learner_gets_our_message() -> None:
+    with pytest.raises(TypeError, match=r"vector env of 2 copies: .* exactly one chain"):
+        GPQMFRL(gym.make_vec(CHAIN, num_envs=2))

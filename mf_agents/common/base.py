@@ -10,10 +10,15 @@ save/load.
 from __future__ import annotations
 
 import copy
+import io
+import json
+import numbers
 import sys
 import time
+import zipfile
 from abc import abstractmethod
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -31,9 +36,83 @@ from mf_agents.common.switching import SwitchEvent, SwitchingRule
 from mf_agents.common.validation import check_finite, check_integer, check_observation
 from mf_gym import MultiFidelityEnv
 
-__all__ = ["GreedyPolicy", "MultiFidelityAlgorithm"]
+__all__ = ["ArchiveError", "GreedyPolicy", "MultiFidelityAlgorithm", "OtherLearnerArchiveError"]
 
 SelfMFA = TypeVar("SelfMFA", bound="MultiFidelityAlgorithm")
+
+
+class ArchiveError(ValueError):
+    """A file given to ``load`` is not an archive of this learner: missing, not a zip,
+    truncated, a zip that is not an SB3 archive, or an SB3 archive of another algorithm. The
+    message names the file and what is wrong."""
+
+
+class OtherLearnerArchiveError(ArchiveError, TypeError):
+    """An archive that another of these learners saved (the message says which: load it with
+    that class's ``load``)."""
+
+
+def _archive_file(path: str | Path) -> Path:
+    """The file ``load(path)`` reads: ``path``, else ``path.zip`` as SB3 tries.
+
+    Raises:
+        ArchiveError: When neither exists.
+    """
+    p = Path(path)
+    if p.is_file():
+        return p
+    with_zip = Path(f"{p}.zip")
+    if p.suffix == "" and with_zip.is_file():
+        return with_zip
+    tried = f"{p} (nor {with_zip})" if p.suffix == "" else str(p)
+    raise ArchiveError(f"cannot load {tried}: no such file")
+
+
+def _check_archive(path: Path, cls: type[Any]) -> None:
+    """Refuse a file that is not an archive ``cls.save`` wrote, naming it and what it is.
+
+    Raises:
+        ArchiveError: See the class.
+    """
+    name = cls.__qualname__
+    if not zipfile.is_zipfile(path):
+        raise ArchiveError(
+            f"cannot load {path}: not a zip archive (truncated, or not written by {name}.save)"
+        )
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = archive.namelist()
+            bad = archive.testzip()
+            raw = archive.read("data") if "data" in members else None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ArchiveError(f"cannot load {path}: a damaged zip archive ({exc})") from exc
+    if bad is not None:
+        raise ArchiveError(f"cannot load {path}: its member {bad!r} is damaged (truncated?)")
+    if raw is None:
+        shown = ", ".join(members[:5]) + (", ..." if len(members) > 5 else "")
+        raise ArchiveError(
+            f"cannot load {path}: a zip archive but not a saved model (it holds "
+            f"{shown or 'nothing'}, no 'data'); {name}.save writes one"
+        )
+    try:
+        data = json.loads(raw)
+    except ValueError as exc:
+        raise ArchiveError(f"cannot load {path}: its 'data' is not SB3's JSON ({exc})") from exc
+    saved_by = data.get("_saved_by") if isinstance(data, dict) else None
+    if saved_by is None or "_learned" not in data:
+        policy = data.get("policy_class", {}) if isinstance(data, dict) else {}
+        module = policy.get("__module__", "") if isinstance(policy, dict) else ""
+        algo = module.split(".")[1].upper() if module.startswith("stable_baselines3.") else ""
+        hint = f"load it with stable_baselines3.{algo}.load" if algo else "load it with its class"
+        raise ArchiveError(
+            f"cannot load {path}: an SB3 archive{f' of {algo}' if algo else ''} without the "
+            f"multi-fidelity learner's models, not one {name}.save wrote; {hint}"
+        )
+    if saved_by != name:
+        raise OtherLearnerArchiveError(
+            f"cannot load {path}: it was saved by {saved_by}, not {name}: load it with "
+            f"{saved_by}.load"
+        )
 
 
 class GreedyPolicy:
@@ -136,6 +215,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         device: str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        self._check_env_argument(env)
         if isinstance(env, gym.Env):
             self._check_chain(env)
         if switching_rule is not None and not isinstance(switching_rule, SwitchingRuleLike):
@@ -188,6 +268,11 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
             ValueError: On the wrong length, a negative or a non-finite entry.
         """
         d = self.n_fidelities
+        entries = beta if isinstance(beta, Sequence | np.ndarray) else [beta]
+        if isinstance(beta, str | bytes) or not all(
+            isinstance(b, numbers.Real) and not isinstance(b, bool) for b in entries
+        ):
+            raise ValueError(f"beta must be a number or one number per level ({d}), got {beta!r}")
         arr = np.atleast_1d(np.asarray(beta, dtype=np.float64))
         if arr.size == 1 and np.ndim(beta) == 0:
             arr = np.full(d, float(arr[0]))
@@ -198,6 +283,30 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         return arr
 
     # ------------------------------------------------------------------ the chain
+    @staticmethod
+    def _check_env_argument(env: Any) -> None:
+        """Refuse what is not one chain (a vector env, anything but an env or an id) with our
+        message, before SB3's (which asks for OpenAI Gym)."""
+        one = "multi-fidelity learners act in exactly one chain"
+        if isinstance(env, gym.vector.VectorEnv):
+            raise TypeError(
+                f"env is a Gymnasium vector env of {env.num_envs} copies: {one}; pass "
+                "gym.make(chain_id), not gym.make_vec"
+            )
+        if isinstance(env, VecEnv):
+            if not isinstance(env, DummyVecEnv) or env.num_envs != 1:
+                raise TypeError(
+                    f"env is an SB3 {type(env).__name__} of {env.num_envs} envs: {one}; pass "
+                    "gym.make(chain_id)"
+                )
+            MultiFidelityAlgorithm._check_chain(env.envs[0])
+            return
+        if env is not None and not isinstance(env, gym.Env | str):
+            raise TypeError(
+                "env must be a chain (gym.make(chain_id), a MultiFidelityEnv) or its registered "
+                f"id, got {type(env).__name__}"
+            )
+
     @staticmethod
     def _check_chain(env: gym.Env) -> None:
         chain = env.unwrapped
@@ -401,6 +510,55 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
             del self._saved_by
             if self.env is not None:
                 self._saved_accounting = None
+
+    @classmethod
+    def load(
+        cls: type[SelfMFA],
+        path: Any,
+        env: Any = None,
+        device: Any = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfMFA:
+        """Load a learner that ``save`` wrote (SB3's ``load``, the file checked first).
+
+        **Load archives from a trusted source only**: an SB3 archive holds cloudpickled
+        objects (the spaces, the policy class), and reading it runs what they say, as with any
+        pickle. The checks below tell a wrong file from a right one; they are no protection
+        against a file crafted to do harm.
+
+        Args:
+            path: The archive (``path.zip`` is tried when ``path`` has no suffix), or a file
+                object.
+            env: The chain to act in (its counts are set to the archive's).
+            **kwargs: As SB3's ``BaseAlgorithm.load``.
+
+        Raises:
+            ArchiveError: Naming the file, when it is missing, not a zip, truncated or damaged,
+                a zip that is not a saved model or an archive of a plain SB3 algorithm (DQN,
+                SAC, ...).
+            OtherLearnerArchiveError: An ``ArchiveError`` and a ``TypeError``: the archive of
+                another of these learners (named).
+        """
+        if isinstance(path, str | Path):
+            path = _archive_file(path)
+            _check_archive(path, cls)
+        elif isinstance(path, io.BufferedIOBase | io.RawIOBase):
+            pass  # a file object: SB3 reads it as it is
+        try:
+            return super().load(
+                path,
+                env=env,
+                device=device,
+                custom_objects=custom_objects,
+                print_system_info=print_system_info,
+                force_reset=force_reset,
+                **kwargs,
+            )
+        except (zipfile.BadZipFile, EOFError, KeyError, AssertionError) as exc:
+            raise ArchiveError(f"cannot load {path}: {type(exc).__name__}: {exc}") from exc
 
     def predict(
         self,

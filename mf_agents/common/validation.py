@@ -8,11 +8,12 @@ a planner that fails thirty samples later.
 from __future__ import annotations
 
 import numbers
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["check_finite", "check_integer", "check_observation"]
+__all__ = ["check_finite", "check_integer", "check_integers", "check_observation"]
 
 
 def check_finite(
@@ -76,6 +77,26 @@ def check_integer(name: str, value: Any, *, minimum: int | None = None) -> int:
     if minimum is not None and n < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {n}")
     return n
+
+
+def check_integers(name: str, value: Any, *, minimum: int | None = None) -> list[int]:
+    """``value`` as a list of ints, each as `check_integer` takes it (``net_arch=(64, 64)``).
+
+    Raises:
+        ValueError: When ``value`` is not a sequence (one int, a string, a dict) or an entry is
+            not a whole number ``>= minimum``; the message names ``name`` (and the entry).
+
+    Example:
+        >>> check_integers("net_arch", (64, 64), minimum=1)
+        [64, 64]
+        >>> check_integers("net_arch", 64)
+        Traceback (most recent call last):
+        ...
+        ValueError: net_arch must be a list of whole numbers, e.g. [64, 64], got 64
+    """
+    if isinstance(value, str | bytes | Mapping) or not isinstance(value, Sequence | np.ndarray):
+        raise ValueError(f"{name} must be a list of whole numbers, e.g. [64, 64], got {value!r}")
+    return [check_integer(f"{name}[{i}]", v, minimum=minimum) for i, v in enumerate(value)]
 
 
 def check_observation(name: str, obs: Any) -> None:

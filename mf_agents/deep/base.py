@@ -38,7 +38,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from mf_agents.common.base import MultiFidelityAlgorithm
-from mf_agents.common.validation import check_finite, check_integer
+from mf_agents.common.validation import check_finite, check_integer, check_integers
 from mf_agents.deep.ensemble import thresholds_from_spread
 from mf_agents.model_free.scales import QScale
 
@@ -171,7 +171,9 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
             (``top_only``, ``seed``, ``switching_rule``, ``cost_aware``, ...).
 
     Raises:
-        ValueError: On a non-Box observation space or a bad option (named).
+        ValueError: On a non-Box observation space or a bad option (named): ``net_arch`` not a
+            list of whole numbers >= 1 (``net_arch=64``), ``batch_size`` larger than
+            ``buffer_size``, a string or NaN where a number belongs.
     """
 
     #: MF-SAC acts in a ``Box``; MF-DQN checks for ``Discrete`` itself.
@@ -209,10 +211,10 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
         }
         self.n_members = check_integer("n_members", n_members, minimum=2)
         self.prior_scale = check_finite("prior_scale", prior_scale, minimum=0.0)
-        self.bootstrap = check_finite("bootstrap", bootstrap, minimum=0.0, maximum=1.0, strict=True)
+        self.bootstrap = check_finite("bootstrap", bootstrap, minimum=0.0, maximum=1.0)
         if self.bootstrap == 0.0:
             raise ValueError("bootstrap must be in (0, 1], got 0.0")
-        self.net_arch = [check_integer("net_arch entry", h, minimum=1) for h in net_arch]
+        self.net_arch = check_integers("net_arch", net_arch, minimum=1)
         self.learning_rate_value = check_finite(
             "learning_rate", learning_rate, minimum=0.0, strict=True
         )
@@ -221,11 +223,19 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
         self.learning_starts = check_integer("learning_starts", learning_starts, minimum=1)
         self.train_freq = check_integer("train_freq", train_freq, minimum=1)
         self.gradient_steps = check_integer("gradient_steps", gradient_steps, minimum=1)
+        if self.batch_size > self.buffer_size:
+            raise ValueError(
+                f"batch_size ({self.batch_size}) must be <= buffer_size ({self.buffer_size}): a "
+                "level trains once its buffer holds batch_size transitions, which it never would"
+            )
         if reward_range is not None:
-            try:
-                lo, hi = (float(v) for v in reward_range)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"reward_range must be (low, high), got {reward_range!r}") from exc
+            if isinstance(reward_range, str | bytes) or not isinstance(
+                reward_range, Sequence | np.ndarray
+            ):
+                raise ValueError(f"reward_range must be (low, high), got {reward_range!r}")
+            if len(reward_range) != 2:
+                raise ValueError(f"reward_range must be (low, high), got {reward_range!r}")
+            lo, hi = (check_finite(f"reward_range[{i}]", v) for i, v in enumerate(reward_range))
             QScale(lo, hi, 0.0)  # validates the bounds
             reward_range = (lo, hi)
         self.reward_range = reward_range

@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import importlib
+import inspect
+import math
+import numbers
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal
 
 import gymnasium as gym
+import numpy as np
 
-from mf_gym.core import MultiFidelityEnv
+from mf_gym.core import ChainError, MultiFidelityEnv
 from mf_gym.wrappers.agent_switching import AgentSwitchingWrapper
 from mf_gym.wrappers.cost_penalty import CostPenalty
 from mf_gym.wrappers.utils import check_penalty
 
-__all__ = ["make_chain", "wrap_chain"]
+__all__ = ["check_factory_kwargs", "make_chain", "wrap_chain"]
 
 
 def make_chain(
@@ -41,13 +46,74 @@ def make_chain(
 
     Raises:
         ValueError: See `wrap_chain`.
+        ChainError: Naming the keyword, for one the factory does not take, or a value of
+            another kind than the factory's default (see `check_factory_kwargs`).
         TypeError: When the factory does not return a `MultiFidelityEnv`.
     """
     module, _, name = factory.partition(":")
-    chain = getattr(importlib.import_module(module), name)(**kwargs)
+    build = getattr(importlib.import_module(module), name)
+    check_factory_kwargs(build, kwargs, factory)
+    chain = build(**kwargs)
     if not isinstance(chain, MultiFidelityEnv):
         raise TypeError(f"{factory} returned a {type(chain).__name__}, not a MultiFidelityEnv")
     return wrap_chain(chain, switching, cost_penalty, switch_penalty, max_consecutive_switches)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def _kind_error(key: str, value: Any, default: Any) -> str | None:
+    """What is wrong with ``value`` for a keyword whose default is ``default`` (``None``: ok).
+
+    A number's default takes a number (finite when the default is), a bool's a bool, a tuple
+    of numbers' a sequence of numbers; anything else (``None`` defaults, objects) is the
+    factory's to check.
+    """
+    if isinstance(default, bool):
+        return None if isinstance(value, bool | np.bool_) else "True or False"
+    if _is_number(default):
+        if not _is_number(value):
+            return "a number"
+        if math.isfinite(float(default)) and not math.isfinite(float(value)):
+            return "a finite number"
+        if isinstance(default, int) and not float(value).is_integer():
+            return "a whole number"
+        return None
+    if isinstance(default, tuple | list) and default and all(_is_number(v) for v in default):
+        if isinstance(value, str | bytes | Mapping) or not isinstance(value, Sequence | np.ndarray):
+            return "a sequence of numbers"
+        for v in value:
+            if not _is_number(v) or not math.isfinite(float(v)):
+                return f"a sequence of finite numbers (it holds {v!r})"
+    return None
+
+
+def check_factory_kwargs(build: Callable[..., Any], kwargs: Mapping[str, Any], who: str) -> None:
+    """Refuse a keyword that ``build`` does not take, or a value of another kind than its
+    default (a string for a number, NaN for a finite number, a float for a whole number,
+    a string for a sequence of numbers), naming the keyword.
+
+    Raises:
+        ChainError: Naming the keyword, what it should be and what it got.
+    """
+    params = inspect.signature(build).parameters
+    takes_any = any(p.kind is p.VAR_KEYWORD for p in params.values())
+    for key, value in kwargs.items():
+        p = params.get(key)
+        if p is None or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+            if takes_any:
+                continue
+            known = ", ".join(n for n, q in params.items() if q.kind is not q.VAR_POSITIONAL)
+            raise ChainError(f"{who} takes no keyword {key!r}; it takes: {known or 'none'}")
+        if p.default is inspect.Parameter.empty:
+            continue
+        wrong = _kind_error(key, value, p.default)
+        if wrong is not None:
+            raise ChainError(
+                f"{who}: {key} must be {wrong} (default {p.default!r}), got "
+                f"{type(value).__name__} {value!r}"
+            )
 
 
 def wrap_chain(
@@ -74,10 +140,13 @@ def wrap_chain(
         ``AgentSwitchingWrapper(CostPenalty(chain))``.
 
     Raises:
+        TypeError: When ``chain`` is not a `MultiFidelityEnv`.
         ValueError: Naming the argument, when ``switching`` is neither mode, a penalty is
             negative, infinite or NaN, or a switching option is given with
             ``switching="algorithm"``.
     """
+    if not isinstance(chain, MultiFidelityEnv):
+        raise TypeError(f"chain must be a MultiFidelityEnv, got {type(chain).__name__}")
     if switching not in ("algorithm", "agent"):
         raise ValueError(f"switching must be 'algorithm' or 'agent', got {switching!r}")
     cost_penalty = check_penalty(cost_penalty, "cost_penalty")

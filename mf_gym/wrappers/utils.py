@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any, TypeVar
 
 import gymnasium as gym
@@ -58,12 +59,12 @@ def check_penalty(value: Any, name: str) -> float:
     """``value`` as a float that is finite and ``>= 0``.
 
     Raises:
-        ValueError: Naming ``name`` and the value otherwise (NaN, negative, infinite, not a number).
+        ValueError: Naming ``name`` and the value otherwise (NaN, negative, infinite, not a number:
+            a string or a bool is refused, not parsed).
     """
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}") from None
+    if isinstance(value, str | bytes | bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    number = float(value)
     if not math.isfinite(number) or number < 0:
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
     return number

@@ -216,3 +216,47 @@ def test_save_load_keeps_buffers_and_learning_goes_on_the_same(tmp_path: Path) -
     assert [b.buffers[k].n for k in b.levels] == [a.buffers[k].n for k in a.levels]
     assert b.sigma_th == a.sigma_th and b.calibrated
     assert _value(a) == pytest.approx(_value(b))
+
+
+# ---------------------------------------------------------------------- issue 30: arguments
+@pytest.mark.parametrize("cls", [MFDQN, MFSAC])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"net_arch": 64}, r"net_arch must be a list of whole numbers, e\.g\. \[64, 64\], got 64"),
+        ({"net_arch": "64"}, "net_arch must be a list of whole numbers"),
+        ({"net_arch": [64, 0]}, r"net_arch\[1\] must be >= 1"),
+        ({"net_arch": [64, 2.5]}, r"net_arch\[1\] must be a whole number"),
+        ({"batch_size": 100, "buffer_size": 50}, r"batch_size \(100\) must be <= buffer_size"),
+        ({"buffer_size": "1e4"}, "buffer_size must be a whole number"),
+        ({"learning_rate": "fast"}, "learning_rate must be a finite number"),
+        ({"reward_range": "0,1"}, "reward_range must be"),
+        ({"reward_range": (0.0, "1")}, r"reward_range\[1\] must be a finite number"),
+        ({"beta": "x"}, "beta must be a number or one number per level"),
+        ({"beta": [0.0, None]}, "beta must be a number or one number per level"),
+    ],
+)
+def test_a_bad_deep_option_is_named(cls: type[Any], kwargs: dict[str, Any], match: str) -> None:
+    chain = "mf_gym/ChainWalk-v0" if cls is MFDQN else "mf_gym/PendulumMF-v0"
+    with pytest.raises(ValueError, match=match):
+        cls(gym.make(chain), **kwargs)
+
+
+def test_bootstrap_one_trains_every_member_on_every_transition() -> None:
+    model = MFDQN(gym.make("mf_gym/ChainWalk-v0"), bootstrap=1.0, learning_starts=10, seed=0)
+    model.learn(20)
+    level = model.first_level
+    assert np.all(model.buffers[level].masks[: len(model.buffers[level])] == 1.0)
+
+
+@pytest.mark.parametrize("cls", [MFDQN, MFSAC])
+def test_a_vector_env_gets_our_message(cls: type[Any]) -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    chain = "mf_gym/ChainWalk-v0" if cls is MFDQN else "mf_gym/PendulumMF-v0"
+    with pytest.raises(TypeError, match=r"Gymnasium vector env of 2 copies: .* exactly one chain"):
+        cls(gym.make_vec(chain, num_envs=2))
+    with pytest.raises(TypeError, match=r"SB3 DummyVecEnv of 2 envs: .* exactly one chain"):
+        cls(DummyVecEnv([lambda: gym.make(chain)] * 2))
+    with pytest.raises(TypeError, match="env must be a chain"):
+        cls(42)
