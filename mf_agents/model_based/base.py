@@ -32,6 +32,8 @@ from mf_agents.model_based.planner import DEFAULT_PLANNER, cell_index, planner_c
 from mf_gym import Grid
 
 __all__ = [
+    "DEFAULT_TIE_DIVISOR",
+    "DEFAULT_TOL_DIVISOR",
     "LARGE_GRID_PAIRS",
     "LARGE_GRID_SPARSITY",
     "LARGE_GRID_SWEEPS",
@@ -50,6 +52,13 @@ LARGE_GRID_SWEEPS = 5
 #: Next-cell probabilities below this are dropped on a large grid (1e-6 on smaller ones): a
 #: known pair of the 7-beam reading grid then keeps about 130 next cells instead of 330.
 LARGE_GRID_SPARSITY = 1e-4
+#: The default planner's tolerance is the chain's reward scale (`ModelBasedAlgorithm.reward_scale`,
+#: the largest ``|R|`` of the tabulated reward) over this: GridNav's 100 gives the absolute 1e-3
+#: every earlier run planned with, and a chain whose rewards are ten times larger gets a
+#: tolerance ten times larger, so that it plans (and decides) as the original chain does.
+DEFAULT_TOL_DIVISOR = 1e5
+#: Two actions whose values are closer than the reward scale over this tie (GridNav: 1e-9).
+DEFAULT_TIE_DIVISOR = 1e11
 
 
 class ModelBasedAlgorithm(MultiFidelityAlgorithm):
@@ -251,6 +260,7 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
             r_going_on = float(going_on.max(initial=-np.inf))
             v_max = max(r_terminal, r_going_on / (1.0 - self.gamma), 0.0)
         self.v_max = float(v_max)
+        self.reward_scale = self._scale_of(self._reward_table)
         beta = self.beta[self.levels]
         self.planner = self._planner_factory(A)(
             grid, A, self._reward_table, self._terminal, self.gamma, beta, self.v_max
@@ -260,13 +270,25 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         self._converged = False
         self._replan()
 
+    @staticmethod
+    def _scale_of(reward: NDArray[np.float64]) -> float:
+        """The chain's reward scale: the largest ``|R|`` of the tabulated reward (1 when every
+        reward is 0, where no value has a scale)."""
+        scale = float(np.max(np.abs(reward), initial=0.0))
+        return scale if scale > 0.0 else 1.0
+
     def _planner_factory(self, n_actions: int) -> PlannerFactory:
-        """``planner=`` as a factory: a named planner gets this grid's `_planner_options`."""
+        """``planner=`` as a factory: a named planner gets this grid's `_planner_options` and a
+        tolerance in the chain's reward units (`reward_scale` / `DEFAULT_TOL_DIVISOR`: an
+        absolute tolerance would plan a chain with rewards ten times larger ten times more
+        precisely, and its decisions would part from the original chain's within a hundred
+        samples)."""
         if self.planner_factory is not None:
             return self.planner_factory
         sweeps, sparsity = self._planner_options(n_actions)
         cls = planner_class(getattr(self, "planner_name", None) or DEFAULT_PLANNER)
-        return functools.partial(cls, max_iter=sweeps, sparsity=sparsity)
+        tol = self.reward_scale / DEFAULT_TOL_DIVISOR
+        return functools.partial(cls, max_iter=sweeps, sparsity=sparsity, tol=tol)
 
     def _planner_options(self, n_actions: int) -> tuple[int, float]:
         """The default planner's sweeps per replanning and sparsity, for this grid: on a large
@@ -352,9 +374,10 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         deterministic: bool,
         prefer: NDArray[np.int64] | None = None,
     ) -> int:
-        """Best action; ties go at random, or (deterministic) to the largest ``prefer``, then
-        the first index."""
-        best = np.flatnonzero(q >= q.max() - 1e-9)
+        """Best action; ties (values within `reward_scale` / `DEFAULT_TIE_DIVISOR`) go at random,
+        or (deterministic) to the largest ``prefer``, then the first index."""
+        scale = getattr(self, "reward_scale", 1.0)
+        best = np.flatnonzero(q >= q.max() - scale / DEFAULT_TIE_DIVISOR)
         if len(best) == 1:
             return int(best[0])
         if not deterministic:

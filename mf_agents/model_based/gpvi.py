@@ -365,7 +365,8 @@ class GPVIMFRL(ModelBasedAlgorithm):
                 np.asarray(self.grid.low, dtype=np.float64),
                 np.asarray(self.grid.width, dtype=np.float64),
                 np.asarray(self.grid.shape, dtype=np.int64),
-                1e-6 * max(1.0, abs(self.v_max)),
+                # in reward units (GridNav: 1e-4, as when it was 1e-6 · max(1, |v_max|))
+                1e-6 * max(self.reward_scale, abs(self.v_max)),
             )
         reward, per_cell, low, width, shape, margin = self._doubt_inputs
         gaussian = hasattr(model, "row_std") and P.dtype == np.float64

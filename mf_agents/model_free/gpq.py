@@ -22,7 +22,14 @@ from mf_agents.model_free.known_targets import KnownTargetsQFunctionGP
 from mf_agents.model_free.qmodel import LowerLevelPrior, QFunctionGP
 from mf_agents.model_free.scales import QScale, reach_factor
 
-__all__ = ["GPQ", "GPQMFRL", "LASERNAV_KERNEL", "default_kernel", "uses_paper_kernel"]
+__all__ = [
+    "GPQ",
+    "GPQMFRL",
+    "LASERNAV_KERNEL",
+    "TIE_DIVISOR",
+    "default_kernel",
+    "uses_paper_kernel",
+]
 
 SelfGPQ = TypeVar("SelfGPQ", bound="GPQMFRL")
 
@@ -32,6 +39,10 @@ SelfGPQ = TypeVar("SelfGPQ", bound="GPQMFRL")
 LASERNAV_KERNEL = SEKernel(
     lengthscale=[2.1, 5.1, 14.0, 6.2, 15.0, 2.0, 2.0, 1.0], outputscale=102.74**2, noise=20.0
 )
+
+#: Two actions whose values are closer than the Q span (`QScale.span`) over this tie:
+#: PondWalk's span of 100 gives 1e-9, the absolute tolerance GPQ-MFRL had.
+TIE_DIVISOR = 1e11
 
 #: The Q scale of the paper's laser chain (rewards in ``[-50, 35]``, γ = 0.9): its values are
 #: the paper's table values.
@@ -568,7 +579,10 @@ class GPQMFRL(MultiFidelityAlgorithm):
         return q, done
 
     def _argmax(self, q: NDArray[np.float64], deterministic: bool) -> int:
-        best = np.flatnonzero(q >= q.max() - 1e-9)
+        """Best action; values within the Q span / `TIE_DIVISOR` tie (an absolute tolerance
+        would tie values on a chain with rewards ten times smaller that it parts here)."""
+        span = (getattr(self, "scale", None) or PAPER_SCALE).span
+        best = np.flatnonzero(q >= q.max() - span / TIE_DIVISOR)
         if deterministic or len(best) == 1:
             return int(best[0])
         return int(self._rng.choice(best))

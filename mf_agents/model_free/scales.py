@@ -127,11 +127,13 @@ class QScale:
     @property
     def span(self) -> float:
         """``(r_max - r_min) / (1 - γ)``: how far apart two Q values can be (at least as wide
-        as any chain's real spread). A constant reward (``r_min == r_max``) gets the span of
-        rewards in ``[0, max(|r|, 1)]`` instead, so the thresholds stay positive."""
+        as any chain's real spread). A constant reward ``r`` (``r_min == r_max``, e.g. a probe
+        that met only the step cost) gets the span of rewards in ``[0, |r|]`` instead (``[0, 1]``
+        for ``r = 0``), so the thresholds stay positive and scale with the rewards: it was
+        ``[0, max(|r|, 1)]``, which gave a step cost of -0.1 the thresholds of -1."""
         width = self.r_max - self.r_min
-        if width <= 1e-12 * max(1.0, abs(self.r_max)):
-            width = max(abs(self.r_max), 1.0)
+        if width <= 1e-12 * abs(self.r_max) or width == 0.0:
+            width = abs(self.r_max) if self.r_max != 0.0 else 1.0
         return width / (1.0 - self.gamma)
 
     @property
