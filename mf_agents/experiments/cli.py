@@ -8,7 +8,13 @@ Commands:
     demo        step a chain with random actions and print the accounting.
 
 A mistake in the arguments (an unknown name, a bad value, a learner rejecting a parameter, an
-output folder that is a file) ends the command with status 2 and one line saying what it was.
+output folder that is a file, a results folder of pickled trials from an older version) ends the
+command with status 2 and one line saying what it was; a folder that cannot be written to any
+more ends it with status 1 and one line, keeping every trial stored so far.
+
+Results folders are data: trials are stored as ``.npz`` (arrays and JSON, read without pickle).
+Model archives (``model.zip``) are SB3 archives, which hold pickled objects: load only those
+from a trusted source.
 """
 
 from __future__ import annotations
@@ -131,14 +137,23 @@ def _run(args: argparse.Namespace) -> int:
     trial = Trial(
         "run", spec.name, args.env, args.steps, args.seed, params=params, eval_every=args.eval_every
     )
+    names = ("model.zip", "progress.csv", "switches.csv")
+    before = {n: _stamp(out / n) for n in names}
     result = run_trial(trial, out_dir=str(out))
     spf = result["samples_per_fidelity"].tolist()
     print(
         f"{spec.name} on {args.env}: samples per level {spf}, "
         f"{len(result['switches'])} switches, {result['wall_time']:.1f} s"
     )
-    print(f"wrote {out / 'model.zip'}, {out / 'progress.csv'}, {out / 'switches.csv'}")
+    # only what this run wrote: a file that is not there, or not new, is not reported
+    wrote = [str(out / n) for n in names if _stamp(out / n) not in (None, before[n])]
+    print(f"wrote {', '.join(wrote) or 'nothing'}")
     return 0
+
+
+def _stamp(path: Path) -> int | None:
+    """``path``'s modification time in ns, or ``None`` when it is not a file."""
+    return path.stat().st_mtime_ns if path.is_file() else None
 
 
 def reproduce(
@@ -307,13 +322,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mfrl`` console script.
 
     Returns:
-        The exit status: 0, or 1 when a run's ``model.zip`` could not be written (its logs
-        were).
+        The exit status: 0, or 1 when a file could not be written: a run's ``model.zip`` (its
+        logs were), a finished trial or an analysis file of ``reproduce`` (the folder became
+        read-only or full: the trials stored before stay, and a rerun resumes).
 
     Raises:
         SystemExit: With status 2 for a mistake in the arguments, after one line on stderr
             naming it (argparse's ``error``).
     """
+    from mf_agents.experiments.backends import ResultNotSavedError
     from mf_agents.experiments.trials import ModelNotSavedError
 
     args = build_parser().parse_args(argv)
@@ -326,8 +343,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             return int(args.func(args))
         except UsageError as exc:
             command.error(str(exc))
-        except ModelNotSavedError as exc:
+        except (ModelNotSavedError, ResultNotSavedError) as exc:
             print(f"{command.prog}: error: {exc}", file=sys.stderr)
+            return 1
+        except OSError as exc:  # an analysis file, a log: the folder changed under the run
+            if exc.filename is None:
+                raise
+            print(
+                f"{command.prog}: error: cannot write {exc.filename} ({exc.strerror or exc}); "
+                "the trials finished so far are stored and a rerun of the same command resumes",
+                file=sys.stderr,
+            )
             return 1
 
 

@@ -30,7 +30,6 @@ of the real samples, no greedy evaluation) and writes the same tables.
 from __future__ import annotations
 
 import argparse
-import pickle
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -539,8 +538,14 @@ def reproduce_sac(seeds: int, out: Path, smoke: bool = False) -> list[str]:
     cached under ``out/trials`` as ``mfrl reproduce`` caches them."""
     from tqdm.auto import tqdm
 
-    from mf_agents.experiments.backends import load_result, result_path
+    from mf_agents.experiments.backends import (
+        check_no_legacy_results,
+        load_result,
+        result_path,
+        store_result,
+    )
 
+    check_no_legacy_results(out)
     budgets = _SAC_SMOKE if smoke else SAC_BUDGETS
     trials = _trials(budgets, "sac", list(range(seeds)), "deep-sac", smoke)
     results = []
@@ -550,10 +555,7 @@ def reproduce_sac(seeds: int, out: Path, smoke: bool = False) -> list[str]:
             results.append(load_result(path))
             continue
         r = run_reward_trial(t)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_bytes(pickle.dumps(r))
-        tmp.replace(path)
+        store_result(path, r)
         results.append(r)
     return _analyse(
         results,

@@ -151,8 +151,9 @@ class LearnerParameterError(UsageError):
 
 
 class ModelNotSavedError(OSError):
-    """A run's ``model.zip`` could not be written (its ``progress.csv`` and ``switches.csv``
-    were written as it went)."""
+    """A run's ``model.zip`` could not be written, or was not where the run looked (SB3's save
+    writes ``model.zip_2`` when ``model.zip`` is a folder): its ``progress.csv`` and
+    ``switches.csv`` were written as it went."""
 
 
 class TopRewards(gym.Wrapper[Any, Any, Any, Any]):
@@ -331,11 +332,18 @@ def _run(trial: Trial, out_dir: str | None) -> Result:
 def _save_model(model: Any, out: Path) -> None:
     """``model.zip``, written last: the logs and switches are on disk already."""
     path = out / "model.zip"
+    kept = f"{out / 'progress.csv'} and {out / 'switches.csv'} hold what the run measured"
+    if path.is_dir():  # SB3 would write model.zip_2 instead, and the run would report model.zip
+        raise ModelNotSavedError(f"could not write {path}: it is a folder; {kept}")
+    before = path.stat().st_mtime_ns if path.exists() else None
     try:
         model.save(path)
     except OSError as exc:
-        kept = f"{out / 'progress.csv'} and {out / 'switches.csv'} hold what the run measured"
         raise ModelNotSavedError(f"could not write {path}: {exc}; {kept}") from exc
+    if not path.is_file() or path.stat().st_mtime_ns == before:
+        others = sorted(p.name for p in out.glob("model.zip*") if p != path)
+        where = f" (the folder holds {', '.join(others)})" if others else ""
+        raise ModelNotSavedError(f"the learner's save did not write {path}{where}; {kept}")
 
 
 @dataclass(frozen=True)

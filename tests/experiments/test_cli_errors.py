@@ -17,8 +17,10 @@ from mf_agents.experiments.backends import (
     CorruptResultWarning,
     StaleResultWarning,
     code_version,
+    load_result,
     result_path,
     run_trials,
+    save_result,
 )
 from mf_agents.experiments.callbacks import SwitchLog
 from mf_agents.experiments.cli import main, reproduce
@@ -198,12 +200,12 @@ def test_results_cached_by_other_code_are_reused_and_counted(tmp_path: Path) -> 
     trial = Trial("t", "gpq-mfrl", "mf_gym/ChainWalk-v0", 30, 0, eval_every=10)
     run_trials([trial], tmp_path, progress=False)
     path = result_path(tmp_path, trial)
-    assert pickle.loads(path.read_bytes())["code"] == code_version()
+    assert load_result(path)["code"] == code_version()
     ran: list[Trial] = []
     with warnings.catch_warnings():
         warnings.simplefilter("error", StaleResultWarning)  # the same code: no warning
         run_trials([trial], tmp_path, progress=False, on_run=ran.append)
-    path.write_bytes(pickle.dumps({**pickle.loads(path.read_bytes()), "code": "other"}))
+    save_result({**load_result(path), "code": "other"}, path)
     with pytest.warns(StaleResultWarning, match=r"1 of the 1 cached trials .* other"):
         (again,) = run_trials([trial], tmp_path, progress=False, on_run=ran.append)
     assert ran == [] and again["code"] == "other"  # the cached file, not a new run
@@ -222,3 +224,129 @@ def test_reproduce_warns_in_one_line_on_an_empty_cache_file(
     err = [ln for ln in capsys.readouterr().err.splitlines() if "mfrl: warning" in ln]
     assert len(err) == 1 and str(path) in err[0] and "EOFError" in err[0]
     assert path.stat().st_size > 0
+
+
+# ---------------------------------------------------------------------- issue 30: data, not code
+class _Payload:
+    """A pickle that, when unpickled, writes ``marker``: what a shared results folder could hold."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (Path.write_text, (self.marker, "ran"))
+
+
+def _tiny(seed: int = 0) -> Trial:
+    return Trial("t", "gpq-mfrl", "mf_gym/ChainWalk-v0", 20, seed, eval_every=10)
+
+
+def test_a_crafted_pickle_in_trials_is_refused_and_nothing_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mf_agents.experiments.backends import LegacyResultError
+
+    marker = tmp_path / "marker"
+    trials = tmp_path / "out" / "trials"
+    trials.mkdir(parents=True)
+    (trials / f"{_tiny().key}.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    ran: list[Trial] = []
+    with pytest.raises(LegacyResultError, match=r"pickles .*\(rm .*trials/\*\.pkl\).* rerun"):
+        run_trials([_tiny()], tmp_path / "out", progress=False, on_run=ran.append)
+    assert ran == [] and not marker.exists()
+    argv = ["reproduce", "value-change", "--smoke", "--seeds", "1", "--out", str(tmp_path / "out")]
+    line = _usage_error(argv, capsys)  # status 2, one line, nothing run
+    assert "not read, as a pickle can run any code" in line and not marker.exists()
+    assert sorted(p.name for p in trials.iterdir()) == [f"{_tiny().key}.pkl"]
+
+
+def test_a_pickle_under_the_new_name_is_not_unpickled_and_its_trial_reruns(tmp_path: Path) -> None:
+    marker = tmp_path / "marker"
+    path = result_path(tmp_path, _tiny())
+    path.parent.mkdir(parents=True)
+    path.write_bytes(pickle.dumps(_Payload(marker)))
+    ran: list[Trial] = []
+    with pytest.warns(CorruptResultWarning, match="holds a pickle, not a stored result: not read"):
+        run_trials([_tiny()], tmp_path, progress=False, on_run=ran.append)
+    assert ran == [_tiny()] and not marker.exists()
+    assert load_result(path)["trial"]["seed"] == 0  # now a stored result, read without pickle
+
+
+def test_a_stored_result_round_trips_arrays_tuples_and_numbers(tmp_path: Path) -> None:
+    import numpy as np
+
+    result = {
+        "curve": {"step": np.arange(3), "samples": np.ones((3, 2), dtype=np.int64)},
+        "trial": {"extras": ("levels",), "top_steps": None, "params": {"beta": [0.5]}},
+        "level_rewards": [np.zeros(0), np.array([1.5])],
+        "wall_time": np.float64(1.25),
+        "nan": float("nan"),
+        "keyed": {1: "one"},
+    }
+    save_result(result, tmp_path / "r.npz")
+    back = load_result(tmp_path / "r.npz")
+    assert back["trial"] == result["trial"] and back["keyed"] == {1: "one"}
+    assert np.array_equal(back["curve"]["samples"], result["curve"]["samples"])
+    assert back["curve"]["samples"].dtype == np.int64 and back["wall_time"] == 1.25
+    assert [len(r) for r in back["level_rewards"]] == [0, 1] and np.isnan(back["nan"])
+    with np.load(tmp_path / "r.npz", allow_pickle=False) as archive:  # nothing pickled in it
+        assert all(archive[name].dtype != object for name in archive.files)
+    with pytest.raises(TypeError, match="holds a _Payload"):
+        save_result({"x": _Payload(tmp_path / "m")}, tmp_path / "bad.npz")
+
+
+def _replace_fails_after(monkeypatch: pytest.MonkeyPatch, allowed: int) -> None:
+    """The trials folder turns read-only after ``allowed`` results are stored."""
+    import os
+    import types
+
+    from mf_agents.experiments import backends
+
+    calls = {"n": 0}
+
+    def replace(src: str, dst: str) -> None:
+        calls["n"] += 1
+        if calls["n"] > allowed:
+            raise PermissionError(13, "Permission denied", str(dst))
+        os.replace(src, dst)
+
+    proxy = types.SimpleNamespace(**{**vars(os), "replace": replace})
+    monkeypatch.setattr(backends, "os", proxy)
+
+
+def test_a_folder_turning_read_only_keeps_every_finished_trial(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mf_agents.experiments.backends import ResultNotSavedError
+
+    trials = [_tiny(0), _tiny(1), _tiny(2)]
+    _replace_fails_after(monkeypatch, allowed=1)
+    with pytest.raises(ResultNotSavedError, match=r"cannot store .* the 1 results stored .* kept"):
+        run_trials(trials, tmp_path, progress=False)
+    monkeypatch.undo()
+    names = sorted(p.name for p in (tmp_path / "trials").iterdir())
+    assert names == [result_path(tmp_path, trials[0]).name]  # whole, no temporary file left
+    ran: list[Trial] = []
+    results = run_trials(trials, tmp_path, progress=False, on_run=ran.append)
+    assert ran == trials[1:] and [r["trial"]["seed"] for r in results] == [0, 1, 2]
+
+
+def test_mfrl_reproduce_into_a_folder_turning_read_only_ends_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _replace_fails_after(monkeypatch, allowed=0)
+    argv = ["reproduce", "value-change", "--smoke", "--seeds", "1", "--jobs", "1"]
+    assert main([*argv, "--out", str(tmp_path)]) == 1
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ": error: " in ln]
+    assert len(err) == 1 and "cannot store a finished trial" in err[0] and "rerun" in err[0]
+
+
+def test_mfrl_run_reports_only_the_files_it_wrote(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "model.zip").mkdir()  # SB3's save would write model.zip_2 instead
+    assert main([*RUN, "--out", str(tmp_path)]) == 1
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and "model.zip: it is a folder" in err[0] and "progress.csv" in err[0]
+    assert "wrote" not in captured.out and not (tmp_path / "model.zip_2").exists()
