@@ -354,3 +354,48 @@ def test_find_wrapper() -> None:
     assert find_wrapper(env, CostPenalty) is None
     assert find_wrapper(env, TimeLimit) is env
     assert find_wrapper(env, MultiFidelityEnv) is env.unwrapped
+
+
+# ---------------------------------------------------------------------- issue 30: arguments
+@pytest.mark.parametrize("value", ["0.1", True, None, float("nan"), -1.0])
+def test_a_penalty_that_is_not_a_number_is_named(value: Any) -> None:
+    with pytest.raises(ValueError, match="cost_penalty must be a finite number >= 0"):
+        CostPenalty(make_chainwalk(), value)
+    with pytest.raises(ValueError, match="switch_penalty must be a finite number >= 0"):
+        AgentSwitchingWrapper(make_chainwalk(), switch_penalty=value)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"noise": "x"}, r"make_gridnav: noise must be a number \(default 0.0\), got str 'x'"),
+        ({"noise": float("nan")}, "noise must be a finite number"),
+        ({"diagonals": 1}, "diagonals must be True or False"),
+        ({"costs": "1,10"}, "costs must be one number per level"),
+    ],
+)
+def test_gym_make_names_a_keyword_of_the_wrong_kind(kwargs: dict[str, Any], match: str) -> None:
+    from mf_gym import ChainError
+
+    with pytest.raises(ChainError, match=match):
+        gym.make("mf_gym/GridNav-v0", **kwargs)
+
+
+def test_check_factory_kwargs_names_unknown_keywords_and_whole_numbers() -> None:
+    from mf_gym import ChainError
+    from mf_gym.wrappers.make import check_factory_kwargs
+
+    def factory(n: int = 10, costs: tuple[float, ...] = (1.0, 10.0)) -> None: ...
+
+    with pytest.raises(ChainError, match="f takes no keyword 'm'; it takes: n, costs"):
+        check_factory_kwargs(factory, {"m": 1}, "f")
+    with pytest.raises(ChainError, match="n must be a whole number"):
+        check_factory_kwargs(factory, {"n": 2.5}, "f")
+    with pytest.raises(ChainError, match=r"costs must be a sequence of finite numbers \(it holds"):
+        check_factory_kwargs(factory, {"costs": (1.0, "a")}, "f")
+    check_factory_kwargs(factory, {"n": 3, "costs": [1, 2]}, "f")
+
+
+def test_wrap_chain_refuses_what_is_not_a_chain() -> None:
+    with pytest.raises(TypeError, match="chain must be a MultiFidelityEnv, got"):
+        wrap_chain(gym.make("CartPole-v1"))  # type: ignore[arg-type]
