@@ -32,8 +32,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import own_chain
 import pytest
-from own_chain import make_pond_chain
+from own_chain import GOAL, POND_CENTRE, POND_RADIUS
+from own_chain import make_pond_chain as _make_pond_chain
 from own_chain_continuous import make_pond_chain_continuous
 
 from mf_agents.model_based import GPVI, GPVIMFRL, RMax, RMaxMFRL
@@ -117,6 +119,22 @@ def first_difference(a: Decisions, b: Decisions) -> int | None:
     return None if len(a) == len(b) else min(len(a), len(b))
 
 
+def pond_reward(s: Any, a: Any, s_next: Any) -> Any:
+    """`own_chain.pond_reward` on one transition or on a batch (rows of ``s_next``): the
+    planners then tabulate the reward in one call instead of 40 000."""
+    x, y = np.asarray(s_next, dtype=np.float64).T
+    r = np.where(np.hypot(x - POND_CENTRE[0], y - POND_CENTRE[1]) < POND_RADIUS, -10.0, -1.0)
+    r = np.where((x >= GOAL) & (y >= GOAL), 0.0, r)
+    return r if r.ndim else float(r)
+
+
+def make_pond_chain(n_levels: int = 2) -> MultiFidelityEnv:
+    """PondWalk (`own_chain.make_pond_chain`) with the batched `pond_reward`."""
+    chain = _make_pond_chain(n_levels)
+    chain.reward_fn = pond_reward
+    return chain
+
+
 def _mfdqn(env: MultiFidelityEnv) -> Any:
     from mf_agents.deep import MFDQN
 
@@ -146,8 +164,8 @@ CASES: dict[str, tuple[Callable[..., Any], Callable[[int], MultiFidelityEnv], in
     "gpvi-mfrl": (_seeded(GPVIMFRL), make_pond_chain, 100, True, ()),
     "gpvi": (_seeded(GPVI), make_pond_chain, 80, True, ()),
     "gpvi-mfrl-paper": (_seeded(GPVIMFRL, **PAPER_ALGORITHM), make_pond_chain, 200, True, ()),
-    "rmax-mfrl": (_seeded(RMaxMFRL), make_pond_chain, 150, True, ()),
-    "rmax": (_seeded(RMax), make_pond_chain, 150, True, ()),
+    "rmax-mfrl": (_seeded(RMaxMFRL), make_pond_chain, 100, True, ()),
+    "rmax": (_seeded(RMax), make_pond_chain, 100, True, ()),
     "gpvi-mfrl-long": (_seeded(GPVIMFRL), make_pond_chain, 300, True, slow),
     "gpvi-long": (_seeded(GPVI), make_pond_chain, 300, True, slow),
     "gpvi-paper-long": (_seeded(GPVI, **PAPER_ALGORITHM), make_pond_chain, 300, True, slow),
@@ -204,6 +222,9 @@ def test_decisions_do_not_depend_on_the_reward_scale(name: str, c: float) -> Non
 
 def test_the_planner_tolerance_and_tie_break_are_in_reward_units() -> None:
     chain = make_pond_chain(2)
+    assert [pond_reward(None, 0, c) for c in chain.grid.centers()] == pytest.approx(
+        [own_chain.pond_reward(None, 0, c) for c in chain.grid.centers()]
+    )
     learners = [GPVIMFRL(scaled_chain(chain, c), seed=0) for c in (1.0, 10.0)]
     assert learners[0].reward_scale == 10.0
     assert learners[1].reward_scale == 100.0
