@@ -16,6 +16,17 @@ chain that declares none, of the range of the rewards in the first ``learning_st
 (random actions at the lowest level, as DQN's ``learning_starts`` takes them anyway; no extra
 samples). σ is reported in Q units: the members' std times the span.
 
+**What is invariant to the reward scale.** Multiplying every reward and the declared range by
+``c > 0`` multiplies the span by ``c``, so the networks see the same inputs and targets (rewards
+over the span; on PondWalk × 10 and × 0.1 the very same float32 numbers) and train as they do
+on the original chain, Huber loss and Adam included; σ and the thresholds from the spread scale
+with ``c``, so the MF-DQN and MF-SAC decisions are unchanged
+(`tests/agents/test_reward_invariance.py`, slow). Not invariant: rewards whose quotient by the
+span rounds differently in float32 (decisions can part after a near tie), a ``beta``,
+``sigma_th`` or ``sigma_sum_th`` you pass (reward units), and SB3's own learners in the
+baselines (``Direct(DQN)`` trains on raw rewards: on PondWalk × 10 its decisions part within 200
+samples).
+
 **Thresholds.** At that moment, before the first gradient step, the learner measures ``σ_0``, the
 mean std of the lowest level's ensemble over the pairs in its buffer, and sets σ_th and
 σ_th^sum from it ([`thresholds_from_spread`][mf_agents.deep.ensemble.thresholds_from_spread]):

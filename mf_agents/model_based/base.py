@@ -98,6 +98,14 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         **kwargs: ``sigma_th``, ``sigma_sum_th``, ``window``, ``gamma``, ``switching_rule`` and
             the SB3 options of the base class.
 
+    **Reward units.** Multiplying every reward (and ``reward_fn``) by ``c > 0`` leaves the
+    decisions unchanged (`tests/agents/test_reward_invariance.py`): ``v_max`` scales with the
+    rewards, and the named planners' tolerance, the tie-break between actions and GP-VI-MFRL's
+    doubt margin are fractions of `reward_scale`, the largest ``|R|`` of the tabulated reward
+    (tolerance `reward_scale` / `DEFAULT_TOL_DIVISOR`, GridNav's 1e-3). A given ``v_max``,
+    ``beta`` or your own ``planner`` factory's tolerance are in reward units: scale them with
+    the rewards.
+
     Raises:
         ValueError: When ``beta`` has the wrong length or a negative entry, ``v_max`` is not
             finite, the grid does not fit the observation space, or neither the learner nor the

@@ -134,6 +134,13 @@ class GPQMFRL(MultiFidelityAlgorithm):
     so that they lie as densely in length scales as the paper's chain's do under its kernel
     (`derive_reach`; LaserNav180 climbs with it and never did without).
 
+    **Reward units.** With the derived defaults, multiplying every reward and the declared
+    range by ``c > 0`` scales the prior, thresholds, kernel signal and noise std and the
+    tie-break between actions (the span / `TIE_DIVISOR`) with it, so the decisions are the same
+    (declared or probed range, cross-fidelity included; `tests/agents/test_reward_invariance.py`).
+    What you pass yourself (``sigma_th``, ``q_init``, ``kernel``, ``beta``) is in reward units,
+    and fitted hyperparameters (``"batch"``, ``"online"``) are not checked for it.
+
     Args:
         env: The chain, e.g. ``gym.make("mf_gym/LaserNav-v0")``.
         sigma_th: σ_th (std of ``Q̂``; default derived from the reward range, see above).
