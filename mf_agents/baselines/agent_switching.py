@@ -26,7 +26,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback
 from mf_agents.baselines.pinned import chain_of
 from mf_agents.baselines.wrapped import WrappedLearner
 from mf_agents.common.callbacks import FidelityLogger, merge_callbacks
-from mf_agents.common.validation import check_finite, check_integer
+from mf_agents.common.validation import check_finite, check_integer, check_keywords
 from mf_gym import MultiFidelityEnv
 from mf_gym.wrappers import AgentSwitchingWrapper, CostPenalty, find_wrapper
 
@@ -181,6 +181,7 @@ class AgentSwitching(WrappedLearner):
         self.chain = chain_of(self.env)
         self.max_consecutive_switches = self._switch_bound(self.env)
         self.chain.reset_accounting()
+        check_keywords(learner_class.__init__, learner_kwargs, learner_class.__name__)
         self.model: BaseAlgorithm = learner_class(policy, self.env, **learner_kwargs)
 
     @staticmethod

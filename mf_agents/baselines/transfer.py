@@ -25,7 +25,7 @@ from mf_agents.baselines.scripted import act_without_learning
 from mf_agents.baselines.wrapped import WrappedLearner
 from mf_agents.common.base import MultiFidelityAlgorithm
 from mf_agents.common.callbacks import FidelityLogger, merge_callbacks
-from mf_agents.common.validation import check_integer
+from mf_agents.common.validation import check_integer, check_keywords
 
 __all__ = ["Direct", "Frozen", "SingleFidelityBaseline", "Transferred"]
 
@@ -101,6 +101,7 @@ class SingleFidelityBaseline(WrappedLearner):
             learner_kwargs.setdefault("top_only", True)
             self.model: BaseAlgorithm = learner_class(self.view, **learner_kwargs)
         else:
+            check_keywords(learner_class.__init__, learner_kwargs, learner_class.__name__)
             self.model = learner_class(policy, self.view, **learner_kwargs)
 
     # ------------------------------------------------------------------ SB3-like surface

@@ -185,9 +185,12 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
     run and a new exploration schedule.
 
     Raises:
-        TypeError: When ``env`` is not a chain.
+        TypeError: When ``env`` is not one chain (a vector env, another object) or
+            ``tensorboard_log`` is not a folder name.
         ValueError: On a non-finite or negative threshold, a window that is not a whole number
-            ≥ 1, ``gamma`` outside ``[0, 1)``, or a chain in agent-switching mode.
+            ≥ 1, ``gamma`` outside ``[0, 1)``, ``top_only`` / ``cost_aware`` not a bool,
+            ``stats_window_size`` / ``verbose`` / ``seed`` not a whole number in range, or a
+            chain in agent-switching mode.
     """
 
     policy_aliases: ClassVar[dict[str, type[Any]]] = {"GreedyPolicy": GreedyPolicy}
@@ -218,6 +221,17 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         self._check_env_argument(env)
         if isinstance(env, gym.Env):
             self._check_chain(env)
+        stats_window_size = check_integer("stats_window_size", stats_window_size, minimum=1)
+        verbose = check_integer("verbose", verbose, minimum=0)
+        for flag, value in (("top_only", top_only), ("cost_aware", cost_aware)):
+            if not isinstance(value, bool | np.bool_):
+                raise ValueError(f"{flag} must be True or False, got {value!r}")
+        if tensorboard_log is not None and not isinstance(tensorboard_log, str | Path):
+            raise TypeError(
+                f"tensorboard_log must be a folder (a str or Path) or None, got {tensorboard_log!r}"
+            )
+        if seed is not None:
+            seed = check_integer("seed", seed, minimum=0)
         if switching_rule is not None and not isinstance(switching_rule, SwitchingRuleLike):
             raise TypeError(
                 f"switching_rule must have before_action, after_action, record, arrive and "

@@ -7,13 +7,20 @@ a planner that fails thirty samples later.
 
 from __future__ import annotations
 
+import inspect
 import numbers
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["check_finite", "check_integer", "check_integers", "check_observation"]
+__all__ = [
+    "check_finite",
+    "check_integer",
+    "check_integers",
+    "check_keywords",
+    "check_observation",
+]
 
 
 def check_finite(
@@ -108,3 +115,58 @@ def check_observation(name: str, obs: Any) -> None:
     arr = np.asarray(obs)
     if arr.dtype.kind in "fc" and not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} holds NaN or infinite values: {arr.tolist()}")
+
+
+def _kind(annotation: Any) -> str | None:
+    """The kind a parameter's annotation asks for, when it is a simple one (``None``: other)."""
+    text = annotation if isinstance(annotation, str) else str(annotation)
+    text = text.replace("<class '", "").replace("'>", "").replace(" ", "")
+    simple = {"int": "int", "float": "float", "bool": "bool"}
+    if text in simple:
+        return simple[text]
+    if text.startswith("float|") and "Callable" in text:
+        return "float-or-schedule" + ("-or-none" if text.endswith("|None") else "")
+    if text.startswith("dict[") and text.endswith("|None"):
+        return "dict-or-none"
+    return None
+
+
+def check_keywords(target: Callable[..., Any], kwargs: Mapping[str, Any], who: str) -> None:
+    """Check keyword arguments for ``target`` (an SB3 class's ``__init__``, say) against the
+    kinds its annotations name, before it fails on them deep inside: ``int`` takes a whole
+    number, ``float`` a finite number, ``bool`` a bool, ``float | Callable`` (SB3's schedules)
+    a finite number or a callable, ``dict | None`` (``policy_kwargs``) a dict or ``None``.
+    Parameters with other annotations, and ranges, are ``target``'s to check.
+
+    Raises:
+        ValueError: Naming ``who``, the keyword, its kind and the value.
+
+    Example:
+        >>> from stable_baselines3 import DQN
+        >>> check_keywords(DQN.__init__, {"buffer_size": 1000, "gamma": 0.9}, "DQN")
+        >>> check_keywords(DQN.__init__, {"buffer_size": "1e6"}, "DQN")
+        Traceback (most recent call last):
+        ...
+        ValueError: DQN: buffer_size must be a whole number, got str '1e6'
+    """
+    params = inspect.signature(target).parameters
+    for key, value in kwargs.items():
+        p = params.get(key)
+        kind = None if p is None else _kind(p.annotation)
+        if kind is None:
+            continue
+        number = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+        finite = number and bool(np.isfinite(float(value)))
+        if kind == "bool":
+            ok, what = isinstance(value, bool | np.bool_), "True or False"
+        elif kind == "int":
+            ok, what = finite and float(value).is_integer(), "a whole number"
+        elif kind == "float":
+            ok, what = finite, "a finite number"
+        elif kind.startswith("float-or-schedule"):
+            none = kind.endswith("-or-none") and value is None
+            ok, what = finite or callable(value) or none, "a finite number or a schedule"
+        else:
+            ok, what = value is None or isinstance(value, Mapping), "a dict or None"
+        if not ok:
+            raise ValueError(f"{who}: {key} must be {what}, got {type(value).__name__} {value!r}")

@@ -92,7 +92,8 @@ def _kind_error(key: str, value: Any, default: Any) -> str | None:
 def check_factory_kwargs(build: Callable[..., Any], kwargs: Mapping[str, Any], who: str) -> None:
     """Refuse a keyword that ``build`` does not take, or a value of another kind than its
     default (a string for a number, NaN for a finite number, a float for a whole number,
-    a string for a sequence of numbers), naming the keyword.
+    a string for a sequence of numbers; not a dict where the annotation asks for a dict),
+    naming the keyword.
 
     Raises:
         ChainError: Naming the keyword, what it should be and what it got.
@@ -109,6 +110,14 @@ def check_factory_kwargs(build: Callable[..., Any], kwargs: Mapping[str, Any], w
         if p.default is inspect.Parameter.empty:
             continue
         wrong = _kind_error(key, value, p.default)
+        annotation = str(p.annotation).replace(" ", "")
+        if (
+            wrong is None
+            and p.default is None
+            and annotation.startswith(("dict", "Mapping", "collections.abc.Mapping"))
+            and not (value is None or isinstance(value, Mapping))
+        ):
+            wrong = "a dict or None"
         if wrong is not None:
             raise ChainError(
                 f"{who}: {key} must be {wrong} (default {p.default!r}), got "
