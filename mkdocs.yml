@@ -17,6 +17,7 @@ nav:
   - Getting started: getting-started.md
   - Concepts: concepts.md
   - Architecture: architecture.md
+  - Bad input: bad-input.md
   - Chains: chains.md
   - Chains from Gymnasium environments: chains-from-gymnasium.md
   - Learners:

@@ -2,7 +2,11 @@
 
 Each case is a defect found from outside (issue 14) or one added beside it; the chain's and the
 agent-switching wrapper's own cases are in ``test_core.py``, ``test_wrappers.py`` and
-``agents/test_agent_switching.py``; the CLI's in ``experiments/test_cli_errors.py``.
+``agents/test_agent_switching.py``; the CLI's in ``experiments/test_cli_errors.py``; the deep
+learners' in ``agents/test_mf_deep.py``; the property over every registered learner and chain
+factory in ``test_argument_properties.py``. ``docs/bad-input.md`` lists the classes of input
+covered and where each is tested (here: learners' values, vector envs, archives given to
+``load``).
 """
 
 from __future__ import annotations
