@@ -13,9 +13,12 @@
 
     cartpole = mf_gym.shifted_chain("CartPole-v1", levels=[{"length": 0.8}, {}], costs=[1, 100])
     # any Gymnasium environment, shifted per level (mf_gym.shift); a suite: mf_gym.suite
+
+    chain = mf_gym.random_chain(7, "nav", n_levels=3)   # a chain drawn from a seed
 """
 
 from mf_gym.core import ChainError, InvalidObservationError, MultiFidelityEnv
+from mf_gym.envs.random import GeneratedChain, random_chain
 from mf_gym.registration import CHAIN_IDS, LEVEL_IDS, register_all
 from mf_gym.shift import Shift, ShiftedLevel, shifted_chain
 from mf_gym.spaces import CellCenterMap, Grid, IdentityMap, StateMap
@@ -28,6 +31,7 @@ __all__ = [
     "CellCenterMap",
     "ChainError",
     "CostPenalty",
+    "GeneratedChain",
     "Grid",
     "IdentityMap",
     "InvalidObservationError",
@@ -36,6 +40,7 @@ __all__ = [
     "ShiftedLevel",
     "StateMap",
     "find_wrapper",
+    "random_chain",
     "register_all",
     "shifted_chain",
 ]

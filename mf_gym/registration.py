@@ -59,6 +59,9 @@ ENV_SPECS: tuple[EnvSpec, ...] = (
     _chain("Highway", "mf_gym.envs.highway:make_highway", None),
     _level("Highway-Fast", "mf_gym.envs.highway:HighwayFast", None),
     _level("Highway-Full", "mf_gym.envs.highway:HighwayFull", None),
+    # Chains drawn at random from a seed (mf_gym.envs.random): gym.make(id, seed=7, n_levels=3).
+    _chain("RandomNav", "mf_gym.envs.random:make_random_nav", None),
+    _chain("RandomControl", "mf_gym.envs.random:make_random_control", None),
     # The suite: shifted versions of Gymnasium environments (mf_gym.suite; levels truncate
     # episodes themselves, as the environments they are made from do).
     *(_chain(name, "mf_gym.suite:make_suite_chain", None, suite_name=name) for name in SUITE),

@@ -26,7 +26,14 @@ if TYPE_CHECKING:
     from mf_agents.experiments.trials import Trial
     from mf_gym import MultiFidelityEnv
 
-__all__ = ["SWITCH_FIELDS", "GreedyEvaluation", "SwitchLog", "probe_grid", "switch_record"]
+__all__ = [
+    "STOP_EXTRA",
+    "SWITCH_FIELDS",
+    "GreedyEvaluation",
+    "SwitchLog",
+    "probe_grid",
+    "switch_record",
+]
 
 #: The columns of ``switches.csv`` (and the keys of a result's ``switches`` records).
 SWITCH_FIELDS = ("step", "from_level", "to_level", "reason")
@@ -38,6 +45,10 @@ PROBE_FRACTIONS = (0.2, 0.6, 1.0)
 PROBE_SECTORS = 7
 #: Random-walk observations the ``levels`` extra falls back to when the grid does not apply.
 N_PROBES = 32
+#: The extra that stops a trial once its greedy return reaches the chain's near-optimal return
+#: (chains with a reference, `mf_gym.random_chain`); the policy is then evaluated only after new
+#: top-level samples.
+STOP_EXTRA = "stop_near_optimal"
 
 
 def probe_grid(space: gym.spaces.Space[Any]) -> NDArray[np.float64] | None:
@@ -128,8 +139,21 @@ class GreedyEvaluation(BaseCallback):
         self.s0 = self.eval_env.reset(seed=trial.seed + 10_000)[0]
         self.records: list[dict[str, Any]] = []
         self.probes = self._probe_states(eval_env) if "levels" in trial.extras else None
+        self.stop_return = self._stop_return(eval_env) if STOP_EXTRA in trial.extras else None
+        self.reached: dict[str, Any] | None = None
         self.start = time.perf_counter()
         self._last = -1
+
+    @staticmethod
+    def _stop_return(env: gym.Env) -> float:
+        """The near-optimal return of a chain that has a reference (`mf_gym.GeneratedChain`)."""
+        reference = getattr(env.unwrapped, "reference", None)
+        if not callable(reference):
+            raise ValueError(
+                f"the {STOP_EXTRA!r} extra needs a chain with a reference return "
+                f"(mf_gym.random_chain), got {type(env.unwrapped).__name__}"
+            )
+        return float(reference().near_optimal)
 
     def _probe_states(self, env: gym.Env) -> Any:
         """The paper's probe grid (`probe_grid`; at most ``trial.max_probes`` of it, evenly
@@ -185,6 +209,10 @@ class GreedyEvaluation(BaseCallback):
         samples = np.asarray(self.chain.samples_per_fidelity, dtype=np.int64)
         if int(samples.sum()) == self._last:
             return
+        if self.stop_return is not None and self.records:
+            # judged on top-level samples: the policy is only checked again once it has new ones
+            if int(samples[self.top]) == self.records[-1]["top"]:
+                return
         self._last = int(samples.sum())
         # the learner that calls back: a baseline's inner learner (GPQ, DQN) for a baseline
         model = self.model
@@ -205,6 +233,9 @@ class GreedyEvaluation(BaseCallback):
             rec["sum_v"] = [float(x) for x in stats["sum_v"]]
             rec["mean_std"] = [float(x) for x in stats["mean_std"]]
         self.records.append(rec)
+        if self.stop_return is not None and self.reached is None:
+            if rec["greedy_return"] >= self.stop_return:
+                self.reached = rec
 
     def _on_training_start(self) -> None:
         if not self.records:
@@ -214,6 +245,8 @@ class GreedyEvaluation(BaseCallback):
         samples = np.asarray(self.chain.samples_per_fidelity)
         if int(samples.sum()) % self.trial.eval_every == 0:
             self.record()
+        if self.reached is not None:
+            return False
         top_steps = self.trial.top_steps
         return not (top_steps is not None and samples[self.top] >= top_steps)
 

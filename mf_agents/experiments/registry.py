@@ -56,6 +56,8 @@ CHAINS: tuple[str, ...] = (
     "mf_gym/LaserNav180-v0",
     "mf_gym/LaserNavOpen-v0",
     "mf_gym/Highway-v0",
+    "mf_gym/RandomNav-v0",
+    "mf_gym/RandomControl-v0",
     *(f"mf_gym/{name}-v0" for name in _SUITE),
 )
 
@@ -342,6 +344,7 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "cross_fidelity",
     "deep",
     "suite",
+    "random_chains",
 )
 
 

@@ -1,0 +1,323 @@
+"""``random-chains``: do the defaults travel? Each learner pair on chains nobody looked at.
+
+Chains come from `mf_gym.random_chain` (RandomNav and RandomControl, 2 and 3 levels, reward
+range declared or not, in turn: chain ``i`` is family ``i mod 2``, ``2 + (i // 2) mod 2``
+levels, range declared when ``(i // 4)`` is even). Two sets of generator seeds:
+
+* ``random-chains-tune``: seeds ``0, 1, 2, …``, the chains defaults may be chosen on;
+* ``random-chains``: seeds ``HELDOUT_BASE + i``, held out: drawn once at random and not looked
+  at while a default was chosen. A change of default is kept only if these numbers say so.
+
+On every chain each learner runs with its defaults (and the paper's variants beside them) until
+its greedy policy at the top reaches the chain's near-optimal return (`mf_gym.envs.random.
+reference`: 10 % of the way from the reference return down to chance), or until ``TOP_BUDGET``
+real (top-level) samples. Per pair — the multi-fidelity learner against its single-level
+version — the summary gives the share of chains where the multi-fidelity learner gets there
+with fewer real samples, the median ratio of real samples with a bootstrap CI over chains, and
+the share where it fails while the single-level learner succeeds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mf_agents.experiments.trials import Experiment, Result, Trial
+
+__all__ = [
+    "HELDOUT_BASE",
+    "PAIRS",
+    "TOP_BUDGET",
+    "TOTAL_BUDGET",
+    "chain_of",
+    "chain_trials",
+    "pair_rows",
+]
+
+#: First generator seed of the held-out chains: drawn with ``numpy.random.SeedSequence()``
+#: on 2026-12-22, before any chain of this set was run.
+HELDOUT_BASE = 360_226
+#: Smoke runs draw their chains this far above the set's seeds.
+SMOKE_OFFSET = 10_000_000
+#: Real (top-level) samples a learner may take on one chain.
+TOP_BUDGET = 1500
+#: Samples over all levels a multi-fidelity learner may take.
+TOTAL_BUDGET = 4000
+#: Samples between two checks of the greedy policy (only after new top-level samples).
+EVAL_EVERY = 25
+#: Greedy episodes per check.
+EVAL_EPISODES = 3
+
+#: The learners by label: (command-line learner, parameters).
+LEARNERS: dict[str, tuple[str, dict[str, Any]]] = {
+    "GP-VI-MFRL": ("gpvi-mfrl", {}),
+    "GP-VI": ("gpvi", {}),
+    "GP-VI-MFRL (paper)": ("gpvi-mfrl", {"self_correcting": False, "fit_kernel": False}),
+    "GP-VI (paper)": ("gpvi", {"fit_kernel": False}),
+    "GP-VI-MFRL (cross-fidelity)": ("gpvi-mfrl", {"cross_fidelity": True}),
+    "GPQ-MFRL": ("gpq-mfrl", {}),
+    "GPQ": ("gpq", {}),
+    "GPQ-MFRL (paper)": ("gpq-mfrl", {"prior_from_below": False}),
+    "GPQ-MFRL (cross-fidelity)": ("gpq-mfrl", {"cross_fidelity": True}),
+}
+
+#: (multi-fidelity label, single-level label) per comparison.
+PAIRS: tuple[tuple[str, str], ...] = (
+    ("GP-VI-MFRL", "GP-VI"),
+    ("GP-VI-MFRL (paper)", "GP-VI (paper)"),
+    ("GP-VI-MFRL (cross-fidelity)", "GP-VI"),
+    ("GPQ-MFRL", "GPQ"),
+    ("GPQ-MFRL (paper)", "GPQ"),
+    ("GPQ-MFRL (cross-fidelity)", "GPQ"),
+)
+
+_IDS = {"nav": "mf_gym/RandomNav-v0", "control": "mf_gym/RandomControl-v0"}
+
+
+def chain_of(index: int, base: int) -> tuple[str, dict[str, Any]]:
+    """The ``index``-th chain of a set starting at seed ``base``: ``(env_id, env_kwargs)``."""
+    family = ("nav", "control")[index % 2]
+    kwargs = {
+        "seed": int(base + index),
+        "n_levels": 2 + (index // 2) % 2,
+        "declare_range": (index // 4) % 2 == 0,
+    }
+    return _IDS[family], kwargs
+
+
+def chain_trials(
+    experiment: str,
+    base: int,
+    n_chains: int,
+    smoke: bool,
+    labels: Sequence[str] | None = None,
+) -> list[Trial]:
+    """Every learner of ``labels`` (default all) on chains ``0 … n_chains-1`` of a set."""
+    top, total = (40, 80) if smoke else (TOP_BUDGET, TOTAL_BUDGET)
+    if smoke:  # chains of neither set: a smoke run looks at no chain of the protocol
+        base += SMOKE_OFFSET
+    out = []
+    for i in range(n_chains):
+        env_id, kwargs = chain_of(i, base)
+        for label in labels or LEARNERS:
+            learner, params = LEARNERS[label]
+            multi = "mfrl" in learner
+            out.append(
+                Trial(
+                    experiment,
+                    learner,
+                    env_id,
+                    total if multi else top,
+                    0,
+                    env_kwargs=kwargs,
+                    params=params,
+                    label=label,
+                    top_steps=top,
+                    eval_every=10 if smoke else EVAL_EVERY,
+                    eval_episodes=1 if smoke else EVAL_EPISODES,
+                    extras=("stop_near_optimal",),
+                )
+            )
+    return out
+
+
+def _outcome(result: Result) -> tuple[bool, int]:
+    """Whether the run reached near-optimal, and its real samples until then (all it took
+    when it did not: a lower bound)."""
+    curve = result["curve"]
+    top = np.asarray(curve["top"], dtype=np.int64)
+    returns = np.asarray(curve["greedy_return"], dtype=np.float64)
+    stop = result.get("stop_return")
+    if stop is None:
+        stop = _near_optimal(result["trial"])
+    hit = np.flatnonzero(returns >= stop)
+    if len(hit):
+        return True, int(top[hit[0]])
+    return False, int(result["samples_per_fidelity"][-1])
+
+
+def _near_optimal(trial: dict[str, Any]) -> float:
+    import gymnasium as gym
+
+    import mf_gym  # noqa: F401  (registers the chains)
+
+    env = gym.make(trial["env_id"], **trial["env_kwargs"])
+    return float(env.unwrapped.reference().near_optimal)  # type: ignore[attr-defined]
+
+
+def _chain_key(trial: dict[str, Any]) -> tuple[str, int]:
+    return trial["env_id"], int(trial["env_kwargs"]["seed"])
+
+
+def _median_ci(values: Sequence[float], n_boot: int = 5000, seed: int = 0) -> tuple[float, ...]:
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 0:
+        return (float("nan"),) * 3
+    rng = np.random.default_rng(seed)
+    meds = np.median(v[rng.integers(v.size, size=(n_boot, v.size))], axis=1)
+    low, high = np.percentile(meds, [2.5, 97.5])
+    return float(np.median(v)), float(low), float(high)
+
+
+def pair_rows(
+    outcomes: dict[str, dict[tuple[str, int], tuple[bool, int]]],
+    pairs: Sequence[tuple[str, str]] = PAIRS,
+    subset: Any = None,
+) -> list[dict[str, str]]:
+    """The summary's rows: per pair, over the chains both learners ran on (``subset(key)``
+    picks some).
+
+    A chain counts as *fewer* when the multi-fidelity learner reaches near-optimal and the
+    single-level one does not, or does with more real samples. The ratio is the multi-fidelity
+    learner's real samples over the single-level one's (at least 1 each), a run that never got
+    there counting all it took; chains where neither got there have no ratio.
+    """
+    rows = []
+    for mf, single in pairs:
+        if mf not in outcomes or single not in outcomes:
+            continue
+        keys = sorted(set(outcomes[mf]) & set(outcomes[single]))
+        if subset is not None:
+            keys = [k for k in keys if subset(k)]
+        if not keys:
+            continue
+        fewer = fails = both_fail = 0
+        ratios = []
+        for k in keys:
+            (ok_m, n_m), (ok_s, n_s) = outcomes[mf][k], outcomes[single][k]
+            fewer += ok_m and (not ok_s or n_m < n_s)
+            fails += (not ok_m) and ok_s
+            if ok_m or ok_s:
+                ratios.append(max(n_m, 1) / max(n_s, 1))
+            else:
+                both_fail += 1
+        med, low, high = _median_ci(ratios)
+        n = len(keys)
+        rows.append(
+            {
+                "pair": f"{mf} / {single}",
+                "chains": str(n),
+                "fewer real samples": f"{100.0 * fewer / n:.0f} %",
+                "fails where single succeeds": f"{100.0 * fails / n:.0f} %",
+                "median ratio [95 % CI]": f"{med:.2f} [{low:.2f}, {high:.2f}]",
+                "reached (MF / single)": (
+                    f"{sum(outcomes[mf][k][0] for k in keys)} / "
+                    f"{sum(outcomes[single][k][0] for k in keys)}"
+                ),
+                "neither": str(both_fail),
+            }
+        )
+    return rows
+
+
+def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
+    from mf_agents.experiments import plotting
+
+    outcomes: dict[str, dict[tuple[str, int], tuple[bool, int]]] = {}
+    per_chain: dict[tuple[str, int], dict[str, Any]] = {}
+    for r in results:
+        t = r["trial"]
+        label = t["label"] or t["learner"]
+        key = _chain_key(t)
+        ok, n = _outcome(r)
+        outcomes.setdefault(label, {})[key] = (ok, n)
+        row = per_chain.setdefault(
+            key,
+            {
+                "family": "nav" if "Nav" in t["env_id"] else "control",
+                "chain_seed": key[1],
+                "levels": t["env_kwargs"]["n_levels"],
+                "range_declared": t["env_kwargs"]["declare_range"],
+            },
+        )
+        row[f"{label}: real samples"] = n if ok else f">={n}"
+        row[f"{label}: samples per level"] = "/".join(str(x) for x in r["samples_per_fidelity"])
+    plotting.write_csv(out / f"{name}_chains.csv", per_chain.values())
+    rows = pair_rows(outcomes)
+    for title, pick in (
+        ("nav", lambda k: "Nav" in k[0]),
+        ("control", lambda k: "Control" in k[0]),
+        ("2 levels", lambda k: per_chain[k]["levels"] == 2),
+        ("3 levels", lambda k: per_chain[k]["levels"] == 3),
+        ("range declared", lambda k: per_chain[k]["range_declared"]),
+        ("range not declared", lambda k: not per_chain[k]["range_declared"]),
+    ):
+        for row in pair_rows(outcomes, PAIRS[:1] + PAIRS[3:4], subset=pick):
+            rows.append({**row, "pair": f"{row['pair']} ({title})"})
+    figure = _plot(outcomes, out, name)
+    notes = [
+        "Near-optimal: the greedy return at the top reaches the reference return less 10 % of "
+        "its distance to the random policy's (value iteration on the top's true dynamics). "
+        f"Budgets: {TOP_BUDGET} real samples, {TOTAL_BUDGET} in all for the multi-fidelity "
+        "learners. A ratio is the multi-fidelity learner's real samples over the single-level "
+        "one's; a run that never got there counts what it took (a bound); chains where "
+        "neither got there have none.",
+    ]
+    return plotting.write_summary(
+        out, f"{name}: defaults on generated chains", rows, notes, [figure], [f"{name}_chains.csv"]
+    )
+
+
+def _plot(
+    outcomes: dict[str, dict[tuple[str, int], tuple[bool, int]]], out: Path, name: str
+) -> str:
+    from mf_agents.experiments import plotting
+
+    pairs = [p for p in PAIRS if p[0] in outcomes and p[1] in outcomes]
+    fig, axes = plotting.subplots(width=7.0, height=1.0 + 0.55 * max(len(pairs), 1))
+    ax = axes[0, 0]
+    for y, (mf, single) in enumerate(pairs):
+        keys = sorted(set(outcomes[mf]) & set(outcomes[single]))
+        for k in keys:
+            (ok_m, n_m), (ok_s, n_s) = outcomes[mf][k], outcomes[single][k]
+            if not (ok_m or ok_s):
+                continue
+            ratio = max(n_m, 1) / max(n_s, 1)
+            colour = "tab:green" if ok_m else "tab:red"
+            ax.scatter(ratio, y + np.random.default_rng(k[1]).uniform(-0.2, 0.2), s=12, c=colour)
+        ratios = [
+            max(outcomes[mf][k][1], 1) / max(outcomes[single][k][1], 1)
+            for k in keys
+            if outcomes[mf][k][0] or outcomes[single][k][0]
+        ]
+        if ratios:
+            med, low, high = _median_ci(ratios)
+            ax.plot([low, high], [y, y], c="black", lw=2)
+            ax.scatter([med], [y], marker="|", s=200, c="black")
+    ax.axvline(1.0, c="grey", ls="--", lw=1)
+    ax.set_xscale("log")
+    ax.set_yticks(range(len(pairs)), [f"{m} / {s}" for m, s in pairs])
+    ax.set_xlabel("real samples to near-optimal, multi-fidelity / single-level (per chain)")
+    ax.set_title("green: MF reached; red: MF did not; bar: median, 95 % CI")
+    plotting.save(fig, out / f"{name}.png")
+    return f"{name}.png"
+
+
+def _heldout_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
+    return chain_trials("random-chains", HELDOUT_BASE, 2 if smoke else len(seeds), smoke)
+
+
+def _tune_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
+    return chain_trials("random-chains-tune", 0, 2 if smoke else len(seeds), smoke)
+
+
+EXPERIMENTS = (
+    Experiment(
+        "random-chains",
+        "defaults on held-out generated chains: each MF learner against its single-level "
+        "version (--seeds: number of chains)",
+        _heldout_trials,
+        lambda results, out: _analyse(results, out, "random_chains"),
+        32,
+    ),
+    Experiment(
+        "random-chains-tune",
+        "the same on the tuning chains (seeds 0, 1, ...), where defaults may be chosen",
+        _tune_trials,
+        lambda results, out: _analyse(results, out, "random_chains_tune"),
+        32,
+    ),
+)
