@@ -74,7 +74,7 @@ class ResultNotSavedError(OSError):
 
 
 # ---------------------------------------------------------------------- the stored format
-_ARRAY, _TUPLE, _DICT = "__array__", "__tuple__", "__dict__"
+_ARRAY, _TUPLE, _DICT, _REPR = "__array__", "__tuple__", "__dict__", "__repr__"
 _META = "result.json"
 
 
@@ -89,7 +89,9 @@ def _encode(value: Any, arrays: dict[str, np.ndarray]) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, dict):
-        if all(isinstance(k, str) for k in value) and not ({_ARRAY, _TUPLE, _DICT} & set(value)):
+        if all(isinstance(k, str) for k in value) and not (
+            {_ARRAY, _TUPLE, _DICT, _REPR} & set(value)
+        ):
             return {k: _encode(v, arrays) for k, v in value.items()}
         return {_DICT: [[_encode(k, arrays), _encode(v, arrays)] for k, v in value.items()]}
     if isinstance(value, tuple):
@@ -98,10 +100,9 @@ def _encode(value: Any, arrays: dict[str, np.ndarray]) -> Any:
         return [_encode(v, arrays) for v in value]
     if value is None or isinstance(value, bool | int | float | str):
         return value
-    raise TypeError(
-        f"a trial result holds a {type(value).__name__}, which is not stored (arrays, numbers, "
-        "strings, lists, tuples and dicts are)"
-    )
+    # anything else (a class in a trial's settings, say) is kept as its repr: text, not code,
+    # and the trial's measurements are not lost for it
+    return {_REPR: repr(value)}
 
 
 def _decode(value: Any, arrays: Any) -> Any:
@@ -119,6 +120,8 @@ def _decode(value: Any, arrays: Any) -> Any:
             return tuple(_decode(v, arrays) for v in value[_TUPLE])
         if _DICT in value:
             return {_hashable(_decode(k, arrays)): _decode(v, arrays) for k, v in value[_DICT]}
+        if _REPR in value:
+            return str(value[_REPR])
         return {k: _decode(v, arrays) for k, v in value.items()}
     return value
 
@@ -129,11 +132,9 @@ def _hashable(key: Any) -> Any:
 
 def save_result(result: Result, file: Any) -> None:
     """Write ``result`` to ``file`` (a path or a binary file object) as an ``.npz``: its arrays,
-    and a JSON text of the rest; nothing in it is pickled.
-
-    Raises:
-        TypeError: When the result holds something that is not data (an object, a function).
-    """
+    and a JSON text of the rest; nothing in it is pickled. Dicts, lists, tuples, numbers,
+    strings and ``None`` come back as they were (numpy scalars as Python numbers); anything
+    else (a class in a trial's settings) comes back as its ``repr``, a string."""
     arrays: dict[str, np.ndarray] = {}
     meta = json.dumps(_encode(result, arrays))
     np.savez(file, allow_pickle=False, **{_META: np.asarray(meta)}, **arrays)
@@ -242,7 +243,7 @@ def store_result(path: Path, result: Result) -> None:
     """
     result = {**result, "code": code_version()}
     buffer = io.BytesIO()
-    save_result(result, buffer)  # a result that is not data fails here, before any file
+    save_result(result, buffer)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

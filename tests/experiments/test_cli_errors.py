@@ -291,8 +291,8 @@ def test_a_stored_result_round_trips_arrays_tuples_and_numbers(tmp_path: Path) -
     assert [len(r) for r in back["level_rewards"]] == [0, 1] and np.isnan(back["nan"])
     with np.load(tmp_path / "r.npz", allow_pickle=False) as archive:  # nothing pickled in it
         assert all(archive[name].dtype != object for name in archive.files)
-    with pytest.raises(TypeError, match="holds a _Payload"):
-        save_result({"x": _Payload(tmp_path / "m")}, tmp_path / "bad.npz")
+    save_result({"x": _Payload(tmp_path / "m")}, tmp_path / "obj.npz")  # an object: its repr
+    assert load_result(tmp_path / "obj.npz")["x"].startswith("<") and not (tmp_path / "m").exists()
 
 
 def _replace_fails_after(monkeypatch: pytest.MonkeyPatch, allowed: int) -> None:
