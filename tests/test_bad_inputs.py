@@ -220,3 +220,13 @@ def test_a_path_without_suffix_loads_its_zip_or_names_both(archives: dict[str, P
 def test_a_vector_env_given_to_a_learner_gets_our_message() -> None:
     with pytest.raises(TypeError, match=r"vector env of 2 copies: .* exactly one chain"):
         GPQMFRL(gym.make_vec(CHAIN, num_envs=2))
+
+
+def test_a_baseline_load_of_what_is_not_a_zip_names_the_file(archives: dict[str, Path]) -> None:
+    from mf_agents.common.base import ArchiveError
+
+    for name in ("truncated", "text"):
+        with pytest.raises(ArchiveError, match=rf"{name}.zip: not a zip archive"):
+            Direct.load(archives[name])
+    with pytest.raises(ArchiveError, match=r"missing\.zip: no such file"):
+        Direct.load(archives["good"].with_name("missing.zip"))

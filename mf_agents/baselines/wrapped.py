@@ -132,8 +132,19 @@ class WrappedLearner(ABC):
 
         Raises:
             TypeError: When the archive holds another kind of baseline, or is not a baseline's.
+            ArchiveError: (a ``ValueError``) naming the file, when it is missing, not a zip or
+                truncated.
             ValueError: When ``env`` is a chain with another number of levels.
         """
+        from mf_agents.common.base import ArchiveError, _archive_file
+
+        if isinstance(path, str | Path):
+            path = _archive_file(path)
+            if not zipfile.is_zipfile(path):
+                raise ArchiveError(
+                    f"cannot load {path}: not a zip archive (truncated, or not "
+                    f"written by {cls.__name__}.save)"
+                )
         with zipfile.ZipFile(path) as archive:
             names = set(archive.namelist())
             if "baseline.json" not in names:
