@@ -96,8 +96,8 @@ def test_goal_is_reachable_at_the_top_and_declared_range_bounds_rewards() -> Non
 @pytest.mark.parametrize("family", FAMILIES)
 def test_reference_beats_chance(family: str) -> None:
     ref = mf_gym.random_chain(2, family, n_levels=2).reference()
-    assert ref.optimal > ref.random
-    assert ref.random < ref.near_optimal < ref.optimal
+    assert ref.optimal > ref.random and ref.optimal > ref.failure
+    assert ref.failure < ref.near_optimal < ref.optimal
 
 
 def test_registered_and_picklable() -> None:

@@ -12,7 +12,8 @@ is a set of chains nobody has looked at. Two families:
 Both observe their placeable state (position, or position and velocity) as a ``Box`` and carry
 the real world's reward function, terminal test and a planner grid, so every learner of
 `mf_agents` takes them. Every chain has a reference return (`GeneratedChain.reference`), from
-value iteration on the top level's true dynamics, which defines near-optimal per chain.
+value iteration on the top level's true dynamics, which defines near-optimal per chain
+(`mf_gym.envs.random.reference`).
 
 Registered as ``mf_gym/RandomNav-v0`` and ``mf_gym/RandomControl-v0``:
 ``gym.make("mf_gym/RandomNav-v0", seed=7, n_levels=3)``.
@@ -95,7 +96,8 @@ def _grid(task: NavTask | ControlTask) -> Grid:
 def _reference_cached(family: str, seed: int, n_levels: int, declare: bool) -> Reference:
     task = _draw(family, seed, n_levels, declare)
     n_actions = 4 if family == "nav" else 3
-    return reference_returns(lambda: _level(task, n_levels - 1), _grid(task), n_actions)
+    failure = task.max_steps * task.reward.r_step
+    return reference_returns(lambda: _level(task, n_levels - 1), _grid(task), n_actions, failure)
 
 
 def _reference(family: str, seed: int, n_levels: int, task: NavTask | ControlTask) -> Reference:

@@ -218,12 +218,13 @@ def draw_control(
     amplitude = float(rng.uniform(0.03, 0.12)) * length
     gravity = 9.8
     max_slope = amplitude * 2.0 * np.pi * frequency / length
-    ratio = float(rng.uniform(0.6, 1.6))  # push over the steepest slope's pull
+    ratio = float(rng.uniform(0.5, 1.4))  # push over the steepest slope's pull
     push = ratio * gravity * max_slope
     friction = float(rng.uniform(0.0, 0.5))
-    # a time step under which the cart at full push crosses the track in about 25 steps
     v_max = float(np.sqrt(2.0 * push * length)) * 0.8
-    dt = float(length / (v_max * rng.uniform(12.0, 25.0)))
+    # a time step in which a push changes the speed by about one of the planner's cells (a
+    # finer one leaves every step inside its cell, and no grid model can plan with that)
+    dt = float(2.0 * v_max / GRID_CELLS / push * rng.uniform(0.8, 1.25))
     reward_shape = str(rng.choice(["goal", "cost", "mixed"]))
     scale = float(np.exp(rng.uniform(np.log(0.1), np.log(100.0))))
     if reward_shape == "goal":
@@ -268,5 +269,5 @@ def draw_control(
         reward_scale=scale,
         declare_range=bool(declare_range),
         levels=tuple(levels),
-        max_steps=200,
+        max_steps=60,
     )

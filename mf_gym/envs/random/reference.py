@@ -6,10 +6,13 @@ outcome ``samples`` times with the level itself, builds the next-cell table, run
 iteration with γ = 0.99, and rolls the greedy cell policy out on the real top level from its
 own start distribution. The better of the planner grid and its refinement is the reference
 (``optimal``): a strong reference rather than a proof of optimality, since a cell policy cannot
-do better than its cells. ``random`` is the uniform random policy's mean return on the same
-episodes. A learner is *near-optimal* when its greedy return reaches
-``optimal - NEAR_OPTIMAL_FRACTION · (optimal - random)`` (`Reference.near_optimal`): 10 % of
-the way from the reference down to chance, the same in any reward units.
+do better than its cells. ``failure`` is the return of an episode that never arrives and pays
+no penalty (the time limit's worth of step rewards), ``random`` the uniform random policy's
+mean return, for the record. A learner is *near-optimal* when its greedy return reaches
+``optimal - NEAR_OPTIMAL_FRACTION · (optimal - failure)`` (`Reference.near_optimal`): within
+10 % of the way from the reference down to never arriving, the same in any reward units. (Not
+down to chance: on a chain where a random walk arrives too, chance is nearly optimal and the
+criterion would ask for the reference's return to the last bump.)
 """
 
 from __future__ import annotations
@@ -39,17 +42,19 @@ class Reference:
     Attributes:
         optimal: Mean return of the reference policy.
         random: Mean return of the uniform random policy.
+        failure: Return of an episode that never arrives and pays no penalty.
         episodes: Episodes each mean is taken over.
     """
 
     optimal: float
     random: float
+    failure: float
     episodes: int
 
     @property
     def near_optimal(self) -> float:
         """The return a learner's greedy policy must reach to count as near-optimal."""
-        return self.optimal - NEAR_OPTIMAL_FRACTION * abs(self.optimal - self.random)
+        return self.optimal - NEAR_OPTIMAL_FRACTION * abs(self.optimal - self.failure)
 
 
 def rollout_return(
@@ -105,6 +110,7 @@ def reference_returns(
     make_top: Callable[[], gym.Env[Any, Any]],
     grid: Grid,
     n_actions: int,
+    failure: float,
     episodes: int = 30,
     samples: int = 6,
     refine: int = 2,
@@ -117,6 +123,7 @@ def reference_returns(
             ``reset(options={"state": s})``).
         grid: The chain's planner grid.
         n_actions: Number of discrete actions.
+        failure: The return of an episode that never arrives (see the module).
         episodes: Episodes per mean.
         samples: Sampled outcomes per cell and action.
         refine: Also plan on the grid refined this many times per dimension (1: only the grid).
@@ -136,4 +143,4 @@ def reference_returns(
         best = max(best, value)
     rng = np.random.default_rng(seed)
     rand = rollout_return(env, lambda obs: int(rng.integers(n_actions)), episodes, seed)
-    return Reference(optimal=float(best), random=float(rand), episodes=int(episodes))
+    return Reference(float(best), float(rand), float(failure), int(episodes))
