@@ -549,8 +549,8 @@ class MultiFidelityEnv(gym.Env):
             )
         obs, reward, terminated, truncated, info = out
         obs = self._check_obs(obs, k)
-        if not _is_number(reward) and not (
-            isinstance(reward, np.ndarray) and reward.size == 1 and reward.dtype.kind in "iuf"
+        if not isinstance(reward, numbers.Real | np.bool_) and not (
+            isinstance(reward, np.ndarray) and reward.size == 1 and reward.dtype.kind in "biuf"
         ):
             raise InvalidObservationError(
                 f"{self._where(k)} returned reward {reward!r} ({type(reward).__name__}), not a "
