@@ -257,7 +257,12 @@ def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
         "neither got there have none.",
     ]
     return plotting.write_summary(
-        out, f"{name}: defaults on generated chains", rows, notes, [figure], [f"{name}_chains.csv"]
+        out,
+        f"{name.replace('_', '-')}: defaults on generated chains",
+        rows,
+        notes,
+        [figure],
+        [f"{name}_chains.csv"],
     )
 
 
