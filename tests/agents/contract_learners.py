@@ -9,7 +9,9 @@ Run as a script it answers for the fresh-process tests, one JSON line on stdout:
 * ``load ARCHIVE_DIR NAME...``: loads ``ARCHIVE_DIR/<i>.zip`` onto a new chain for each name and
   prints the greedy actions on the probe observations and the chain's counts;
 * ``learn STEPS NAME...``: builds each learner with seed 0, learns ``STEPS`` samples and prints
-  the same.
+  the same;
+* ``load-and-learn ARCHIVE_DIR STEPS NAME...``: both in one process, as
+  ``{"load": [...], "learn": [...]}``.
 """
 
 from __future__ import annotations
@@ -159,22 +161,32 @@ def counts(model: Any) -> list[int]:
 def _main(argv: list[str]) -> None:
     from threadpoolctl import threadpool_limits
 
+    def load(folder: Path, names: list[str]) -> list[dict[str, Any]]:
+        out = []
+        for i, case in enumerate(names):
+            model = learner_class(case).load(folder / f"{i}.zip", env=gym.make(split(case)[1]))
+            out.append({"actions": actions(case, model), "counts": counts(model)})
+        return out
+
+    def learn(steps: int, names: list[str]) -> list[dict[str, Any]]:
+        out = []
+        for case in names:
+            model = build(case, seed=0).learn(steps)
+            out.append({"actions": actions(case, model), "counts": counts(model)})
+        return out
+
     with threadpool_limits(1):
-        out: list[dict[str, Any]] = []
+        result: Any
         if argv[0] == "load":
-            folder, names = Path(argv[1]), argv[2:]
-            for i, case in enumerate(names):
-                env = gym.make(split(case)[1])
-                model = learner_class(case).load(folder / f"{i}.zip", env=env)
-                out.append({"actions": actions(case, model), "counts": counts(model)})
+            result = load(Path(argv[1]), argv[2:])
         elif argv[0] == "learn":
-            steps, names = int(argv[1]), argv[2:]
-            for case in names:
-                model = build(case, seed=0).learn(steps)
-                out.append({"actions": actions(case, model), "counts": counts(model)})
+            result = learn(int(argv[1]), argv[2:])
+        elif argv[0] == "load-and-learn":
+            names = argv[3:]
+            result = {"load": load(Path(argv[1]), names), "learn": learn(int(argv[2]), names)}
         else:
             raise SystemExit(f"unknown command {argv[0]!r}")
-    print(json.dumps(out))
+    print(json.dumps(result))
 
 
 if __name__ == "__main__":

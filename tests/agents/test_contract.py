@@ -64,7 +64,7 @@ def _check_counts(model: Any) -> None:
     assert chain.total_cost == pytest.approx(float(chain.samples_per_fidelity @ chain.costs))
 
 
-def _run_script(*args: str) -> list[dict[str, Any]]:
+def _run_script(*args: str) -> Any:
     done = subprocess.run(
         [sys.executable, str(HERE / "contract_learners.py"), *args],
         capture_output=True,
@@ -113,21 +113,18 @@ def test_learn_predict_and_one_counter(case: str, tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------- fresh processes
-def test_save_load_in_a_fresh_process_gives_the_same_actions(tmp_path: Path) -> None:
-    expected = []
+def test_a_fresh_process_loads_the_same_actions_and_learns_the_same(tmp_path: Path) -> None:
+    """In one fresh process (one interpreter start, one learning pass here): every learner
+    saved here and loaded there acts the same, and seeded learning there gives the same
+    actions and counts as here."""
+    here = []
     for i, case in enumerate(FAST):
         model = build(case, seed=0).learn(STEPS)
         model.save(tmp_path / f"{i}.zip")
-        expected.append({"actions": cl.actions(case, model), "counts": counts(model)})
-    assert _run_script("load", str(tmp_path), *FAST) == expected
-
-
-def test_seeded_learning_is_the_same_in_another_process() -> None:
-    here = []
-    for case in FAST:
-        model = build(case, seed=0).learn(STEPS)
         here.append({"actions": cl.actions(case, model), "counts": counts(model)})
-    assert _run_script("learn", str(STEPS), *FAST) == here
+    there = _run_script("load-and-learn", str(tmp_path), str(STEPS), *FAST)
+    assert there["load"] == here, "save -> load in a fresh process"
+    assert there["learn"] == here, "seeded learning in another process"
 
 
 # ---------------------------------------------------------------------- callbacks and logger

@@ -105,10 +105,15 @@ def test_bad_options() -> None:
         KnownTargetsQFunctionGP(2, 4, KERNEL.copy(), q_init=0.0, gamma=0.9, sigma_th=-1.0)
 
 
-@pytest.mark.parametrize("seed", [1, 3])
+@pytest.mark.parametrize(
+    "seed",
+    [pytest.param(1, marks=pytest.mark.slow), 3],  # seed 1: about 60 s of CPU
+)
 def test_three_levels_reach_the_goal_where_the_gp_mean_targets_got_stuck(seed: int) -> None:
     """Seed 3 walked the top level's walls for 2662 samples with the GP's mean in the targets;
     seed 1 pushed into a corner when the targets took the level below's mean where
-    chooseAction took the level two below (the known test recursion)."""
+    chooseAction took the level two below (the known test recursion). Seed 1's run is slow;
+    the recursion it caught is checked directly by
+    ``test_choose_action_values_a_pair_unknown_from_the_level_up_by_the_levels_prior``."""
     reached, _ = top_samples_to_goal(GPQMFRL, 3, seed, 3000)
     assert reached

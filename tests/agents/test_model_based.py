@@ -51,6 +51,7 @@ def test_reaches_the_optimal_policy_within_300_samples(cls: type) -> None:
     assert model.value(np.array([3.0])) == pytest.approx(20 * 0.95**2, rel=0.05)
 
 
+@pytest.mark.slow  # an effect size (about 11 s of CPU); seed 0 of each: the test above
 @pytest.mark.parametrize(
     ("multi", "single", "kwargs"), [(GPVIMFRL, GPVI, CHAINWALK_GP), (RMaxMFRL, RMax, {})]
 )
@@ -69,6 +70,7 @@ def test_multi_fidelity_needs_fewer_top_samples_than_single_level(
     assert np.mean(counts[multi]) < np.mean(counts[single])
 
 
+@pytest.mark.slow  # an effect size over 8 seeds (about 15 s of CPU)
 def test_gp_learner_needs_fewer_top_samples_than_rmax_on_chainwalk() -> None:
     """On a 10-cell chain the GP and the table both know a pair after one visit, so the margin
     is small (8 seeds: 4.0 against 4.25 top samples), but it is the paper's direction."""
@@ -83,6 +85,18 @@ def test_gp_learner_needs_fewer_top_samples_than_rmax_on_chainwalk() -> None:
     assert np.mean(counts["gp"]) < np.mean(counts["rmax"])
 
 
+def test_gpvi_mfrl_reaches_the_goal_on_gridnav() -> None:
+    """Seed 0 of the slow test below: GP-VI-MFRL's greedy policy reaches GridNav's goal."""
+    from mf_agents.experiments.convergence import samples_to_target
+    from mf_agents.experiments.trials import Trial, run_trial
+
+    trial = Trial("test", "gpvi-mfrl", "mf_gym/GridNav-v0", 4000, 0, top_steps=800)
+    curve = run_trial(trial)["curve"]
+    n, reached = samples_to_target(curve["top"], curve["greedy_return"], 100.0)
+    assert reached and n <= 800, n
+
+
+@pytest.mark.slow  # an effect size over 3 seeds (about 25 s of CPU)
 def test_gp_learner_needs_fewer_top_samples_than_rmax_on_gridnav() -> None:
     """The paper's direction of effect: the GP generalises where the table has to visit."""
     from mf_agents.experiments.convergence import samples_to_target

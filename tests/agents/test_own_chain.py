@@ -101,10 +101,14 @@ def _compare(levels: int, seeds: range, budget: int) -> tuple[list[int], list[in
     return [t for _, t in mf], [t for _, t in single], sum(ok for ok, _ in mf)
 
 
-@pytest.mark.parametrize("levels", [2, 3])
+@pytest.mark.parametrize(
+    "levels",
+    [2, pytest.param(3, marks=pytest.mark.slow)],  # three levels: about 55 s of CPU
+)
 def test_gpq_mfrl_reaches_the_goal_on_an_untuned_chain(levels: int) -> None:
     """One seed shows no saving (seed 0: 78 top samples against GPQ's 75 on two levels, 530
-    against 150 on three): the saving is a mean over seeds, asserted by the slow test below."""
+    against 150 on three): the saving is a mean over seeds, asserted by the slow test below.
+    Three levels in the default run: ``test_known_targets.py``'s seed 3 reaches the goal."""
     reached, top = top_samples_to_goal(GPQMFRL, levels, 0, 1500)
     assert reached, top
 

@@ -23,29 +23,6 @@ from mf_agents.experiments.trials import Trial, run_trial
 EXPERIMENTS = list(experiments())
 
 
-@pytest.fixture(scope="module")
-def smoke_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, list[str]]]:
-    """Every experiment, once, in smoke mode with one seed."""
-    root = tmp_path_factory.mktemp("smoke")
-    out = {}
-    for name in EXPERIMENTS:
-        folder = root / name
-        out[name] = (folder, reproduce(name, folder, seeds=1, smoke=True, progress=False))
-    return out
-
-
-@pytest.mark.parametrize("name", list(EXPERIMENTS))
-def test_smoke_writes_figures_tables_summary(
-    smoke_runs: dict[str, tuple[Path, list[str]]], name: str
-) -> None:
-    folder, files = smoke_runs[name]
-    kinds = {Path(f).suffix for f in files}
-    assert {".png", ".csv", ".md"} <= kinds
-    for f in files:
-        assert (folder / f).stat().st_size > 0, f
-    assert (folder / "summary.md").read_text().startswith(f"# {name}")
-
-
 def _cells(line: str) -> list[str]:
     return [c.strip() for c in line.strip().strip("|").split("|")]
 
@@ -63,15 +40,60 @@ def _md_table(text: str) -> list[dict[str, str]]:
     return [dict(zip(keys, _cells(ln), strict=True)) for ln in block[2:]]
 
 
-@pytest.mark.parametrize("name", list(EXPERIMENTS))
-def test_summary_numbers_are_the_csv_numbers(
-    smoke_runs: dict[str, tuple[Path, list[str]]], name: str
-) -> None:
-    folder, _ = smoke_runs[name]
+def _check_outputs(name: str, folder: Path, files: list[str]) -> None:
+    """Figures, tables and a summary, none empty; the summary's table is the summary CSV."""
+    kinds = {Path(f).suffix for f in files}
+    assert {".png", ".csv", ".md"} <= kinds
+    for f in files:
+        assert (folder / f).stat().st_size > 0, f
+    summary = (folder / "summary.md").read_text()
+    assert summary.startswith(f"# {name}")
     with (folder / "summary.csv").open() as f:
         rows = list(csv.DictReader(f))
-    table = _md_table((folder / "summary.md").read_text())
-    assert table == rows
+    assert _md_table(summary) == rows
+
+
+def _small_smoke_trials(name: str) -> list[Trial]:
+    """The experiment's smallest smoke trial of each learner on each chain (every label the
+    analysis pairs is there); cross-fidelity without GridNav3's four trials (about 10 s each:
+    the learner tabulates GridNav3's rewards), whose settings
+    ``test_cross_fidelity_smoke_runs_every_chain_and_variant`` checks."""
+    trials = experiment(name).make_trials([0], True)
+    if name == "cross-fidelity":
+        return [t for t in trials if t.env_id != "mf_gym/GridNav3-v0"]
+    smallest: dict[tuple[str, str], Trial] = {}
+    for t in trials:
+        key = (t.learner, t.env_id)
+        if key not in smallest or t.steps < smallest[key].steps:
+            smallest[key] = t
+    return [t for t in trials if t in smallest.values()]
+
+
+@pytest.mark.parametrize("name", list(EXPERIMENTS))
+def test_smoke_writes_figures_tables_summary(name: str, tmp_path: Path) -> None:
+    """Every experiment's analysis on a few small smoke trials of its own (every trial of every
+    experiment in smoke mode: ``test_smoke_runs_every_trial``, slow)."""
+    results = run_trials(_small_smoke_trials(name), tmp_path, progress=False)
+    files = experiment(name).analyse(results, tmp_path)
+    _check_outputs(name, tmp_path, files)
+    if name == "cross-fidelity":
+        from mf_agents.experiments.cross_fidelity import CROSS_CHAINS
+
+        chains = [c for c in CROSS_CHAINS if c != "mf_gym/GridNav3-v0"]
+        assert len(chains) == len(CROSS_CHAINS) - 1
+        _check_cross_fidelity(tmp_path, files, chains)
+
+
+@pytest.mark.slow  # about 170 s of CPU over the 17 experiments
+@pytest.mark.parametrize("name", list(EXPERIMENTS))
+def test_smoke_runs_every_trial(name: str, tmp_path: Path) -> None:
+    """``mfrl reproduce NAME --smoke --seeds 1``: every trial of the experiment, analysed."""
+    files = reproduce(name, tmp_path, seeds=1, smoke=True, progress=False)
+    _check_outputs(name, tmp_path, files)
+    if name == "cross-fidelity":
+        from mf_agents.experiments.cross_fidelity import CROSS_CHAINS
+
+        _check_cross_fidelity(tmp_path, files, list(CROSS_CHAINS))
 
 
 def test_resumed_run_skips_finished_trials(tmp_path: Path) -> None:
@@ -88,7 +110,7 @@ def test_resumed_run_skips_finished_trials(tmp_path: Path) -> None:
 
 
 def test_parallel_processes_resume(tmp_path: Path) -> None:
-    trials = experiment("vi-vs-q").make_trials([0], True)
+    trials = [Trial("t", "gpq-mfrl", "mf_gym/ChainWalk-v0", 60, s, eval_every=20) for s in range(3)]
     done = run_trials(trials[:1], tmp_path, jobs=2, progress=False)
     ran: list[Trial] = []
     results = run_trials(trials, tmp_path, jobs=2, progress=False, on_run=ran.append)
@@ -174,6 +196,8 @@ def test_registry_collects_each_module_experiments_once() -> None:
         "deep",
         "suite",
         "highway",
+        "random-chains",
+        "random-chains-tune",
     ]
     assert all(experiment(n).name == n and experiment(n).description for n in EXPERIMENTS)
 
@@ -250,21 +274,28 @@ def test_registry_lists_every_registered_chain() -> None:
     assert set(CHAINS) == set(mf_gym.CHAIN_IDS)
 
 
-def test_cross_fidelity_smoke_runs_every_chain_and_variant(
-    smoke_runs: dict[str, tuple[Path, list[str]]],
-) -> None:
-    from mf_agents.experiments.cross_fidelity import CROSS_CHAINS, VARIANTS
+def _check_cross_fidelity(folder: Path, files: list[str], chains: list[str]) -> None:
+    """Every chain with every variant in the runs; a ratio row per chain and non-paper variant."""
+    from mf_agents.experiments.cross_fidelity import VARIANTS
 
-    folder, files = smoke_runs["cross-fidelity"]
     assert {"cross_fidelity.png", "runs.csv", "ratios.csv"} <= set(files)
     with (folder / "runs.csv").open() as f:
         runs = list(csv.DictReader(f))
-    assert {(r["env"], r["variant"]) for r in runs} == {
-        (e, v) for e in CROSS_CHAINS for v in VARIANTS
-    }
+    assert {(r["env"], r["variant"]) for r in runs} == {(e, v) for e in chains for v in VARIANTS}
     for r in runs:
         assert float(r["total_cost"]) >= float(r["cost_to_conv"]) >= 0.0
+    with (folder / "ratios.csv").open() as f:
+        assert len(list(csv.DictReader(f))) == len(chains) * (len(VARIANTS) - 1)
+
+
+def test_cross_fidelity_smoke_runs_every_chain_and_variant() -> None:
+    """The smoke grid is every chain × variant; GridNav3's trials keep its short kernel."""
+    from mf_agents.experiments.cross_fidelity import CROSS_CHAINS, VARIANTS
+
     trials = experiment("cross-fidelity").make_trials([0], True)
+    assert {t.label for t in trials} == {
+        f"{c.split('/')[1].removesuffix('-v0')} {v}" for c in CROSS_CHAINS for v in VARIANTS
+    }
     params = {t.label: t.params for t in trials}
     assert params["GridNav cross+cost"] == {"cross_fidelity": True, "cost_aware": True}
     assert params["LaserNav paper"] == {}
@@ -272,5 +303,3 @@ def test_cross_fidelity_smoke_runs_every_chain_and_variant(
     g3 = params["GridNav3 cross+cost"]
     assert g3["cross_fidelity"] and g3["cost_aware"] and g3["sigma_th"] == 0.3
     assert g3["kernel"].lengthscale == 0.7
-    with (folder / "ratios.csv").open() as f:
-        assert len(list(csv.DictReader(f))) == len(CROSS_CHAINS) * (len(VARIANTS) - 1)
