@@ -26,6 +26,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import MaybeCallback
 
+from mf_agents.common.checkpoint import at_step_boundary
 from mf_agents.common.validation import check_finite
 
 __all__ = ["ObstacleAvoider", "RandomPolicy", "ScriptedPolicy", "act_without_learning"]
@@ -79,6 +80,8 @@ def act_without_learning(
         if dump_logs is not None and log_interval and np.any(dones):
             if episodes % log_interval == 0:
                 dump_logs()
+        model._last_obs = obs
+        at_step_boundary(cb)  # between two steps: where a checkpoint may be taken
     model._last_obs = obs
     cb.on_training_end()
 

@@ -31,6 +31,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from mf_agents.common.checkpoint import at_step_boundary
 from mf_agents.common.protocols import SwitchingRuleLike
 from mf_agents.common.switching import SwitchEvent, SwitchingRule
 from mf_agents.common.validation import check_finite, check_integer, check_observation
@@ -503,7 +504,14 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_rng", "_switching", "_obs", *self._live()]
+        return [
+            *super()._excluded_save_params(),
+            "_rng",
+            "_switching",
+            "_obs",
+            "_resume_schedule",
+            *self._live(),
+        ]
 
     def _live(self) -> list[str]:
         """Attributes holding live models (caches); saved through `_learned_state`."""
@@ -622,6 +630,10 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         self.num_timesteps = chain.total_samples
         self._num_timesteps_at_start = self.num_timesteps
         total_timesteps = self._total_timesteps = self.num_timesteps + n
+        schedule = self.__dict__.pop("_resume_schedule", None)
+        if schedule is not None and not reset_num_timesteps:
+            # resumed from a checkpoint: the schedules run over the interrupted call
+            self._num_timesteps_at_start, self._total_timesteps = schedule
         cb.on_training_start(locals(), globals())
         if self._obs is None or reset_num_timesteps:
             start = self.top if self.top_only else 0
@@ -632,6 +644,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         continue_training = True
         while self.num_timesteps < total_timesteps and continue_training:
             continue_training = self._one_step(env, chain, cb, log_interval)
+            at_step_boundary(cb)  # between two samples: where a checkpoint may be taken
         cb.on_rollout_end()
         cb.on_training_end()
         return self
