@@ -237,6 +237,22 @@ class GreedyEvaluation(BaseCallback):
             if rec["greedy_return"] >= self.stop_return:
                 self.reached = rec
 
+    def checkpoint_state(self) -> dict[str, Any]:
+        """What a resumed run needs to go on evaluating as this one would (records so far)."""
+        return {
+            "records": list(self.records),
+            "last": self._last,
+            "reached": self.reached,
+            "elapsed": time.perf_counter() - self.start,
+        }
+
+    def restore_state(self, state: dict[str, Any]) -> None:
+        """Take over what `checkpoint_state` returned (a run resumed from a checkpoint)."""
+        self.records = list(state["records"])
+        self._last = int(state["last"])
+        self.reached = state["reached"]
+        self.start = time.perf_counter() - float(state["elapsed"])
+
     def _on_training_start(self) -> None:
         if not self.records:
             self.record()

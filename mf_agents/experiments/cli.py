@@ -2,8 +2,9 @@
 
 Commands:
     compare     GP-VI-MFRL, RMax-MFRL, GP-VI and RMax on GridNav; V(s0) figure and table.
-    reproduce   one experiment of DESIGN.md §4 over seeds, in parallel, resumable.
-    run         one learner on one chain; saves the model, SB3 logs and the switch history.
+    reproduce   one experiment (docs/algorithms.md) over seeds, in parallel, resumable.
+    run         one learner on one chain; saves the model, SB3 logs and the switch history,
+                with checkpoints that ``run --resume`` continues from.
     list        the chains, learners and experiments.
     demo        step a chain with random actions and print the accounting.
 
@@ -139,7 +140,16 @@ def _run(args: argparse.Namespace) -> int:
     )
     names = ("model.zip", "progress.csv", "switches.csv")
     before = {n: _stamp(out / n) for n in names}
-    result = run_trial(trial, out_dir=str(out))
+    every = args.checkpoint_every or None
+    if args.resume:
+        from mf_agents.common.checkpoint import latest_checkpoint
+
+        found = latest_checkpoint(out / "checkpoints")
+        if found is None:
+            print(f"no checkpoint in {out / 'checkpoints'}: starting from the beginning")
+        else:
+            print(f"resuming from {found}")
+    result = run_trial(trial, out_dir=str(out), checkpoint_every=every, resume=args.resume)
     spf = result["samples_per_fidelity"].tolist()
     print(
         f"{spec.name} on {args.env}: samples per level {spf}, "
@@ -273,7 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_backend(p)
     p.set_defaults(func=_compare, parser=p)
 
-    p = sub.add_parser("reproduce", help="one experiment of DESIGN.md §4, over seeds")
+    p = sub.add_parser("reproduce", help="one experiment (mfrl list), over seeds")
     p.add_argument("experiment", help=f"one of: {', '.join(experiments())}")
     p.add_argument(
         "--seeds", type=_POSITIVE, default=None, help="number of seeds (default: per exp.)"
@@ -291,6 +301,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--eval-every", type=_POSITIVE, default=100)
     p.add_argument("--out", default="results/run")
+    p.add_argument(
+        "--checkpoint-every",
+        type=_NON_NEGATIVE,
+        default=1000,
+        metavar="N",
+        help="write a checkpoint to OUT/checkpoints every N samples of the budget (0: never)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run killed in OUT from its last checkpoint (same arguments)",
+    )
     p.set_defaults(func=_run, parser=p)
 
     p = sub.add_parser("list", help="chains, learners, experiments")

@@ -25,6 +25,7 @@ import numpy as np
 from mf_agents.experiments.registry import UsageError
 
 __all__ = [
+    "CheckpointMismatchError",
     "Experiment",
     "LearnerParameterError",
     "ModelNotSavedError",
@@ -223,7 +224,12 @@ def _stack(records: list[dict[str, Any]], key: str) -> Any:
     return np.asarray([r[key] for r in records])
 
 
-def run_trial(trial: Trial, out_dir: str | None = None) -> Result:
+def run_trial(
+    trial: Trial,
+    out_dir: str | None = None,
+    checkpoint_every: int | None = None,
+    resume: bool = False,
+) -> Result:
     """Run one trial and return what the analyses need.
 
     Args:
@@ -231,6 +237,12 @@ def run_trial(trial: Trial, out_dir: str | None = None) -> Result:
         out_dir: When given, the run also writes there SB3's logs (``progress.csv``, and
             tensorboard when installed) and the switch history (``switches.csv``) as it goes,
             so an interrupted run keeps them, and the model (``model.zip``) at the end.
+        checkpoint_every: With ``out_dir``: write a checkpoint to ``out_dir/checkpoints`` every
+            this many samples of the learner's budget (see
+            [`ResumableCheckpoint`][mf_agents.common.checkpoint.ResumableCheckpoint]; the
+            newest is kept); ``None``: none.
+        resume: With ``out_dir``: continue from the newest checkpoint there, if any (the logs
+            are cut back to it), as if the run had not stopped; without one, start afresh.
 
     Returns:
         ``trial`` (its settings as a dict), ``curve`` (arrays over evaluations: ``step``,
@@ -244,14 +256,15 @@ def run_trial(trial: Trial, out_dir: str | None = None) -> Result:
         UnknownNameError: For an unknown chain, learner or inner learner.
         LearnerParameterError: When the learner's constructor rejects a parameter.
         ModelNotSavedError: When ``model.zip`` cannot be written (the logs were).
+        CheckpointMismatchError: When resuming from a checkpoint of another trial.
     """
     _limit_threads()
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover - optional: workers set the env vars instead
-        return _run(trial, out_dir)
+        return _run(trial, out_dir, checkpoint_every, resume)
     with threadpool_limits(1):
-        return _run(trial, out_dir)
+        return _run(trial, out_dir, checkpoint_every, resume)
 
 
 def _switch_history(model: Any) -> list[Any]:
@@ -271,16 +284,90 @@ def _top_action(model: Any, top: int) -> Any:
     return None
 
 
-def _run(trial: Trial, out_dir: str | None) -> Result:
+def _find_wrapper(env: Any, kind: type[Any]) -> Any:
+    """The ``kind`` wrapper in ``env``'s stack (a gymnasium env or a one-env ``DummyVecEnv``)."""
+    layer = env.envs[0] if hasattr(env, "envs") else env
+    while not isinstance(layer, kind):
+        if not isinstance(layer, gym.Wrapper):
+            raise TypeError(f"no {kind.__name__} in the checkpoint's environment")
+        layer = layer.env
+    return layer
+
+
+def _learner_env(model: Any) -> Any:
+    """The env stack a (restored) learner acts in."""
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    algo = model if isinstance(model, BaseAlgorithm) else model.model
+    return algo.env
+
+
+def _logging_model(model: Any) -> Any:
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    return model if isinstance(model, BaseAlgorithm) else model.model
+
+
+class CheckpointMismatchError(UsageError):
+    """``--resume`` found a checkpoint of another run (another learner, chain, budget, seed or
+    parameters) in the output folder."""
+
+
+def _cut_progress(path: Path, step: int) -> tuple[list[str], list[str]]:
+    """The header and the rows of ``progress.csv`` logged at or before ``step`` samples."""
+    import csv
+
+    if not path.is_file():
+        return [], []
+    lines = path.read_text().splitlines(keepends=True)
+    if not lines:
+        return [], []
+    header = next(csv.reader([lines[0]]))
+    col = header.index("time/total_timesteps") if "time/total_timesteps" in header else None
+    kept = []
+    for line in lines[1:]:
+        row = next(csv.reader([line]), [])
+        try:
+            logged = float(row[col]) if col is not None else None
+        except (IndexError, ValueError):
+            logged = None
+        if logged is None or logged <= step:
+            kept.append(line if line.endswith("\n") else line + "\n")
+    return header, kept
+
+
+def _restore_progress(logger: Any, header: list[str], rows: list[str]) -> None:
+    """Write back into the logger's new ``progress.csv`` the rows a resumed run keeps."""
+    from stable_baselines3.common.logger import CSVOutputFormat
+
+    if not header:
+        return
+    for fmt in logger.output_formats:
+        if isinstance(fmt, CSVOutputFormat):
+            fmt.keys = list(header)
+            fmt.file.write(",".join(header) + "\n")
+            fmt.file.writelines(rows)
+            fmt.file.flush()
+
+
+def _run(trial: Trial, out_dir: str | None, checkpoint_every: int | None, resume: bool) -> Result:
     import mf_gym  # registers the chains
+    from mf_agents.common.checkpoint import ResumableCheckpoint, load_checkpoint
     from mf_agents.experiments.callbacks import GreedyEvaluation, SwitchLog, switch_record
     from mf_agents.experiments.registry import check_chain
 
     check_chain(trial.env_id)
-    env = TopRewards(gym.make(trial.env_id, **trial.env_kwargs))
-    chain = env.unwrapped
-    assert isinstance(chain, mf_gym.MultiFidelityEnv)
     out = None if out_dir is None else Path(out_dir)
+    folder = None if out is None else out / "checkpoints"
+    restored = None
+    if resume and folder is not None and (folder / "latest.json").is_file():
+        restored = load_checkpoint(folder)
+        if restored.extra.get("trial") != trial.key:
+            raise CheckpointMismatchError(
+                f"the checkpoint in {folder} is of another run ({restored.extra.get('trial')}, "
+                f"this one is {trial.key}): rerun with the same arguments, or without --resume "
+                "to start afresh"
+            )
     tb = None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -290,31 +377,60 @@ def _run(trial: Trial, out_dir: str | None) -> Result:
             tb = str(out)
         except ImportError:
             tb = None
-    model = build_learner(trial, env, tensorboard_log=tb)
+    if restored is None:
+        env = TopRewards(gym.make(trial.env_id, **trial.env_kwargs))
+        model = build_learner(trial, env, tensorboard_log=tb)
+    else:
+        model = restored.learner
+        env = _find_wrapper(_learner_env(model), TopRewards)
+    chain = env.unwrapped
+    assert isinstance(chain, mf_gym.MultiFidelityEnv)
     evaluation = GreedyEvaluation(trial, chain, act=_top_action(model, chain.n_fidelities - 1))
+    done_before = 0.0
+    if restored is not None:
+        evaluation.restore_state(restored.extra["evaluation"])
+        done_before = float(restored.extra.get("wall", 0.0))
     callbacks: list[Any] = [evaluation]
     switch_log = None
+    start = time.perf_counter()
     if out is not None:
-        from stable_baselines3.common.base_class import BaseAlgorithm
         from stable_baselines3.common.logger import configure
 
         # SB3's CSV logger flushes at every dump: progress.csv grows as the run goes
+        kept = _cut_progress(out / "progress.csv", restored.extra["log_step"]) if restored else None
         logger = configure(str(out), ["csv", "tensorboard"] if tb else ["csv"])
-        (model if isinstance(model, BaseAlgorithm) else model.model).set_logger(logger)
+        if kept is not None:
+            _restore_progress(logger, *kept)
+        _logging_model(model).set_logger(logger)
         switch_log = SwitchLog(out / "switches.csv", lambda: _switch_history(model))
+        switch_log.flush()  # a resumed run's switches so far (none for a new one)
         callbacks.append(switch_log)
-    start = time.perf_counter()
-    model.learn(trial.steps, callback=callbacks)
+        if checkpoint_every is not None:
+            assert folder is not None
+
+            def extra() -> dict[str, Any]:
+                return {
+                    "trial": trial.key,
+                    "evaluation": evaluation.checkpoint_state(),
+                    "log_step": int(_logging_model(model).num_timesteps),
+                    "wall": done_before + time.perf_counter() - start,
+                }
+
+            callbacks.append(
+                ResumableCheckpoint(checkpoint_every, folder, learner=model, extra_state=extra)
+            )
+    remaining = trial.steps if restored is None else max(trial.steps - restored.step, 0)
+    model.learn(remaining, callback=callbacks, reset_num_timesteps=restored is None)
     evaluation.record()  # the final state, whatever the budget's remainder
-    wall = time.perf_counter() - start
+    wall = done_before + time.perf_counter() - start
     switches = [switch_record(e) for e in _switch_history(model)]
     records = evaluation.records
     curve: dict[str, Any] = {
         k: _stack(records, k) for k in ("step", "top", "samples", "greedy_return", "value", "wall")
     }
-    for extra in ("std_map", "sum_v", "mean_std"):
-        if records and extra in records[0]:
-            curve[extra] = _stack(records, extra)
+    for extra_key in ("std_map", "sum_v", "mean_std"):
+        if records and extra_key in records[0]:
+            curve[extra_key] = _stack(records, extra_key)
     if out is not None and switch_log is not None:
         switch_log.flush()
         _save_model(model, out)
@@ -348,7 +464,8 @@ def _save_model(model: Any, out: Path) -> None:
 
 @dataclass(frozen=True)
 class Experiment:
-    """An experiment of DESIGN.md §4: its trials and the analysis that turns results into files.
+    """An experiment (docs/algorithms.md): its trials and the analysis that turns results into
+    files.
 
     Attributes:
         name: The experiment id (``mfrl reproduce NAME``).
