@@ -16,6 +16,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
+  - The algorithms, precisely: algorithms.md
   - Architecture: architecture.md
   - Bad input: bad-input.md
   - Chains: chains.md

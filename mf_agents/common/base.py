@@ -2,9 +2,9 @@
 
 A subclass supplies four pieces: how it picks an action at a level, how uncertain a level is
 about a pair (the posterior std the switching rules read), how it absorbs one transition, and the
-greedy action it would take in the real world. This base runs the loop of DESIGN.md §5 — pick
-(level, action), step that level, absorb, switch — with SB3's logger, callbacks, progress bar and
-save/load.
+greedy action it would take in the real world. This base runs the loop of docs/architecture.md
+(One step of learn) — pick (level, action), step that level, absorb, switch — with SB3's logger,
+callbacks, progress bar and save/load.
 """
 
 from __future__ import annotations

@@ -32,7 +32,7 @@ __all__ = [
 
 @runtime_checkable
 class SwitchingRuleLike(Protocol):
-    """Decides when to move down or up the chain (DESIGN.md §3); see
+    """Decides when to move down or up the chain (docs/algorithms.md, Switching rules); see
     [`SwitchingRule`][mf_agents.common.SwitchingRule] for the paper's rule.
 
     The learner calls `before_action` with the chosen pair's std here and below, acts unless

@@ -1,4 +1,4 @@
-"""The fidelity-switching rules shared by the multi-fidelity learners (DESIGN.md §3).
+"""The fidelity-switching rules shared by the multi-fidelity learners (docs/algorithms.md).
 
 At level ``i``, for the chosen action ``a_t``:
 

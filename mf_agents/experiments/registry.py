@@ -350,7 +350,7 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
 
 @functools.cache
 def experiments() -> dict[str, Experiment]:
-    """Every experiment (DESIGN.md §4, and cross-fidelity beyond the paper), by id.
+    """Every experiment (docs/algorithms.md, and cross-fidelity beyond the paper), by id.
 
     Collected from the ``EXPERIMENTS`` tuple of each module in :data:`EXPERIMENT_MODULES`; the
     modules load on the first call.

@@ -1,4 +1,4 @@
-"""vi-vs-q: GP-VI-MFRL against GPQ-MFRL (DESIGN.md §4), on LaserNav and on GridNav.
+"""vi-vs-q: GP-VI-MFRL against GPQ-MFRL (docs/algorithms.md), on LaserNav and on GridNav.
 
 On LaserNav (the paper's chain, 7 beams) GP-VI-MFRL plans on the laser readings: the chain's
 planning inputs are `mf_gym.envs.lasernav.readings` (3 bins per beam, the lowest the collision

@@ -41,7 +41,7 @@ class SECovariance:
 
 
 class ExactGP(PicklesByStateDict):
-    """Exact GP regression, updated in O(n²) per sample (DESIGN §7).
+    """Exact GP regression, updated in O(n²) per sample (docs/algorithms.md, The GP engine's costs).
 
     All outputs share the inputs and the kernel, so they share one Cholesky factor
     ``L Lᵀ = K + (noise + jitter)·I``. Adding a sample appends a row to ``L`` (no

@@ -1,7 +1,7 @@
 """What the model-based learners share: per-level transition models on a grid and the planner.
 
 The planner needs the chain's known reward and terminal functions and a grid over the states
-(DESIGN.md §6); when not given they come from ``env.unwrapped``. These learners treat the
+(docs/algorithms.md); when not given they come from ``env.unwrapped``. These learners treat the
 observation as the state, so the chain's observation space must be a 1-D ``Box`` of the grid's
 dimension.
 

@@ -109,7 +109,7 @@ class GPVIMFRL(ModelBasedAlgorithm):
     knows (posterior std ≤ ``sigma_th``) are backed up with the highest such level's model, the
     others take ``Q̂_{i-1} + β_i``. The learner moves down the chain when it meets a pair the level
     below does not know, and up when the last ``window`` pairs it tried are known in sum
-    (DESIGN.md §3). σ is the posterior standard deviation, in cells.
+    (docs/algorithms.md). σ is the posterior standard deviation, in cells.
 
     **Defaults in the grid's cell units.** The transition model measures every state dimension
     in that dimension's cell width (``grid.width``), its inputs and its outputs alike, so every

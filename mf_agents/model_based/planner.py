@@ -1,4 +1,4 @@
-"""Multi-fidelity value iteration over a grid (the planner of Algorithm 1, DESIGN.md §3).
+"""Multi-fidelity value iteration over a grid (the planner of Algorithm 1, docs/algorithms.md).
 
 Each level ``i`` has a transition distribution over grid cells for every (cell, action) pair,
 ``P_i`` of shape ``(n_cells, n_actions, n_cells)``, and a mask of the pairs it *knows*. For level

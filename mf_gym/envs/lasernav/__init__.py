@@ -14,7 +14,7 @@ held 0.5 s; observation ``n_beams`` ranges in [1e-3, 5] m spread evenly over a 6
 on the heading (7 beams: π/8 apart; 180 beams: 0.76° apart over the same fan); reward the sum of
 the readings, −50 on a collision, which ends the episode. State: the pose ``(x, y, θ)``.
 
-Planning inputs (DESIGN.md §6): every model-based learner treats the observation as the state,
+Planning inputs (docs/algorithms.md): every model-based learner treats the observation as the state,
 so the chain offers them on the readings (`mf_gym.envs.lasernav.readings`): ``reward_fn`` is
 `ReadingReward`, ``terminal_fn`` `reading_terminal` (the smallest reading within one step of
 the robot's disc) and ``grid`` `reading_grid` (3 bins per beam: 3^7 = 2187 cells for 7 beams;

@@ -1,8 +1,8 @@
 """What a planner needs on LaserNav when the state it plans over is the laser readings.
 
 Every model-based learner treats the observation as the state, and a LaserNav observation is the
-``n_beams`` readings, not the pose. This module gives the planning inputs of DESIGN.md §6 on the
-readings (as the paper's GP-VI-MFRL plans on laser readings):
+``n_beams`` readings, not the pose. This module gives the planning inputs of docs/algorithms.md
+(What a planner needs) on the readings (as the paper's GP-VI-MFRL plans on laser readings):
 
 * `ReadingReward`: the reward the levels pay, written on the next readings: their sum, or
   `COLLISION_REWARD` in the collision region;
