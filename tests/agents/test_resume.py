@@ -2,7 +2,8 @@
 it (``load_checkpoint`` + ``learn(remaining, reset_num_timesteps=False)``) ends where the
 uninterrupted run of the same seed ends: the same learned state (GP data and targets, networks,
 optimiser moments, replay buffers), switch history, samples and cost per level, level, random
-generators and greedy actions.
+generators and greedy actions. (AgentSwitching resumes too, but not exactly: its inner
+learner's schedules span the resumed call; see the learners' page.)
 
 The stop is a callback returning ``False`` a few samples after the checkpoint, the learner then
 dropped: what it did after the checkpoint is lost, as after SIGKILL (the command-line run killed
@@ -20,11 +21,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3 import DQN
+from stable_baselines3 import DQN, PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 from mf_agents import GPQ, GPQMFRL, GPVIMFRL
-from mf_agents.baselines import Direct, Transferred
+from mf_agents.baselines import Direct, Frozen, Transferred
 from mf_agents.baselines.wrapped import WrappedLearner
 from mf_agents.common.checkpoint import (
     CheckpointError,
@@ -79,10 +80,11 @@ def _state(model: Any) -> dict[str, Any]:
     else:  # an SB3 algorithm
         state["policy"] = algo.policy.state_dict()
         state["optimizer"] = algo.policy.optimizer.state_dict()
-        buffer = algo.replay_buffer
-        state["buffer"] = {
-            k: getattr(buffer, k)[: buffer.pos] for k in ("observations", "actions", "rewards")
-        }
+        buffer = getattr(algo, "replay_buffer", None)  # PPO: none
+        if buffer is not None:
+            state["buffer"] = {
+                k: getattr(buffer, k)[: buffer.pos] for k in ("observations", "actions", "rewards")
+            }
     return state
 
 
@@ -161,6 +163,14 @@ def test_gpvi_mfrl_resumes_on_gridnav(tmp_path: Path) -> None:
 def test_mf_dqn_resumes_as_if_never_stopped(tmp_path: Path) -> None:
     kwargs: dict[str, Any] = {"learning_starts": 20, "batch_size": 16, "n_members": 3}
     make = lambda: MFDQN(gym.make(CHAIN), seed=3, net_arch=(16, 16), **kwargs)  # noqa: E731
+    _check_resume(make, CHAIN, 120, 50, tmp_path)
+
+
+@pytest.mark.slow
+def test_frozen_ppo_resumes_in_its_frozen_phase(tmp_path: Path) -> None:
+    make = lambda: Frozen(  # noqa: E731
+        PPO, gym.make(CHAIN), sim_samples=40, seed=3, n_steps=32, batch_size=16, n_epochs=2
+    )
     _check_resume(make, CHAIN, 120, 50, tmp_path)
 
 
