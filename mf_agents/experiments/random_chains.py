@@ -58,10 +58,15 @@ LEARNERS: dict[str, tuple[str, dict[str, Any]]] = {
     "GP-VI-MFRL (paper)": ("gpvi-mfrl", {"self_correcting": False, "fit_kernel": False}),
     "GP-VI (paper)": ("gpvi", {"fit_kernel": False}),
     "GP-VI-MFRL (cross-fidelity)": ("gpvi-mfrl", {"cross_fidelity": True}),
+    # the two beyond-the-paper defaults one at a time (ablations, not in PAIRS by default)
+    "GP-VI-MFRL (fixed kernel)": ("gpvi-mfrl", {"fit_kernel": False}),
+    "GP-VI-MFRL (no self-correction)": ("gpvi-mfrl", {"self_correcting": False}),
     "GPQ-MFRL": ("gpq-mfrl", {}),
     "GPQ": ("gpq", {}),
     "GPQ-MFRL (paper)": ("gpq-mfrl", {"prior_from_below": False}),
     "GPQ-MFRL (cross-fidelity)": ("gpq-mfrl", {"cross_fidelity": True}),
+    "GPQ-MFRL (paper targets)": ("gpq-mfrl", {"known_targets": False}),
+    "GPQ-MFRL (width kernel)": ("gpq-mfrl", {"reach_samples": None}),
 }
 
 #: (multi-fidelity label, single-level label) per comparison.
@@ -95,14 +100,17 @@ def chain_trials(
     smoke: bool,
     labels: Sequence[str] | None = None,
 ) -> list[Trial]:
-    """Every learner of ``labels`` (default all) on chains ``0 … n_chains-1`` of a set."""
+    """Every learner of ``labels`` (default those of `PAIRS`) on chains ``0 … n_chains-1`` of
+    a set (``labels`` name entries of `LEARNERS`)."""
     top, total = (40, 80) if smoke else (TOP_BUDGET, TOTAL_BUDGET)
     if smoke:  # chains of neither set: a smoke run looks at no chain of the protocol
         base += SMOKE_OFFSET
     out = []
+    if labels is None:  # the learners of the pairs, in order
+        labels = list(dict.fromkeys(label for pair in PAIRS for label in pair))
     for i in range(n_chains):
         env_id, kwargs = chain_of(i, base)
-        for label in labels or LEARNERS:
+        for label in labels:
             learner, params = LEARNERS[label]
             multi = "mfrl" in learner
             out.append(

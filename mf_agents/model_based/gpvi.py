@@ -20,11 +20,15 @@ from mf_agents.model_based.cross_fidelity import (
 from mf_agents.model_based.models import FLOAT64_ENTRIES, PLAN_NOISE, GPTransitionModel
 from mf_agents.model_based.planner import gaussian_cell_probabilities
 
-__all__ = ["GPVI", "GPVIMFRL", "PAPER_ALGORITHM"]
+__all__ = ["FITTED_SELF_CORRECTING", "GPVI", "GPVIMFRL", "PAPER_ALGORITHM"]
 
 #: The options that make `GPVIMFRL` the paper's Algorithm 1 as first shipped: no self-correction
-#: and the fixed kernel of `default_transition_kernel` (GridNav's sweep winner).
+#: and the fixed kernel of `default_transition_kernel` (GridNav's sweep winner). These are the
+#: defaults (see `GPVIMFRL`: they were chosen on generated chains).
 PAPER_ALGORITHM: dict[str, Any] = {"self_correcting": False, "fit_kernel": False}
+#: The defaults until 2026-12-22, beyond the paper: kernels fitted from data and knowledge that
+#: corrects itself. Better on GridNav, worse on generated chains (see `GPVIMFRL`).
+FITTED_SELF_CORRECTING: dict[str, Any] = {"self_correcting": True, "fit_kernel": True}
 
 Changed = dict[int, list[int] | None] | None
 
@@ -128,9 +132,19 @@ class GPVIMFRL(ModelBasedAlgorithm):
     next reading of every beam (one output per beam, sharing the inputs and the Cholesky
     factor). A grid too large to plan on (LaserNav180: 3^180 cells) is refused with its size.
 
-    **Knowledge that corrects itself** (``self_correcting=True``, the default; beyond the
-    paper). A GP knows a pair from its own samples or from its neighbours'. A pair that a level
-    knows only from its neighbours (no sample of its own in that cell) is *doubted* when its
+    **Defaults chosen on chains nobody tuned on.** The defaults are the paper's Algorithm 1
+    (``PAPER_ALGORITHM``: the fixed kernel, no self-correction). The two options below, beyond
+    the paper, were the defaults until they were measured on generated chains
+    (`mf_gym.random_chain`, ``mfrl reproduce random-chains-tune``, 32 chains): GP-VI-MFRL with
+    both reached near-optimal on 28 of them (median 20 real samples, mean 221, a miss counting
+    1500), without either on 30 (median 15, mean 122); GP-VI with fitted kernels on 26, with the
+    fixed kernel on 30. On GridNav, where they were chosen, they are better (``value``); pass
+    ``**FITTED_SELF_CORRECTING`` to have them. The held-out figures are in the docs' results
+    page (``mfrl reproduce random-chains``).
+
+    **Knowledge that corrects itself** (``self_correcting=True``; beyond the paper). A GP knows
+    a pair from its own samples or from its neighbours'. A pair that a level knows only from
+    its neighbours (no sample of its own in that cell) is *doubted* when its
     predicted mean move is more than σ_th cells from the action's typical move (the median
     displacement of the action's samples at every level: the hits are a minority, and a mean
     would drag the typical move toward the hit-like predictions the test is there to catch)
@@ -147,7 +161,7 @@ class GPVIMFRL(ModelBasedAlgorithm):
     `FLOAT64_ENTRIES` numbers (LaserNav's reading grid: 363 MB) the lowest level keeps the
     paper's rule instead of copying it.
 
-    **Kernels fitted from data** (``fit_kernel=True``, the default). Each level's action GPs
+    **Kernels fitted from data** (``fit_kernel=True``). Each level's action GPs
     fit their length scales and noise by marginal likelihood as their data grow, the lowest
     level's first; a level above starts from the fit below it until it has data for its own
     (`GPTransitionModel`). A fitting model's GPs have each action's mean move as their prior
@@ -176,8 +190,10 @@ class GPVIMFRL(ModelBasedAlgorithm):
         kernel: Kernel of the transition GPs in cell units: the fixed kernel, or with
             ``fit_kernel`` the start of the fits (defaults above).
         self_correcting: Do not let a generalised prediction lower a pair's value below what
-            the pair is worth without it, at every level above the lowest (see above).
-        fit_kernel: Fit the kernels by marginal likelihood as the data grow (see above).
+            the pair is worth without it, at every level above the lowest (see above; default
+            off).
+        fit_kernel: Fit the kernels by marginal likelihood as the data grow (see above;
+            default off: the fixed ``kernel``).
         convergence_tol: Stop when the mean top-level value changes by less than this fraction
             between checks (the paper uses 10%). Default ``None``, the whole budget: while
             unknown pairs keep their optimistic value the mean can stall long before the policy
@@ -214,8 +230,8 @@ class GPVIMFRL(ModelBasedAlgorithm):
         beta: float | Sequence[float] = 0.0,
         gamma: float = 0.95,
         kernel: SEKernel | None = None,
-        self_correcting: bool = True,
-        fit_kernel: bool = True,
+        self_correcting: bool = False,
+        fit_kernel: bool = False,
         convergence_tol: float | None = None,
         cross_fidelity: bool = False,
         delta_kernel: SEKernel | None = None,
@@ -507,8 +523,8 @@ class GPVI(GPVIMFRL):
         sigma_th: float = 0.5,
         gamma: float = 0.95,
         kernel: SEKernel | None = None,
-        fit_kernel: bool = True,
-        self_correcting: bool = True,
+        fit_kernel: bool = False,
+        self_correcting: bool = False,
         **kwargs: Any,
     ) -> None:
         if not kwargs.pop("top_only", True):

@@ -11,7 +11,7 @@ import pytest
 
 import mf_gym  # noqa: F401  (registers the chains)
 from mf_agents.model_based import GPVIMFRL, _sweeping
-from mf_agents.model_based.gpvi import _SortedMoves
+from mf_agents.model_based.gpvi import FITTED_SELF_CORRECTING, _SortedMoves
 from mf_agents.model_based.models import PLAN_NOISE, GPTransitionModel
 from mf_agents.model_based.planner import (
     MultiFidelityValueIteration,
@@ -216,7 +216,7 @@ def test_gp_models_rows_are_the_gaussians_row_std_describes(fit: bool) -> None:
 def test_a_run_keeps_the_numpy_doubts_and_typical_moves_at_every_step() -> None:
     """During a GridNav run with the defaults (fitted kernels), every replanning's doubts and
     typical moves equal the numpy test's and a fresh median's."""
-    model = GPVIMFRL(gym.make("mf_gym/GridNav-v0"), seed=1)
+    model = GPVIMFRL(gym.make("mf_gym/GridNav-v0"), seed=1, **FITTED_SELF_CORRECTING)
     assert model.grid is not None
     grid = model.grid
     compiled = model._doubts

@@ -263,6 +263,8 @@ def test_needs_a_chain() -> None:
 
 # ---------------------------------------------------------------- issue 17: self-correction, fits
 def gridnav_learner(**kwargs: Any) -> GPVIMFRL:
+    # the self-correcting learner (not the default since the generated chains) on GridNav
+    kwargs.setdefault("self_correcting", True)
     return GPVIMFRL(gym.make("mf_gym/GridNav-v0"), seed=0, fit_kernel=False, **kwargs)
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from mf_agents.experiments.random_chains import (
     HELDOUT_BASE,
-    LEARNERS,
+    PAIRS,
     SMOKE_OFFSET,
     chain_of,
     chain_trials,
@@ -28,7 +28,7 @@ def test_the_sets_do_not_overlap_and_cycle_through_the_cases() -> None:
     assert len(cases) == 8  # both families x 2 and 3 levels x declared or not
     smoke = chain_trials("random-chains", HELDOUT_BASE, 2, smoke=True)
     assert all(t.env_kwargs["seed"] >= HELDOUT_BASE + SMOKE_OFFSET for t in smoke)
-    assert {t.label for t in smoke} == set(LEARNERS)
+    assert {t.label for t in smoke} == {label for pair in PAIRS for label in pair}
 
 
 def test_pair_rows_counts_wins_failures_and_ratios() -> None:
