@@ -51,20 +51,25 @@ EVAL_EVERY = 25
 #: Greedy episodes per check.
 EVAL_EPISODES = 3
 
+#: GP-VI-MFRL's defaults until 2026-12-22 (`mf_agents.model_based.gpvi.FITTED_SELF_CORRECTING`,
+#: written out so that listing the experiments imports no learner).
+_FITTED = {"self_correcting": True, "fit_kernel": True}
 #: The learners by label: (command-line learner, parameters).
 LEARNERS: dict[str, tuple[str, dict[str, Any]]] = {
+    # GP-VI-MFRL's defaults are the paper's Algorithm 1; its former defaults beside them
     "GP-VI-MFRL": ("gpvi-mfrl", {}),
     "GP-VI": ("gpvi", {}),
-    "GP-VI-MFRL (paper)": ("gpvi-mfrl", {"self_correcting": False, "fit_kernel": False}),
-    "GP-VI (paper)": ("gpvi", {"fit_kernel": False}),
+    "GP-VI-MFRL (fitted, self-correcting)": ("gpvi-mfrl", dict(_FITTED)),
+    "GP-VI (fitted, self-correcting)": ("gpvi", dict(_FITTED)),
     "GP-VI-MFRL (cross-fidelity)": ("gpvi-mfrl", {"cross_fidelity": True}),
-    # the two beyond-the-paper defaults one at a time (ablations, not in PAIRS by default)
-    "GP-VI-MFRL (fixed kernel)": ("gpvi-mfrl", {"fit_kernel": False}),
-    "GP-VI-MFRL (no self-correction)": ("gpvi-mfrl", {"self_correcting": False}),
+    # the two former defaults one at a time (ablations, not in PAIRS)
+    "GP-VI-MFRL (fitted kernel)": ("gpvi-mfrl", {"fit_kernel": True}),
+    "GP-VI-MFRL (self-correcting)": ("gpvi-mfrl", {"self_correcting": True}),
     "GPQ-MFRL": ("gpq-mfrl", {}),
     "GPQ": ("gpq", {}),
     "GPQ-MFRL (paper)": ("gpq-mfrl", {"prior_from_below": False}),
     "GPQ-MFRL (cross-fidelity)": ("gpq-mfrl", {"cross_fidelity": True}),
+    # ablations of GPQ-MFRL's defaults
     "GPQ-MFRL (paper targets)": ("gpq-mfrl", {"known_targets": False}),
     "GPQ-MFRL (width kernel)": ("gpq-mfrl", {"reach_samples": None}),
 }
@@ -72,7 +77,7 @@ LEARNERS: dict[str, tuple[str, dict[str, Any]]] = {
 #: (multi-fidelity label, single-level label) per comparison.
 PAIRS: tuple[tuple[str, str], ...] = (
     ("GP-VI-MFRL", "GP-VI"),
-    ("GP-VI-MFRL (paper)", "GP-VI (paper)"),
+    ("GP-VI-MFRL (fitted, self-correcting)", "GP-VI (fitted, self-correcting)"),
     ("GP-VI-MFRL (cross-fidelity)", "GP-VI"),
     ("GPQ-MFRL", "GPQ"),
     ("GPQ-MFRL (paper)", "GPQ"),
