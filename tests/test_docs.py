@@ -145,3 +145,47 @@ def test_every_page_with_python_has_blocks_collected() -> None:
         found = len(blocks(text, rel))
         assert found == n, f"{rel}: {n} python fences, {found} parsed"
         assert all(f"{rel}#{i}" in ids or "--8<--" in text for i in range(found))
+
+
+#: A document the project once cited but does not ship (written in two parts so that this
+#: file does not cite it either).
+_OUTSIDE = re.compile("|".join(["DESIGN" + r"\.md", "DESIGN" + " §", "/work/" + "shared"]))
+
+
+def _project_files() -> list[Path]:
+    """The repository's text files: git's list when there is one, else the source folders."""
+    try:
+        out = subprocess.run(
+            ["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        files = [ROOT / line for line in out.splitlines()]
+    except (OSError, subprocess.CalledProcessError):
+        folders = ("mf_gym", "mf_agents", "tests", "docs", "examples", "benchmarks")
+        files = [p for d in folders for p in (ROOT / d).rglob("*")]
+        files += list(ROOT.glob("*.md")) + list(ROOT.glob("*.toml")) + list(ROOT.glob("*.yml"))
+    suffixes = {".py", ".md", ".toml", ".yml", ".yaml", ".txt", ".cfg", ".ini"}
+    return [p for p in files if p.suffix in suffixes and p.is_file()]
+
+
+def test_no_file_cites_a_document_outside_the_repository() -> None:
+    hits = []
+    for path in _project_files():
+        for n, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines()):
+            if _OUTSIDE.search(line):
+                hits.append(f"{path.relative_to(ROOT)}:{n + 1}: {line.strip()}")
+    assert not hits, "cite docs/ (e.g. docs/algorithms.md) instead:\n" + "\n".join(hits)
+
+
+def test_readme_links_resolve() -> None:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    missing = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if re.match(r"[a-z]+:", target) or target.startswith("#"):
+            continue
+        if not (ROOT / target.split("#")[0]).exists():
+            missing.append(target)
+    assert not missing, f"README.md links to files that do not exist: {missing}"
