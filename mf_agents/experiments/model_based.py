@@ -6,9 +6,10 @@ show top-level (real-world) samples unless they say otherwise.
 
 **Which variant.** ``switching``, ``heatmap`` and ``thresholds`` reproduce the paper's figures
 with the paper's Algorithm 1 (`PAPER`: no self-correction, the fixed 2.5-cell kernel).
-``fidelity`` and ``value`` run it beside the default learner (self-correcting, kernels fitted
-from the data) in the same run, labelled ``paper``; ``kernel`` adds the fitted kernel to its
-sweep of fixed ones.
+That is also the learner's default (chosen on generated chains: ``random-chains``).
+``fidelity`` and ``value`` run the former defaults (`FITTED`: self-correcting, kernels fitted
+from the data, beyond the paper) beside it in the same run, labelled ``fitted``; ``kernel``
+adds the fitted kernel to its sweep of fixed ones.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from mf_agents.experiments.tables import (
 )
 from mf_agents.experiments.trials import Experiment, Trial
 
-__all__ = ["EXPERIMENTS", "GRIDNAV", "PAPER", "value_analyse", "value_trials"]
+__all__ = ["EXPERIMENTS", "FITTED", "GRIDNAV", "PAPER", "value_analyse", "value_trials"]
 
 GRIDNAV = "mf_gym/GridNav-v0"
 
@@ -45,6 +46,11 @@ GRIDNAV = "mf_gym/GridNav-v0"
 PAPER: dict[str, Any] = {"self_correcting": False, "fit_kernel": False}
 #: The label suffix of the paper's variant where an experiment runs both.
 PAPER_LABEL = "paper"
+#: GP-VI-MFRL's former defaults, beyond the paper: kernels fitted from data and knowledge that
+#: corrects itself (`mf_agents.model_based.gpvi.FITTED_SELF_CORRECTING`), run beside the defaults.
+FITTED: dict[str, Any] = {"self_correcting": True, "fit_kernel": True}
+#: The label suffix of that variant.
+FITTED_LABEL = "fitted"
 
 #: The paper's headline for the model-based learner (Suryan et al., abstract).
 PAPER_MODEL_BASED = "up to 40% fewer real samples than the baselines"
@@ -211,7 +217,7 @@ def _fidelity_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
             label=f"{prefix}noise={x}",
             eval_every=50 if smoke else 100,
         )
-        for prefix, params in (("", {}), (f"{PAPER_LABEL}, ", PAPER))
+        for prefix, params in (("", {}), (f"{FITTED_LABEL}, ", FITTED))
         for x in noises
         for s in seeds
     ]
@@ -241,9 +247,10 @@ def _sweep_figure(
 
 
 def _variant(r: Result) -> str:
-    """``"paper"`` for the paper's Algorithm 1, ``"default"`` for the default learner."""
+    """``"fitted"`` for the former defaults (`FITTED`), ``"default"`` for the default learner
+    (the paper's Algorithm 1)."""
     params = r["trial"]["params"]
-    return PAPER_LABEL if all(params.get(k) == v for k, v in PAPER.items()) else "default"
+    return FITTED_LABEL if all(params.get(k) == v for k, v in FITTED.items()) else "default"
 
 
 def _fidelity_analyse(results: Sequence[Result], out: Path) -> list[str]:
@@ -290,9 +297,9 @@ def _fidelity_analyse(results: Sequence[Result], out: Path) -> list[str]:
         "Samples to convergence (all levels) and the top-level share of them, against the "
         "standard deviation of the displacement noise added to the grid level "
         "(`gym.make('mf_gym/GridNav-v0', noise=x)`). Mean ± std over seeds. Runs at the goal: "
-        f"final greedy return ≥ {GOAL_RETURN:g}. `default`: GP-VI-MFRL's defaults "
-        "(self-correcting, kernels fitted from the data); `paper`: the paper's Algorithm 1 "
-        "(`self_correcting=False, fit_kernel=False`: the fixed 2.5-cell kernel)."
+        f"final greedy return ≥ {GOAL_RETURN:g}. `default`: GP-VI-MFRL's defaults, the paper's "
+        "Algorithm 1 (the fixed 2.5-cell kernel, no self-correction); `fitted`: the former "
+        "defaults (`self_correcting=True, fit_kernel=True`)."
     ]
     return write_summary(
         out, "fidelity: samples vs simulator noise", rows, notes, ["fidelity.png"], ["fidelity.csv"]
@@ -385,10 +392,9 @@ def value_trials(
     trials = []
     runs: list[tuple[str, dict[str, Any], str]] = [(learner, {}, "") for learner in VALUE_LEARNERS]
     runs.insert(2, ("rmax-mfrl", {"m": 2}, "rmax-mfrl m=2"))  # is a pair known after one visit?
-    # the paper's Algorithm 1 and GP-VI as the paper has it (fixed kernel, no self-correction),
-    # beside the defaults
-    runs.insert(1, ("gpvi-mfrl", PAPER, f"gpvi-mfrl {PAPER_LABEL}"))
-    runs.insert(5, ("gpvi", PAPER, f"gpvi {PAPER_LABEL}"))
+    # the former defaults (fitted kernels, self-correction) beside the defaults (the paper's)
+    runs.insert(1, ("gpvi-mfrl", FITTED, f"gpvi-mfrl {FITTED_LABEL}"))
+    runs.insert(5, ("gpvi", FITTED, f"gpvi {FITTED_LABEL}"))
     for learner, params, label in runs:
         mf = learner.endswith("-mfrl")
         for s in seeds:
@@ -440,13 +446,13 @@ def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> 
     save(fig, out / f"{name}.png")
     write_csv(out / f"{name}.csv", csv_rows)
     rows, means = convergence_rows(groups)
-    paper = f"gpvi-mfrl {PAPER_LABEL}"
+    fitted = f"gpvi-mfrl {FITTED_LABEL}"
     pairs = [
         (learner, baseline)
-        for learner in ("gpvi-mfrl", paper)
+        for learner in ("gpvi-mfrl", fitted)
         for baseline in ("gpvi", "rmax", "rmax-mfrl", "rmax-mfrl m=2")
     ]
-    pairs += [("gpvi-mfrl", paper), (paper, f"gpvi {PAPER_LABEL}"), ("rmax-mfrl", "rmax")]
+    pairs += [("gpvi-mfrl", fitted), (fitted, f"gpvi {FITTED_LABEL}"), ("rmax-mfrl", "rmax")]
     pairs = [(a, b) for a, b in pairs if a in groups and b in groups]
     ratios = ratio_rows(means, pairs, PAPER_MODEL_BASED)
     to_best = ratio_rows(mean_samples_to_best(groups), pairs, PAPER_MODEL_BASED)
@@ -550,8 +556,8 @@ def _kernel_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
             eval_every=20 if smoke else 100,
         )
         for label, params in (
-            ("fitted, sigma_th 0.5", {"self_correcting": False}),
-            ("fitted, self-correcting (default)", {}),
+            ("fitted, sigma_th 0.5", {"fit_kernel": True}),
+            ("fitted, self-correcting", FITTED),
         )
         for s in seeds
     ]
