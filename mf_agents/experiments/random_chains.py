@@ -28,6 +28,7 @@ import numpy as np
 from mf_agents.experiments.trials import Experiment, Result, Trial
 
 __all__ = [
+    "DEEP_PAIRS",
     "HELDOUT_BASE",
     "PAIRS",
     "TOP_BUDGET",
@@ -72,6 +73,9 @@ LEARNERS: dict[str, tuple[str, dict[str, Any]]] = {
     # ablations of GPQ-MFRL's defaults
     "GPQ-MFRL (paper targets)": ("gpq-mfrl", {"known_targets": False}),
     "GPQ-MFRL (width kernel)": ("gpq-mfrl", {"reach_samples": None}),
+    # the deep family (not in PAIRS by default: see DEEP_PAIRS)
+    "MF-DQN": ("mf-dqn", {}),
+    "Direct DQN": ("direct", {"learner": "dqn"}),
 }
 
 #: (multi-fidelity label, single-level label) per comparison.
@@ -83,6 +87,9 @@ PAIRS: tuple[tuple[str, str], ...] = (
     ("GPQ-MFRL (paper)", "GPQ"),
     ("GPQ-MFRL (cross-fidelity)", "GPQ"),
 )
+#: The deep pair, run on request (``chain_trials(labels=...)``): at these budgets neither
+#: learner usually gets there, so it is kept out of the default trial list.
+DEEP_PAIRS: tuple[tuple[str, str], ...] = (("MF-DQN", "Direct DQN"),)
 
 _IDS = {"nav": "mf_gym/RandomNav-v0", "control": "mf_gym/RandomControl-v0"}
 
@@ -117,7 +124,7 @@ def chain_trials(
         env_id, kwargs = chain_of(i, base)
         for label in labels:
             learner, params = LEARNERS[label]
-            multi = "mfrl" in learner
+            multi = learner.endswith("-mfrl") or learner.startswith("mf-")
             out.append(
                 Trial(
                     experiment,
@@ -249,7 +256,7 @@ def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
         row[f"{label}: real samples"] = n if ok else f">={n}"
         row[f"{label}: samples per level"] = "/".join(str(x) for x in r["samples_per_fidelity"])
     plotting.write_csv(out / f"{name}_chains.csv", per_chain.values())
-    rows = pair_rows(outcomes)
+    rows = pair_rows(outcomes, PAIRS + DEEP_PAIRS)
     for title, pick in (
         ("nav", lambda k: "Nav" in k[0]),
         ("control", lambda k: "Control" in k[0]),
@@ -284,7 +291,7 @@ def _plot(
 ) -> str:
     from mf_agents.experiments import plotting
 
-    pairs = [p for p in PAIRS if p[0] in outcomes and p[1] in outcomes]
+    pairs = [p for p in PAIRS + DEEP_PAIRS if p[0] in outcomes and p[1] in outcomes]
     fig, axes = plotting.subplots(width=7.0, height=1.0 + 0.55 * max(len(pairs), 1))
     ax = axes[0, 0]
     for y, (mf, single) in enumerate(pairs):
