@@ -269,8 +269,9 @@ def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
             rows.append({**row, "pair": f"{row['pair']} ({title})"})
     figure = _plot(outcomes, out, name)
     notes = [
-        "Near-optimal: the greedy return at the top reaches the reference return less 10 % of "
-        "its distance to the random policy's (value iteration on the top's true dynamics). "
+        "Near-optimal: the greedy return at the top reaches the reference return (value "
+        "iteration on the top's true dynamics) less 10 % of its distance to the return of an "
+        "episode that never arrives. "
         f"Budgets: {TOP_BUDGET} real samples, {TOTAL_BUDGET} in all for the multi-fidelity "
         "learners. A ratio is the multi-fidelity learner's real samples over the single-level "
         "one's; a run that never got there counts what it took (a bound); chains where "
@@ -315,8 +316,8 @@ def _plot(
     ax.axvline(1.0, c="grey", ls="--", lw=1)
     ax.set_xscale("log")
     ax.set_yticks(range(len(pairs)), [f"{m} / {s}" for m, s in pairs])
-    ax.set_xlabel("real samples to near-optimal, multi-fidelity / single-level (per chain)")
-    ax.set_title("green: MF reached; red: MF did not; bar: median, 95 % CI")
+    ax.set_xlabel("real samples to near-optimal: MF / single-level, per chain")
+    ax.set_title("green: MF got there, red: not; bar: median, 95 % CI", fontsize=8)
     plotting.save(fig, out / f"{name}.png")
     return f"{name}.png"
 
