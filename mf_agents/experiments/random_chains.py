@@ -168,6 +168,17 @@ def _near_optimal(trial: dict[str, Any]) -> float:
     return float(env.unwrapped.reference().near_optimal)  # type: ignore[attr-defined]
 
 
+def _trivial(key: tuple[str, int], row: dict[str, Any]) -> bool:
+    """Whether one action repeated is near-optimal on the chain (`Reference.trivial`)."""
+    import gymnasium as gym
+
+    import mf_gym  # noqa: F401  (registers the chains)
+
+    kwargs = {"seed": key[1], "n_levels": row["levels"], "declare_range": row["range_declared"]}
+    env = gym.make(key[0], **kwargs)
+    return bool(env.unwrapped.reference().trivial)  # type: ignore[attr-defined]
+
+
 def _chain_key(trial: dict[str, Any]) -> tuple[str, int]:
     return trial["env_id"], int(trial["env_kwargs"]["seed"])
 
@@ -255,6 +266,8 @@ def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
         )
         row[f"{label}: real samples"] = n if ok else f">={n}"
         row[f"{label}: samples per level"] = "/".join(str(x) for x in r["samples_per_fidelity"])
+    for key, row in per_chain.items():
+        row["constant_action_near_optimal"] = _trivial(key, row)
     plotting.write_csv(out / f"{name}_chains.csv", per_chain.values())
     rows = pair_rows(outcomes, PAIRS + DEEP_PAIRS)
     for title, pick in (
@@ -267,6 +280,9 @@ def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
     ):
         for row in pair_rows(outcomes, PAIRS[:1] + PAIRS[3:4], subset=pick):
             rows.append({**row, "pair": f"{row['pair']} ({title})"})
+    hard = lambda k: not per_chain[k]["constant_action_near_optimal"]  # noqa: E731
+    for row in pair_rows(outcomes, PAIRS[:1] + PAIRS[3:4] + DEEP_PAIRS, subset=hard):
+        rows.append({**row, "pair": f"{row['pair']} (no constant action near-optimal)"})
     figure = _plot(outcomes, out, name)
     notes = [
         "Near-optimal: the greedy return at the top reaches the reference return (value "

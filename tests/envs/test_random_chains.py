@@ -98,6 +98,7 @@ def test_reference_beats_chance(family: str) -> None:
     ref = mf_gym.random_chain(2, family, n_levels=2).reference()
     assert ref.optimal > ref.random and ref.optimal > ref.failure
     assert ref.failure < ref.near_optimal < ref.optimal
+    assert np.isfinite(ref.constant) and ref.trivial == (ref.constant >= ref.near_optimal)
 
 
 def test_registered_and_picklable() -> None:

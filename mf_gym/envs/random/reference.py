@@ -8,7 +8,9 @@ own start distribution. The better of the planner grid and its refinement is the
 (``optimal``): a strong reference rather than a proof of optimality, since a cell policy cannot
 do better than its cells. ``failure`` is the return of an episode that never arrives and pays
 no penalty (the time limit's worth of step rewards), ``random`` the uniform random policy's
-mean return, for the record. A learner is *near-optimal* when its greedy return reaches
+mean return, and ``constant`` the best one-action policy's, for the record (a chain where
+that one is near-optimal is `Reference.trivial`). A learner is *near-optimal* when its greedy
+return reaches
 ``optimal - NEAR_OPTIMAL_FRACTION · (optimal - failure)`` (`Reference.near_optimal`): within
 10 % of the way from the reference down to never arriving, the same in any reward units. (Not
 down to chance: on a chain where a random walk arrives too, chance is nearly optimal and the
@@ -44,17 +46,25 @@ class Reference:
         random: Mean return of the uniform random policy.
         failure: Return of an episode that never arrives and pays no penalty.
         episodes: Episodes each mean is taken over.
+        constant: Mean return of the best constant-action policy (one action throughout).
     """
 
     optimal: float
     random: float
     failure: float
     episodes: int
+    constant: float = float("-inf")
 
     @property
     def near_optimal(self) -> float:
         """The return a learner's greedy policy must reach to count as near-optimal."""
         return self.optimal - NEAR_OPTIMAL_FRACTION * abs(self.optimal - self.failure)
+
+    @property
+    def trivial(self) -> bool:
+        """Whether one action repeated is already near-optimal (an untrained network's greedy
+        policy often is such a policy, so such a chain cannot separate deep learners)."""
+        return self.constant >= self.near_optimal
 
 
 def rollout_return(
@@ -143,4 +153,9 @@ def reference_returns(
         best = max(best, value)
     rng = np.random.default_rng(seed)
     rand = rollout_return(env, lambda obs: int(rng.integers(n_actions)), episodes, seed)
-    return Reference(float(best), float(rand), float(failure), int(episodes))
+
+    def always(action: int) -> Callable[[Any], int]:
+        return lambda obs: action
+
+    constant = max(rollout_return(env, always(a), episodes, seed) for a in range(n_actions))
+    return Reference(float(best), float(rand), float(failure), int(episodes), float(constant))
