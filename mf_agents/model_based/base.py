@@ -313,11 +313,18 @@ class ModelBasedAlgorithm(MultiFidelityAlgorithm):
         """``R(c, a, c')`` on cell centres, shape ``(n_cells, n_actions, n_cells)``, or
         ``R(c')``, shape ``(n_cells,)``, for a reward with ``next_state_only = True``: one
         batched call when ``reward_fn`` takes arrays (states ``(N, d)``, actions ``(N,)``),
-        else one call per entry."""
+        else one call per entry. A ``reward_fn`` with a ``table(centers, n_actions)`` method
+        (GridNav's) gives the whole table itself; it is used when it has the right shape and
+        finite entries."""
         n, fn = len(centers), self.reward_fn
         assert fn is not None
         if getattr(fn, "next_state_only", False) is True:
             return self._tabulate(fn, centers, np.zeros(n, dtype=np.int64), centers)
+        table = getattr(fn, "table", None)
+        if callable(table):
+            out = np.asarray(table(centers, n_actions), dtype=np.float64)
+            if out.shape == (n, n_actions, n) and np.all(np.isfinite(out)):
+                return out
         S = np.repeat(centers, n_actions * n, axis=0)
         A = np.tile(np.repeat(np.arange(n_actions), n), n)
         S2 = np.tile(centers, (n * n_actions, 1))

@@ -50,6 +50,7 @@ from mf_gym.envs.gridnav.layout import (
     GRID_WALLS,
     HIT_REWARD,
     GridNavLayout,
+    GridNavReward,
 )
 from mf_gym.envs.gridnav.physics import GridNavPhysics
 from mf_gym.spaces import CellCenterMap, Grid, IdentityMap
@@ -65,6 +66,7 @@ __all__ = [
     "GridNavGrid",
     "GridNavLayout",
     "GridNavPhysics",
+    "GridNavReward",
     "make_gridnav",
     "make_gridnav3",
 ]
@@ -102,7 +104,7 @@ def make_gridnav(
     chain = MultiFidelityEnv(
         envs,
         state_maps=[CellCenterMap(layout.grid)],
-        reward_fn=layout.reward,
+        reward_fn=GridNavReward(layout),
         terminal_fn=layout.terminal,
         grid=layout.grid,
         **chain_kwargs,
@@ -156,7 +158,7 @@ def make_gridnav3(
     chain = MultiFidelityEnv(
         envs,
         state_maps=[CellCenterMap(layout.grid), IdentityMap()],
-        reward_fn=layout.reward,
+        reward_fn=GridNavReward(layout),
         terminal_fn=layout.terminal,
         grid=planner_grid,
         **chain_kwargs,

@@ -50,6 +50,7 @@ __all__ = [
     "ROBOT_RADIUS",
     "STEP_REWARD",
     "GridNavLayout",
+    "GridNavReward",
     "Rect",
 ]
 
@@ -274,6 +275,47 @@ class GridNavLayout:
     def terminal(self, s: ArrayLike) -> Any:
         """The goal cell ends the episode (the chain's terminal_fn)."""
         return self.at_goal(s)
+
+
+@dataclass(frozen=True)
+class GridNavReward:
+    """The chain's ``reward_fn``: `GridNavLayout.reward`, with the planners' whole table at once.
+
+    A planner tabulates ``R(c, a, c')`` over every pair of cell centres (GridNav3's half-cell
+    grid: 1764 × 4 × 1764 = 12 million entries). `table` computes each centre's wall distances
+    once, not once per entry, and gives the same numbers as calling the reward on every entry
+    (a test checks it), about fifty times faster.
+
+    Args:
+        layout: The arena.
+    """
+
+    layout: GridNavLayout
+
+    def __call__(self, s: ArrayLike, a: Any, s_next: ArrayLike) -> Any:
+        return self.layout.reward(s, a, s_next)
+
+    def table(self, centers: ArrayLike, n_actions: int) -> NDArray[np.float64]:
+        """``R(c, a, c')`` for every pair of ``centers`` (shape ``(n, 2)``) and action, shape
+        ``(n, n_actions, n)``."""
+        C = np.asarray(centers, dtype=np.float64)
+        D = self.layout.distances(C)  # (n, K)
+        # contact: the next centre is within reach of an obstacle it came closer to
+        contact = np.zeros((len(C), len(C)), dtype=bool)
+        for k in range(D.shape[1]):
+            near = D[:, k] < CONTACT_CLEARANCE  # by the next state, (n,)
+            contact |= near[None, :] & (D[None, :, k] < D[:, None, k] - _APPROACH)
+        goal = np.asarray(self.layout.at_goal(C), dtype=bool)
+        out = np.empty((len(C), n_actions, len(C)))
+        for a in range(n_actions):
+            u = self.layout.directions[a]
+            step = C[None, :, :] - C[:, None, :]  # s_next - s, (n, n, 2)
+            short = np.sum(step * u, axis=-1) / np.sum(u * u) < 0.5
+            hit = short | contact
+            out[:, a, :] = np.where(
+                goal[None, :], GOAL_REWARD, np.where(hit, HIT_REWARD, STEP_REWARD)
+            )
+        return out
 
 
 def render_arena(
