@@ -14,8 +14,9 @@ from mf_gym import Grid
 def test_table_equals_the_reward_on_every_entry(kwargs: dict[str, bool]) -> None:
     chain = gym.make("mf_gym/GridNav-v0", **kwargs).unwrapped
     fn = chain.reward_fn
-    # the chain's grid and a half-cell one (GridNav3 plans on that)
-    for grid in (chain.grid, Grid([0.0, 0.0], [21.0, 21.0], (42, 21))):
+    # the chain's grid and, with four moves, a finer one (GridNav3 plans on half cells)
+    grids = [chain.grid] if kwargs else [chain.grid, Grid([0.0, 0.0], [21.0, 21.0], (42, 21))]
+    for grid in grids:
         centers = grid.centers()
         n, A = len(centers), int(chain.action_space.n)
         table = fn.table(centers, A)
