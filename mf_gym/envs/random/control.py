@@ -24,6 +24,8 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from mf_gym.envs.random.nav import draw_reward_shape
+
 __all__ = ["ControlLevel", "ControlLevelSpec", "ControlReward", "ControlTask", "draw_control"]
 
 #: Planner cells per dimension.
@@ -225,14 +227,7 @@ def draw_control(
     # a time step in which a push changes the speed by about one of the planner's cells (a
     # finer one leaves every step inside its cell, and no grid model can plan with that)
     dt = float(2.0 * v_max / GRID_CELLS / push * rng.uniform(0.8, 1.25))
-    reward_shape = str(rng.choice(["goal", "cost", "mixed"]))
-    scale = float(np.exp(rng.uniform(np.log(0.1), np.log(100.0))))
-    if reward_shape == "goal":
-        r_step, r_goal = 0.0, 1.0
-    elif reward_shape == "cost":
-        r_step, r_goal = -1.0, 0.0
-    else:
-        r_step, r_goal = -float(rng.uniform(0.02, 0.2)), 1.0
+    reward_shape, scale, r_step, r_goal = draw_reward_shape(rng)
     r_push = -float(rng.uniform(0.0, 0.3)) * max(abs(r_step), 0.05) * (rng.random() < 0.4)
     reward = ControlReward(
         float(length * rng.uniform(0.85, 0.93)), r_step * scale, r_goal * scale, r_push * scale

@@ -33,7 +33,15 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-__all__ = ["MOVES", "NavLevel", "NavLevelSpec", "NavReward", "NavTask", "draw_nav"]
+__all__ = [
+    "MOVES",
+    "NavLevel",
+    "NavLevelSpec",
+    "NavReward",
+    "NavTask",
+    "draw_nav",
+    "draw_reward_shape",
+]
 
 #: Unit moves of the four actions: north, east, south, west.
 MOVES = np.array([[0.0, 1.0], [1.0, 0.0], [0.0, -1.0], [-1.0, 0.0]])
@@ -233,6 +241,19 @@ class NavLevel(gym.Env[NDArray[np.float32], np.int64]):
 
 
 # ---------------------------------------------------------------------- drawing
+def draw_reward_shape(rng: np.random.Generator) -> tuple[str, float, float, float]:
+    """The reward's shape and scale, as both families draw them: ``(shape, scale, r_step,
+    r_goal)`` before scaling (``"goal"``: 0 a step, 1 at the goal; ``"cost"``: -1 a step, 0 at
+    the goal; ``"mixed"``: a small cost and 1), the scale log-uniform over ``[0.1, 100]``."""
+    shape = str(rng.choice(["goal", "cost", "mixed"]))
+    scale = float(np.exp(rng.uniform(np.log(0.1), np.log(100.0))))
+    if shape == "goal":
+        return shape, scale, 0.0, 1.0
+    if shape == "cost":
+        return shape, scale, -1.0, 0.0
+    return shape, scale, -float(rng.uniform(0.02, 0.2)), 1.0
+
+
 def _reachable(blocked: NDArray[np.bool_], start: tuple[int, int]) -> NDArray[np.int64]:
     """Breadth-first step counts from ``start`` over the free cells (-1: unreachable)."""
     nx, ny = blocked.shape
@@ -323,14 +344,7 @@ def draw_nav(seed: int, n_levels: int | None = None, declare_range: bool | None 
             puddles |= np.hypot(ii - ci, jj - cj) < radius
         puddles &= ~blocked
         puddles[start] = puddles[goal] = False
-    reward_shape = str(rng.choice(["goal", "cost", "mixed"]))
-    scale = float(np.exp(rng.uniform(np.log(0.1), np.log(100.0))))
-    if reward_shape == "goal":
-        r_step, r_goal = 0.0, 1.0
-    elif reward_shape == "cost":
-        r_step, r_goal = -1.0, 0.0
-    else:
-        r_step, r_goal = -float(rng.uniform(0.02, 0.2)), 1.0
+    reward_shape, scale, r_step, r_goal = draw_reward_shape(rng)
     r_puddle = r_step - float(rng.uniform(0.5, 10.0)) * max(abs(r_step), 0.1)
     r_bump = -float(rng.uniform(0.0, 1.0)) * max(abs(r_step), 0.1) * (rng.random() < 0.5)
     reward = NavReward(
