@@ -91,6 +91,9 @@ PAIRS: tuple[tuple[str, str], ...] = (
 #: learner usually gets there, so it is kept out of the default trial list.
 DEEP_PAIRS: tuple[tuple[str, str], ...] = (("MF-DQN", "Direct DQN"),)
 
+#: Per learner label and chain ``(env_id, seed)``: (got there, real samples).
+Outcomes = dict[str, dict[tuple[str, int], tuple[bool, int]]]
+
 _IDS = {"nav": "mf_gym/RandomNav-v0", "control": "mf_gym/RandomControl-v0"}
 
 
@@ -144,39 +147,39 @@ def chain_trials(
     return out
 
 
-def _outcome(result: Result) -> tuple[bool, int]:
-    """Whether the run reached near-optimal, and its real samples until then (all it took
-    when it did not: a lower bound)."""
+def _outcome(result: Result, near_optimal: float) -> tuple[bool, int]:
+    """Whether the run's greedy return reached ``near_optimal``, and its real samples until
+    then (all it took when it did not: a lower bound)."""
     curve = result["curve"]
     top = np.asarray(curve["top"], dtype=np.int64)
     returns = np.asarray(curve["greedy_return"], dtype=np.float64)
-    stop = result.get("stop_return")
-    if stop is None:
-        stop = _near_optimal(result["trial"])
-    hit = np.flatnonzero(returns >= stop)
+    hit = np.flatnonzero(returns >= near_optimal)
     if len(hit):
         return True, int(top[hit[0]])
     return False, int(result["samples_per_fidelity"][-1])
 
 
-def _near_optimal(trial: dict[str, Any]) -> float:
+def _reference(trial: dict[str, Any]) -> Any:
+    """The trial's chain's `mf_gym.envs.random.Reference`."""
     import gymnasium as gym
 
     import mf_gym  # noqa: F401  (registers the chains)
 
     env = gym.make(trial["env_id"], **trial["env_kwargs"])
-    return float(env.unwrapped.reference().near_optimal)  # type: ignore[attr-defined]
+    return env.unwrapped.reference()  # type: ignore[attr-defined]
 
 
-def _trivial(key: tuple[str, int], row: dict[str, Any]) -> bool:
-    """Whether one action repeated is near-optimal on the chain (`Reference.trivial`)."""
-    import gymnasium as gym
-
-    import mf_gym  # noqa: F401  (registers the chains)
-
-    kwargs = {"seed": key[1], "n_levels": row["levels"], "declare_range": row["range_declared"]}
-    env = gym.make(key[0], **kwargs)
-    return bool(env.unwrapped.reference().trivial)  # type: ignore[attr-defined]
+def _ratios(
+    outcomes: Outcomes, mf: str, single: str, keys: Sequence[tuple[str, int]]
+) -> list[tuple[tuple[str, int], float, bool]]:
+    """Per chain of ``keys`` where at least one of the two got there: the chain, the ratio of
+    real samples (at least 1 each) and whether the multi-fidelity learner got there."""
+    out = []
+    for k in keys:
+        (ok_m, n_m), (ok_s, n_s) = outcomes[mf][k], outcomes[single][k]
+        if ok_m or ok_s:
+            out.append((k, max(n_m, 1) / max(n_s, 1), ok_m))
+    return out
 
 
 def _chain_key(trial: dict[str, Any]) -> tuple[str, int]:
@@ -194,7 +197,7 @@ def _median_ci(values: Sequence[float], n_boot: int = 5000, seed: int = 0) -> tu
 
 
 def pair_rows(
-    outcomes: dict[str, dict[tuple[str, int], tuple[bool, int]]],
+    outcomes: Outcomes,
     pairs: Sequence[tuple[str, str]] = PAIRS,
     subset: Any = None,
 ) -> list[dict[str, str]]:
@@ -215,18 +218,15 @@ def pair_rows(
             keys = [k for k in keys if subset(k)]
         if not keys:
             continue
-        fewer = fails = both_fail = 0
-        ratios = []
+        fewer = fails = 0
         for k in keys:
             (ok_m, n_m), (ok_s, n_s) = outcomes[mf][k], outcomes[single][k]
             fewer += ok_m and (not ok_s or n_m < n_s)
             fails += (not ok_m) and ok_s
-            if ok_m or ok_s:
-                ratios.append(max(n_m, 1) / max(n_s, 1))
-            else:
-                both_fail += 1
+        ratios = [ratio for _, ratio, _ in _ratios(outcomes, mf, single, keys)]
         med, low, high = _median_ci(ratios)
         n = len(keys)
+        both_fail = n - len(ratios)
         rows.append(
             {
                 "pair": f"{mf} / {single}",
@@ -247,27 +247,27 @@ def pair_rows(
 def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
     from mf_agents.experiments import plotting
 
-    outcomes: dict[str, dict[tuple[str, int], tuple[bool, int]]] = {}
+    outcomes: Outcomes = {}
     per_chain: dict[tuple[str, int], dict[str, Any]] = {}
+    references: dict[tuple[str, int], Any] = {}
     for r in results:
         t = r["trial"]
         label = t["label"] or t["learner"]
         key = _chain_key(t)
-        ok, n = _outcome(r)
-        outcomes.setdefault(label, {})[key] = (ok, n)
-        row = per_chain.setdefault(
-            key,
-            {
+        if key not in references:  # once per chain, not per learner
+            references[key] = _reference(t)
+            per_chain[key] = {
                 "family": "nav" if "Nav" in t["env_id"] else "control",
                 "chain_seed": key[1],
                 "levels": t["env_kwargs"]["n_levels"],
                 "range_declared": t["env_kwargs"]["declare_range"],
-            },
-        )
+                "constant_action_near_optimal": bool(references[key].trivial),
+            }
+        ok, n = _outcome(r, float(references[key].near_optimal))
+        outcomes.setdefault(label, {})[key] = (ok, n)
+        row = per_chain[key]
         row[f"{label}: real samples"] = n if ok else f">={n}"
         row[f"{label}: samples per level"] = "/".join(str(x) for x in r["samples_per_fidelity"])
-    for key, row in per_chain.items():
-        row["constant_action_near_optimal"] = _trivial(key, row)
     plotting.write_csv(out / f"{name}_chains.csv", per_chain.values())
     rows = pair_rows(outcomes, PAIRS + DEEP_PAIRS)
     for title, pick in (
@@ -303,9 +303,7 @@ def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
     )
 
 
-def _plot(
-    outcomes: dict[str, dict[tuple[str, int], tuple[bool, int]]], out: Path, name: str
-) -> str:
+def _plot(outcomes: Outcomes, out: Path, name: str) -> str:
     from mf_agents.experiments import plotting
 
     pairs = [p for p in PAIRS + DEEP_PAIRS if p[0] in outcomes and p[1] in outcomes]
@@ -313,20 +311,12 @@ def _plot(
     ax = axes[0, 0]
     for y, (mf, single) in enumerate(pairs):
         keys = sorted(set(outcomes[mf]) & set(outcomes[single]))
-        for k in keys:
-            (ok_m, n_m), (ok_s, n_s) = outcomes[mf][k], outcomes[single][k]
-            if not (ok_m or ok_s):
-                continue
-            ratio = max(n_m, 1) / max(n_s, 1)
+        per_chain = _ratios(outcomes, mf, single, keys)
+        for k, ratio, ok_m in per_chain:
             colour = "tab:green" if ok_m else "tab:red"
             ax.scatter(ratio, y + np.random.default_rng(k[1]).uniform(-0.2, 0.2), s=12, c=colour)
-        ratios = [
-            max(outcomes[mf][k][1], 1) / max(outcomes[single][k][1], 1)
-            for k in keys
-            if outcomes[mf][k][0] or outcomes[single][k][0]
-        ]
-        if ratios:
-            med, low, high = _median_ci(ratios)
+        if per_chain:
+            med, low, high = _median_ci([ratio for _, ratio, _ in per_chain])
             ax.plot([low, high], [y, y], c="black", lw=2)
             ax.scatter([med], [y], marker="|", s=200, c="black")
     ax.axvline(1.0, c="grey", ls="--", lw=1)

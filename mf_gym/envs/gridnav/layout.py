@@ -307,9 +307,9 @@ class GridNavReward:
             contact |= near[None, :] & (D[None, :, k] < D[:, None, k] - _APPROACH)
         goal = np.asarray(self.layout.at_goal(C), dtype=bool)
         out = np.empty((len(C), n_actions, len(C)))
+        step = C[None, :, :] - C[:, None, :]  # s_next - s, (n, n, 2)
         for a in range(n_actions):
             u = self.layout.directions[a]
-            step = C[None, :, :] - C[:, None, :]  # s_next - s, (n, n, 2)
             short = np.sum(step * u, axis=-1) / np.sum(u * u) < 0.5
             hit = short | contact
             out[:, a, :] = np.where(
