@@ -17,18 +17,28 @@
     chain = mf_gym.random_chain(7, "nav", n_levels=3)   # a chain drawn from a seed
 """
 
-from mf_gym.core import ChainError, InvalidObservationError, MultiFidelityEnv
+from mf_gym.core import LEVEL_OBS_KEY, ChainError, InvalidObservationError, MultiFidelityEnv
 from mf_gym.envs.random import GeneratedChain, random_chain
 from mf_gym.registration import CHAIN_IDS, LEVEL_IDS, register_all
 from mf_gym.shift import Shift, ShiftedLevel, shifted_chain
-from mf_gym.spaces import CellCenterMap, Grid, IdentityMap, StateMap
+from mf_gym.spaces import (
+    CellCenterMap,
+    CellIndexMap,
+    Grid,
+    IdentityMap,
+    ObservationMap,
+    StateMap,
+    SubsetMap,
+)
 from mf_gym.wrappers import AgentSwitchingWrapper, CostPenalty, find_wrapper
 
 __all__ = [
     "CHAIN_IDS",
     "LEVEL_IDS",
+    "LEVEL_OBS_KEY",
     "AgentSwitchingWrapper",
     "CellCenterMap",
+    "CellIndexMap",
     "ChainError",
     "CostPenalty",
     "GeneratedChain",
@@ -36,9 +46,11 @@ __all__ = [
     "IdentityMap",
     "InvalidObservationError",
     "MultiFidelityEnv",
+    "ObservationMap",
     "Shift",
     "ShiftedLevel",
     "StateMap",
+    "SubsetMap",
     "find_wrapper",
     "random_chain",
     "register_all",

@@ -1,13 +1,20 @@
 """The multi-fidelity environment: a chain of simulators as one Gymnasium environment.
 
 Levels are numbered ``0 … d-1``, lowest fidelity (cheapest) first; level ``d-1`` stands for the
-real world. Every level shares one action space and one observation space. A level that can be
-*placed* exposes ``get_state() -> np.ndarray`` and accepts ``reset(options={"state": s})``;
-switching carries that state across the chain hop by hop through the state maps.
+real world. A level that can be *placed* exposes ``get_state() -> np.ndarray`` and accepts
+``reset(options={"state": s})``; switching carries that state across the chain hop by hop through
+the state maps.
+
+Levels may see the world differently: each has its own observation space (and action space),
+joined to its neighbour's by an observation map (an action map). The chain's own spaces are the
+top level's; at a lower level the chain returns the level's observation mapped up into the top's
+space, and the level's own observation in ``info["level_obs"]`` (docs/concepts.md, State maps
+ρ and ρ⁻¹).
 """
 
 from __future__ import annotations
 
+import copy
 import numbers
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -18,9 +25,15 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from mf_gym.spaces import Grid, IdentityMap, StateMap
+from mf_gym.spaces import Grid, IdentityMap, ObservationMap, StateMap
 
-__all__ = ["ChainError", "InvalidObservationError", "MultiFidelityEnv"]
+__all__ = ["LEVEL_OBS_KEY", "ChainError", "InvalidObservationError", "MultiFidelityEnv"]
+
+#: The ``info`` key under which a chain built with ``observation_maps`` reports the current
+#: level's own observation (the observation itself is that one mapped into the top's space).
+LEVEL_OBS_KEY = "level_obs"
+#: Samples a map is probed with at construction, per direction (plus the space's own corners).
+_MAP_PROBES = 8
 
 RewardFn = Callable[[NDArray[np.float64], Any, NDArray[np.float64]], float]
 TerminalFn = Callable[[NDArray[np.float64]], bool]
@@ -75,7 +88,13 @@ def _is_number(value: Any) -> bool:
 class MultiFidelityEnv(gym.Env):
     """A chain of simulators Σ1 … Σd of rising fidelity and cost, as one ``gymnasium.Env``.
 
-    The action and observation spaces are the levels' own. A learner moves between levels with
+    The action and observation spaces are the top level's (those of the policy that is deployed).
+    Levels that share them need nothing more; a level with other spaces is joined to its
+    neighbour by an observation map (an action map): the chain then returns, at a lower level,
+    the level's observation mapped up hop by hop into the top's space, reports the level's own
+    observation in ``info["level_obs"]`` (`LEVEL_OBS_KEY`, at every level, in every ``reset``,
+    ``step`` and ``set_fidelity``), and maps each action down from the top's space to the
+    level's. A learner moves between levels with
     `set_fidelity` (reach it through ``env.unwrapped``); to let an ordinary agent (SB3's DQN or
     PPO) choose the level itself, wrap the chain in
     [`AgentSwitchingWrapper`][mf_gym.wrappers.AgentSwitchingWrapper], and shape rewards by cost
@@ -90,6 +109,13 @@ class MultiFidelityEnv(gym.Env):
         envs: The levels, lowest fidelity first (at least two).
         state_maps: ``state_maps[i-1]`` maps states between level ``i-1`` and ``i``
             (``StateMap.down`` is the paper's ρ_i). Identity by default.
+        observation_maps: ``observation_maps[i-1]`` maps observations between level ``i-1`` and
+            ``i`` (an [`ObservationMap`][mf_gym.spaces.ObservationMap]: ``down`` from level
+            ``i``'s observation space into level ``i-1``'s, ``up`` back); ``None`` (or a
+            ``None`` entry) where neighbours share their observation space.
+        action_maps: ``action_maps[i-1]`` maps actions between level ``i-1`` and ``i`` (the
+            same protocol: ``down`` from level ``i``'s action space into level ``i-1``'s);
+            ``None`` (or a ``None`` entry) where neighbours share their action space.
         costs: Cost of one sample at each level, non-decreasing. Default ``10**k`` at level ``k``.
         initial_fidelity: Level that `reset` starts in unless told otherwise.
         reward_fn: ``reward_fn(s, a, s_next)`` on simulator states, for model-based planners.
@@ -109,8 +135,10 @@ class MultiFidelityEnv(gym.Env):
 
     Raises:
         ChainError: At construction, naming the level or the argument, when there are fewer
-            than two levels, a level is not a ``gymnasium.Env``, action or observation spaces
-            differ, the levels' time limits differ, a state map's output has the wrong shape,
+            than two levels, a level is not a ``gymnasium.Env``, neighbours' action or
+            observation spaces differ and no map joins them, a map does not fit the spaces it
+            joins (probed with samples of each space: the message names the map, the levels and
+            the value), the levels' time limits differ, a state map's output has the wrong shape,
             a cost is not a number (a string, a bool), is negative or costs decrease, or an
             argument is invalid (``initial_fidelity`` not a level index, ``reward_range`` not
             two finite numbers ``low <= high``, ``reward_fn`` not callable, for some).
@@ -136,6 +164,8 @@ class MultiFidelityEnv(gym.Env):
         state_maps: Sequence[StateMap] | None = None,
         costs: Sequence[float] | None = None,
         *,
+        observation_maps: Sequence[ObservationMap | None] | None = None,
+        action_maps: Sequence[ObservationMap | None] | None = None,
         initial_fidelity: int = 0,
         reward_fn: RewardFn | None = None,
         terminal_fn: TerminalFn | None = None,
@@ -163,19 +193,24 @@ class MultiFidelityEnv(gym.Env):
         self.n_fidelities = d
 
         base = self.envs[0]
-        for k, env in enumerate(self.envs[1:], start=1):
-            if env.action_space != base.action_space:
-                raise ChainError(
-                    f"{_level_name(env, k)} has action space {env.action_space}, "
-                    f"level 0 has {base.action_space}"
-                )
-            if env.observation_space != base.observation_space:
-                raise ChainError(
-                    f"{_level_name(env, k)} has observation space {env.observation_space}, "
-                    f"level 0 has {base.observation_space}"
-                )
-        self.action_space = base.action_space
-        self.observation_space = base.observation_space
+        #: ``observation_maps`` as given (``None``: every level shares the top's observations).
+        self.observation_maps: list[ObservationMap | None] | None = self._maps(
+            observation_maps, "observation_maps"
+        )
+        #: ``action_maps`` as given (``None``: every level shares the top's actions).
+        self.action_maps: list[ObservationMap | None] | None = self._maps(
+            action_maps, "action_maps"
+        )
+        #: Each level's own observation space (the chain's is the top's, the last).
+        self.level_observation_spaces: list[spaces.Space[Any]] = [
+            env.observation_space for env in self.envs
+        ]
+        #: Each level's own action space (the chain's is the top's, the last).
+        self.level_action_spaces: list[spaces.Space[Any]] = [env.action_space for env in self.envs]
+        self._check_spaces("action", self.level_action_spaces, self.action_maps)
+        self._check_spaces("observation", self.level_observation_spaces, self.observation_maps)
+        self.action_space = self.envs[-1].action_space
+        self.observation_space = self.envs[-1].observation_space
         self._check_time_limits()
 
         if costs is None:
@@ -250,9 +285,76 @@ class MultiFidelityEnv(gym.Env):
         self._warned_unplaceable = False
         self._warned_cast: set[int] = set()
         self._last_obs: Any = None
+        self._last_level_obs: Any = None
         self._has_reset = False
 
     # ------------------------------------------------------------------ construction helpers
+    def _maps(
+        self, given: Sequence[ObservationMap | None] | None, name: str
+    ) -> list[ObservationMap | None] | None:
+        """``observation_maps`` / ``action_maps`` checked: ``None`` or one entry per hop, each
+        ``None`` or an object with ``down()`` and ``up()``."""
+        if given is None:
+            return None
+        d = self.n_fidelities
+        if isinstance(given, str | bytes | Mapping) or not isinstance(given, Sequence):
+            raise ChainError(
+                f"{name} must be a list of {d - 1} maps (or None entries), got "
+                f"{type(given).__name__}"
+            )
+        maps = list(given)
+        if len(maps) != d - 1:
+            raise ChainError(f"a chain of {d} levels needs {d - 1} {name}, got {len(maps)}")
+        for i, m in enumerate(maps):
+            if m is not None and not (
+                callable(getattr(m, "down", None)) and callable(getattr(m, "up", None))
+            ):
+                raise ChainError(
+                    f"{name}[{i}] (levels {i}↔{i + 1}) lacks down() and up(): got "
+                    f"{type(m).__name__}"
+                )
+        return maps
+
+    def _check_spaces(
+        self,
+        kind: str,
+        level_spaces: list[spaces.Space[Any]],
+        maps: list[ObservationMap | None] | None,
+    ) -> None:
+        """Neighbours share their ``kind`` space, or a map joins them that fits both: probed
+        with samples of each space (and a ``Box``'s finite corners), ``up`` must land in the
+        upper level's space and ``down`` in the lower's."""
+        name = f"{kind}_maps"
+        for i in range(self.n_fidelities - 1):
+            lo, hi = level_spaces[i], level_spaces[i + 1]
+            m = None if maps is None else maps[i]
+            if m is None:
+                if hi != lo:
+                    raise ChainError(
+                        f"{_level_name(self.envs[i + 1], i + 1)} has {kind} space {hi}, "
+                        f"{_level_name(self.envs[i], i)} has {lo}: pass {name}= with a map "
+                        f"between them ({name}[{i}], down() from level {i + 1}'s space into "
+                        f"level {i}'s, up() back)"
+                    )
+                continue
+            where = f"{name}[{i}] ({m!r}, levels {i}↔{i + 1})"
+            hops = (("up", i, i + 1), ("down", i + 1, i))
+            for direction, j, k in hops:
+                source, target = level_spaces[j], level_spaces[k]
+                for probe in _probes(source):
+                    sample = f"{_short(probe)}, a sample of level {j}'s {kind} space {source}"
+                    try:
+                        out = getattr(m, direction)(probe)
+                    except Exception as exc:
+                        raise ChainError(
+                            f"{where}: {direction}() raised {type(exc).__name__} on {sample}: {exc}"
+                        ) from exc
+                    if _fit(out, target) is None:
+                        raise ChainError(
+                            f"{where}: {direction}() sends {sample} to {_short(out)}, outside "
+                            f"{_level_name(self.envs[k], k)}'s {kind} space {target}"
+                        )
+
     def _resolve_reward_range(
         self, given: tuple[float, float] | None
     ) -> tuple[float, float] | None:
@@ -484,8 +586,9 @@ class MultiFidelityEnv(gym.Env):
                 "returns obs, info (wrap an old Gym env with shimmy's GymV21CompatibilityV0)"
             )
         obs, info = out
-        obs = self._check_obs(obs, k)
-        self._last_obs = obs
+        level_obs = self._check_obs(obs, k)
+        obs = self._to_top(level_obs, k)
+        self._last_obs, self._last_level_obs = obs, level_obs
         return obs, dict(info)
 
     def set_fidelity(self, k: int) -> tuple[Any, dict[str, Any]]:
@@ -537,7 +640,7 @@ class MultiFidelityEnv(gym.Env):
         """
         self._step_in_episode += 1
         k = self.fidelity
-        out = self.current_env.step(action)
+        out = self.current_env.step(self._level_action(action, k))
         if not (isinstance(out, tuple) and len(out) == 5):
             n = len(out) if isinstance(out, tuple) else None
             old = " (obs, reward, done, info): the old Gym API" if n == 4 else ""
@@ -548,7 +651,8 @@ class MultiFidelityEnv(gym.Env):
                 "with shimmy's GymV21CompatibilityV0)"
             )
         obs, reward, terminated, truncated, info = out
-        obs = self._check_obs(obs, k)
+        level_obs = self._check_obs(obs, k)
+        obs = self._to_top(level_obs, k)
         if not isinstance(reward, numbers.Real | np.bool_) and not (
             isinstance(reward, np.ndarray) and reward.size == 1 and reward.dtype.kind in "biuf"
         ):
@@ -573,7 +677,7 @@ class MultiFidelityEnv(gym.Env):
                     stacklevel=2,
                 )
                 self._warned_reward_range = True
-        self._last_obs = obs
+        self._last_obs, self._last_level_obs = obs, level_obs
         cost = float(self.costs[k])
         self.samples_per_fidelity[k] += 1
         self.cost_per_fidelity[k] += cost
@@ -583,7 +687,67 @@ class MultiFidelityEnv(gym.Env):
         info = dict(info)
         info["fidelity"] = self.fidelity
         info["cost"] = cost
+        if self.observation_maps is not None:
+            # a copy: an info shares no object with the observation or another info
+            info[LEVEL_OBS_KEY] = copy.deepcopy(self._last_level_obs)
         return info
+
+    # ------------------------------------------------------------------ observation and action maps
+    def _to_top(self, obs: Any, k: int) -> Any:
+        """Level ``k``'s observation mapped up hop by hop into the top's observation space.
+
+        Raises:
+            InvalidObservationError: With ``check_observations``, when a map sends it outside
+                the next level's space (naming the map and the level).
+        """
+        if self.observation_maps is None:
+            return obs
+        for i in range(k, self.n_fidelities - 1):
+            m = self.observation_maps[i]
+            if m is None:
+                continue
+            out = m.up(obs)
+            fitted = _fit(out, self.level_observation_spaces[i + 1])
+            if fitted is None and self.check_observations:
+                raise InvalidObservationError(
+                    f"{self._where(k)}: observation_maps[{i}] ({m!r}) sent its observation "
+                    f"{_short(obs)} to {_short(out)}, outside level {i + 1}'s observation space "
+                    f"{self.level_observation_spaces[i + 1]}"
+                )
+            obs = out if fitted is None else fitted
+        return obs
+
+    def _level_action(self, action: Any, k: int) -> Any:
+        """An action of the chain's (the top's) action space mapped down hop by hop to level
+        ``k``'s."""
+        if self.action_maps is None:
+            return action
+        for i in range(self.n_fidelities - 2, k - 1, -1):
+            m = self.action_maps[i]
+            if m is not None:
+                action = m.down(action)
+        return action
+
+    def map_observation(self, obs: Any, source: int, target: int) -> Any:
+        """Carry an observation of level ``source`` to level ``target`` hop by hop through the
+        observation maps (``down`` towards lower levels, ``up`` towards higher ones; a hop
+        without a map leaves it as it is).
+
+        Raises:
+            ChainError: When ``source`` or ``target`` is not a level index.
+        """
+        source = self._level_index(source, "source")
+        target = self._level_index(target, "target")
+        maps = self.observation_maps or [None] * (self.n_fidelities - 1)
+        for i in range(source, target, -1):
+            m = maps[i - 1]
+            obs = (
+                obs if m is None else _fit_or_raw(m.down(obs), self.level_observation_spaces[i - 1])
+            )
+        for i in range(source, target):
+            m = maps[i]
+            obs = obs if m is None else _fit_or_raw(m.up(obs), self.level_observation_spaces[i + 1])
+        return obs
 
     def _check_obs(self, obs: Any, k: int) -> Any:
         """``obs``, cast to the observation space's dtype when that is all it lacks.
@@ -602,10 +766,11 @@ class MultiFidelityEnv(gym.Env):
             arr = np.asarray(None)
         if arr.dtype.kind in "fc" and not np.all(np.isfinite(arr)):
             raise InvalidObservationError(f"{where} returned a non-finite observation {arr}")
-        space = self.observation_space
+        top = self.observation_maps is None or k == self.n_fidelities - 1
+        space = self.observation_space if top else self.level_observation_spaces[k]
         if space.contains(obs):
             return obs
-        cast = self._cast_obs(arr)
+        cast = _cast_into(arr, space)
         if cast is None:
             detail = ""
             if isinstance(space, spaces.Box) and arr.dtype.kind in "iufb":
@@ -622,25 +787,6 @@ class MultiFidelityEnv(gym.Env):
             self._warned_cast.add(k)
         return cast
 
-    def _cast_obs(self, arr: NDArray[Any]) -> Any:
-        """``arr`` in the observation space's dtype, or ``None`` when that changes a value or
-        leaves the space (or the space is neither ``Box``, ``Discrete`` nor ``MultiDiscrete``)."""
-        space = self.observation_space
-        if arr.dtype.kind not in "iufb" or not isinstance(
-            space, spaces.Box | spaces.Discrete | spaces.MultiDiscrete
-        ):
-            return None
-        dtype = np.dtype(space.dtype) if space.dtype is not None else None
-        if dtype is None or arr.shape != space.shape:
-            return None
-        with np.errstate(all="ignore"):
-            cast = arr.astype(dtype)
-        if dtype.kind in "iub" and not np.array_equal(cast, arr):
-            return None
-        if isinstance(space, spaces.Discrete):
-            cast = dtype.type(cast)
-        return cast if space.contains(cast) else None
-
     def _where(self, k: int) -> str:
         return f"{_level_name(self.envs[k], k)} at step {self._step_in_episode} of the episode"
 
@@ -656,6 +802,58 @@ class MultiFidelityEnv(gym.Env):
     def __repr__(self) -> str:
         names = ", ".join(_level_name(e, k) for k, e in enumerate(self.envs))
         return f"MultiFidelityEnv([{names}])"
+
+
+def _cast_into(arr: NDArray[Any], space: spaces.Space[Any]) -> Any:
+    """``arr`` in ``space``'s dtype, or ``None`` when that changes a value or leaves the space
+    (or the space is neither ``Box``, ``Discrete`` nor ``MultiDiscrete``)."""
+    if arr.dtype.kind not in "iufb" or not isinstance(
+        space, spaces.Box | spaces.Discrete | spaces.MultiDiscrete
+    ):
+        return None
+    dtype = np.dtype(space.dtype) if space.dtype is not None else None
+    if dtype is None or arr.shape != space.shape:
+        return None
+    with np.errstate(all="ignore"):
+        cast = arr.astype(dtype)
+    if dtype.kind in "iub" and not np.array_equal(cast, arr):
+        return None
+    if isinstance(space, spaces.Discrete):
+        cast = dtype.type(cast)
+    return cast if space.contains(cast) else None
+
+
+def _fit(value: Any, space: spaces.Space[Any]) -> Any:
+    """``value`` if ``space`` holds it, else the value cast to the space's dtype when that is
+    all it lacks, else ``None`` (what a map's output must be: in the target space, to its
+    dtype)."""
+    try:
+        if space.contains(value):
+            return value
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        return None
+    if arr.dtype.kind in "fc" and not np.all(np.isfinite(arr)):
+        return None
+    return _cast_into(arr, space)
+
+
+def _fit_or_raw(value: Any, space: spaces.Space[Any]) -> Any:
+    fitted = _fit(value, space)
+    return value if fitted is None else fitted
+
+
+def _probes(space: spaces.Space[Any]) -> list[Any]:
+    """What a map is probed with at construction: seeded samples of ``space`` (a copy: the
+    space's own random stream does not move) and, for a ``Box``, its finite corners."""
+    rng_space = copy.deepcopy(space)
+    rng_space.seed(0)
+    out = [rng_space.sample() for _ in range(_MAP_PROBES)]
+    if isinstance(space, spaces.Box):
+        for corner in (space.low, space.high):
+            if np.all(np.isfinite(corner)):
+                out.append(np.asarray(corner, dtype=space.dtype).copy())
+    return out
 
 
 def _short(value: Any, limit: int = 120) -> str:

@@ -38,12 +38,16 @@ ENV_SPECS: tuple[EnvSpec, ...] = (
     # ChainWalk: the analytic test chain.
     _chain("ChainWalk", "mf_gym.envs.testing:make_chainwalk", 50),
     _chain("ChainWalk3", "mf_gym.envs.testing:make_chainwalk3", 50),
+    _chain("ChainWalkTabular", "mf_gym.envs.testing:make_chainwalk", 50, tabular=True),
     _level("ChainWalk-Low", "mf_gym.envs.testing:ChainWalkLevel", 50),
     _level("ChainWalk-High", "mf_gym.envs.testing:ChainWalkLevel", 50, obstacle=5),
     _level("ChainWalk-Slippery", "mf_gym.envs.testing:ChainWalkLevel", 50, obstacle=5, slip=0.1),
     # GridNav: the model-based experiments (grid world -> pymunk -> pybullet).
     _chain("GridNav", "mf_gym.envs.gridnav:make_gridnav", 200),
     _chain("GridNav3", "mf_gym.envs.gridnav:make_gridnav3", 200),
+    # ... with the paper's tabular grid level: it observes its cell, Discrete(441)
+    _chain("GridNavTabular", "mf_gym.envs.gridnav:make_gridnav", 200, tabular=True),
+    _chain("GridNav3Tabular", "mf_gym.envs.gridnav:make_gridnav3", 200, tabular=True),
     _level("GridNav-Grid", "mf_gym.envs.gridnav:GridNavGrid", 200),
     _level("GridNav-Physics", "mf_gym.envs.gridnav:GridNavPhysics", 200),
     _level("GridNav-Bullet", "mf_gym.envs.gridnav:GridNavBullet", 200),
@@ -51,6 +55,10 @@ ENV_SPECS: tuple[EnvSpec, ...] = (
     # arena; LaserNavOpen in the open four-box arena of earlier releases.
     _chain("LaserNav", "mf_gym.envs.lasernav:make_lasernav", 500),
     _chain("LaserNav180", "mf_gym.envs.lasernav:make_lasernav", 500, n_beams=180),
+    # ... with a cheap kinematic laser of 7 beams under the 180-beam levels
+    _chain(
+        "LaserNav7Under180", "mf_gym.envs.lasernav:make_lasernav", 500, n_beams=180, cheap_beams=7
+    ),
     _chain("LaserNavOpen", "mf_gym.envs.lasernav:make_lasernav", 500, arena="open"),
     _level("LaserNav-Kinematic", "mf_gym.envs.lasernav:LaserNavKinematic", 500),
     _level("LaserNav-Physics", "mf_gym.envs.lasernav:LaserNavPhysics", 500),
@@ -65,6 +73,8 @@ ENV_SPECS: tuple[EnvSpec, ...] = (
     # The suite: shifted versions of Gymnasium environments (mf_gym.suite; levels truncate
     # episodes themselves, as the environments they are made from do).
     *(_chain(name, "mf_gym.suite:make_suite_chain", None, suite_name=name) for name in SUITE),
+    # ... and MountainCarMF whose cheap level observes only its cell (outside the suite)
+    _chain("MountainCarMFCoarse", "mf_gym.suite:make_mountain_car_coarse", None),
 )
 
 CHAIN_IDS: tuple[str, ...] = tuple(s.id for s in ENV_SPECS if s.is_chain)

@@ -24,10 +24,17 @@ carries the simulator state across levels, a level must be *placeable*; `Shifted
 
 For any other environment pass ``state_access=`` (a `StateAccess`), or ``placeable=False`` to accept
 that a switch resets the new level instead of carrying the state (and a clear error otherwise).
+
+A level may observe less than the environment does: ``Shift(observe=m)`` gives it the observation
+``m.down(obs)`` in the space ``m.down_space(...)`` (a [`SubsetMap`][mf_gym.spaces.SubsetMap]: some
+components; a [`CellIndexMap`][mf_gym.spaces.CellIndexMap]: a coarser quantisation, the cell), and
+`shifted_chain` joins the levels with observation maps through the environment's own observation
+(``m.up``), so the chain observes the top's space at every level.
 """
 
 from __future__ import annotations
 
+import itertools
 import numbers
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -39,6 +46,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from mf_gym.core import ChainError, MultiFidelityEnv
+from mf_gym.spaces import ObservationMap
 
 __all__ = [
     "ClassicControlState",
@@ -47,6 +55,7 @@ __all__ = [
     "Shift",
     "ShiftedLevel",
     "StateAccess",
+    "ThroughEnvObservation",
     "shifted_chain",
     "state_access_for",
 ]
@@ -256,6 +265,12 @@ class Shift:
             after each step (needs a placeable level).
         make_kwargs: Keyword arguments of ``gym.make`` for this level.
         modify: ``modify(env.unwrapped)``, called once after the parameters, for anything else.
+        observe: What the level observes of the environment's observation, an
+            [`ObservationMap`][mf_gym.spaces.ObservationMap] with ``down_space``: the level's
+            observation is ``observe.down(obs)`` (after ``obs_noise``), in
+            ``observe.down_space(env.observation_space)``, and ``observe.up`` maps it back
+            (`shifted_chain` builds the chain's observation maps from it). ``None``: the
+            environment's observation.
     """
 
     params: Mapping[str, Any] = field(default_factory=dict)
@@ -264,6 +279,7 @@ class Shift:
     transition_noise: float = 0.0
     make_kwargs: Mapping[str, Any] = field(default_factory=dict)
     modify: Callable[[Any], None] | None = None
+    observe: ObservationMap | None = None
 
     def __post_init__(self) -> None:
         if (
@@ -285,6 +301,13 @@ class Shift:
                 raise ChainError(f"{name} must have string keys (names), got {bad[0]!r}")
         if self.modify is not None and not callable(self.modify):
             raise TypeError(f"modify must be callable, got {type(self.modify).__name__}")
+        if self.observe is not None and not all(
+            callable(getattr(self.observe, name, None)) for name in ("down", "up", "down_space")
+        ):
+            raise ChainError(
+                "observe must be an observation map with down(), up() and down_space() (a "
+                f"SubsetMap, a CellIndexMap), got {type(self.observe).__name__}"
+            )
 
     @classmethod
     def of(cls, spec: Shift | Mapping[str, Any]) -> Shift:
@@ -299,7 +322,15 @@ class Shift:
             return spec
         if not isinstance(spec, Mapping):
             raise TypeError(f"a level is a Shift or a dict, got {type(spec).__name__}")
-        fields = {"params", "frame_skip", "obs_noise", "transition_noise", "make_kwargs", "modify"}
+        fields = {
+            "params",
+            "frame_skip",
+            "obs_noise",
+            "transition_noise",
+            "make_kwargs",
+            "modify",
+            "observe",
+        }
         own = {k: v for k, v in spec.items() if k in fields}
         if not isinstance(own.get("params", {}), Mapping):
             raise ChainError(f"params must be a dict, got {type(own['params']).__name__}")
@@ -453,6 +484,8 @@ class ShiftedLevel(gym.Env[Any, Any]):
         self.env = env
         self.action_space = env.action_space
         self.observation_space = env.observation_space
+        if self.shift.observe is not None:
+            self.observation_space = self.shift.observe.down_space(env.observation_space)  # type: ignore[attr-defined]
         self.metadata = dict(env.metadata)
         self.render_mode = env.render_mode
         self.name = name or env_id
@@ -493,11 +526,17 @@ class ShiftedLevel(gym.Env[Any, Any]):
             return state
         return np.append(state, float(self.elapsed_steps))
 
+    def _observed(self, obs: Any) -> Any:
+        """What the level observes: the environment's observation with the noise, through
+        ``observe``."""
+        obs = self._noisy_obs(obs)
+        return obs if self.shift.observe is None else self.shift.observe.down(obs)
+
     def _noisy_obs(self, obs: Any) -> Any:
         """The observation with the level's noise, inside a ``Box`` observation space: some
         environments leave the bounds they declare (LunarLander's height passes 2.5 when the
         lander climbs high), and the chain refuses an observation outside its space."""
-        space = self.observation_space
+        space = self.env.observation_space
         if not self.shift.obs_noise:
             if isinstance(space, spaces.Box) and not space.contains(obs):
                 return np.clip(obs, space.low, space.high).astype(space.dtype)
@@ -540,7 +579,7 @@ class ShiftedLevel(gym.Env[Any, Any]):
                 clock = " (and the elapsed steps)" if self.max_episode_steps is not None else ""
                 raise ValueError(f"{self.name}'s state has {size} entries{clock}, got {state.size}")
             obs = self.access.set(self.env, state)
-        return self._noisy_obs(obs), info
+        return self._observed(obs), info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         total = 0.0
@@ -558,7 +597,7 @@ class ShiftedLevel(gym.Env[Any, Any]):
             obs = self.access.set(
                 self.env, s + self._rng.normal(0.0, self.shift.transition_noise, size=s.shape)
             )
-        return self._noisy_obs(obs), total, terminated, truncated, info
+        return self._observed(obs), total, terminated, truncated, info
 
     def render(self) -> Any:
         """The environment's own rendering."""
@@ -644,4 +683,39 @@ def shifted_chain(
             "(get(env) -> array, set(env, state) -> obs), or "
             "placeable=False to let a switch reset the new level instead"
         )
+    views = [env.shift.observe for env in envs]
+    if any(v is not None for v in views):
+        chain_kwargs.setdefault(
+            "observation_maps",
+            [
+                None if lo is None and hi is None else ThroughEnvObservation(lo, hi)
+                for lo, hi in itertools.pairwise(views)
+            ],
+        )
     return MultiFidelityEnv(envs, costs=costs, **chain_kwargs)
+
+
+class ThroughEnvObservation:
+    """The observation map between two shifted levels that observe the same environment
+    through their ``observe`` maps (``None``: the environment's observation itself): up, the
+    lower level's observation back to the environment's (``low.up``), then down into the upper
+    level's (``high.down``); down the other way.
+
+    Args:
+        low: The lower level's ``Shift.observe``.
+        high: The upper level's ``Shift.observe``.
+    """
+
+    def __init__(self, low: ObservationMap | None, high: ObservationMap | None) -> None:
+        self.low, self.high = low, high
+
+    def up(self, value: Any) -> Any:
+        full = value if self.low is None else self.low.up(value)
+        return full if self.high is None else self.high.down(full)
+
+    def down(self, value: Any) -> Any:
+        full = value if self.high is None else self.high.up(value)
+        return full if self.low is None else self.low.down(full)
+
+    def __repr__(self) -> str:
+        return f"ThroughEnvObservation({self.low!r}, {self.high!r})"

@@ -1,19 +1,33 @@
-"""State maps between fidelity levels and the planner's discretisation of the state.
+"""State and observation maps between fidelity levels, and the planner's discretisation.
 
 A chain's levels may describe the world at different resolutions (a 21×21 grid below a continuous
 physics simulator). A `StateMap` moves a simulator state between two consecutive levels:
-``down`` is the paper's many-to-one ρ_i, ``up`` returns one representative of ρ_i⁻¹.
+``down`` is the paper's many-to-one ρ_i, ``up`` returns one representative of ρ_i⁻¹. An
+`ObservationMap` does the same for what the levels show (and, as an action map, for what they
+take): `CellIndexMap` between a level that observes a grid cell (``Discrete``) and one that
+observes a position (``Box``), `SubsetMap` between a level that observes some components of
+the other's observation and that one.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from gymnasium import spaces
+from numpy.typing import ArrayLike, DTypeLike, NDArray
 
-__all__ = ["CellCenterMap", "Grid", "IdentityMap", "StateMap"]
+__all__ = [
+    "CellCenterMap",
+    "CellIndexMap",
+    "Grid",
+    "IdentityMap",
+    "ObservationMap",
+    "StateMap",
+    "SubsetMap",
+]
 
 
 @runtime_checkable
@@ -29,6 +43,27 @@ class StateMap(Protocol):
 
     def up(self, state: NDArray[np.float64]) -> NDArray[np.float64]:
         """ρ_i⁻¹: one state of level ``i`` that maps down to ``state`` of level ``i - 1``."""
+        ...
+
+
+@runtime_checkable
+class ObservationMap(Protocol):
+    """Maps observations (or, as an action map, actions) between level ``i`` (higher) and level
+    ``i - 1`` (lower) of a chain: ``observation_maps[i - 1]`` connects them.
+
+    ``down`` takes a value of level ``i``'s space into level ``i - 1``'s (many-to-one: what the
+    cheaper level would see, the paper's ρ_i on observations); ``up`` takes a value of level
+    ``i - 1``'s space into level ``i``'s (one representative). The chain checks both at
+    construction with samples of each space. A map used in a ``Shift`` (`mf_gym.shift`) also
+    names the lower space it maps down into, ``down_space(space)``.
+    """
+
+    def down(self, value: Any) -> Any:
+        """A value of level ``i``'s space as one of level ``i - 1``'s."""
+        ...
+
+    def up(self, value: Any) -> Any:
+        """A value of level ``i - 1``'s space as one of level ``i``'s."""
         ...
 
 
@@ -120,12 +155,26 @@ class Grid:
             raise ValueError(f"Grid: states of dimension {s.shape[-1]}, grid has {self.ndim}")
         idx = np.floor((s - self.low) / self.width).astype(np.int64)
         idx = np.clip(idx, 0, np.asarray(self.shape) - 1)
-        return np.ravel_multi_index(tuple(np.moveaxis(idx, -1, 0)), self.shape)
+        # C order, as np.ravel_multi_index (which takes at most 64 dimensions: a grid over 180
+        # laser readings that bins a few of them has more)
+        flat: NDArray[np.int64] = (idx * self._strides()).sum(axis=-1)
+        return flat if flat.ndim else np.int64(flat)  # type: ignore[return-value]
 
     def center(self, cells: ArrayLike) -> NDArray[np.float64]:
         """Centre of each cell: shape ``(d,)`` for one index, ``(n, d)`` for several."""
-        multi = np.stack(np.unravel_index(np.asarray(cells, dtype=np.int64), self.shape), axis=-1)
+        c = np.asarray(cells, dtype=np.int64)
+        if np.any((c < 0) | (c >= self.n_cells)):
+            raise ValueError(f"Grid: cell indices must be in [0, {self.n_cells}), got {c.tolist()}")
+        multi = (c[..., None] // self._strides()) % np.asarray(self.shape, dtype=np.int64)
         return self.low + (multi + 0.5) * self.width
+
+    def _strides(self) -> NDArray[np.int64]:
+        """Cells between neighbours along each dimension (C order)."""
+        out, step = [], 1
+        for n in reversed(self.shape):
+            out.append(step)
+            step *= n
+        return np.asarray(out[::-1], dtype=np.int64)
 
     def centers(self) -> NDArray[np.float64]:
         """Centres of all cells in index order, shape ``(n_cells, d)``."""
@@ -154,3 +203,101 @@ class CellCenterMap:
 
     def __repr__(self) -> str:
         return f"CellCenterMap({self.grid!r})"
+
+
+class CellIndexMap:
+    """Between a level that observes a grid cell and one that observes a point of the grid.
+
+    Down: the flat index of the grid cell holding the point (a point outside the grid goes to
+    the border cell, as [`Grid.cell_of`][mf_gym.spaces.Grid.cell_of] does); up: the centre of
+    the cell. The lower level's observation space is ``Discrete(grid.n_cells)``
+    (`down_space`); a coarser quantisation of a ``Box`` observation is such a grid.
+
+    Args:
+        grid: The cells, over the upper level's observations.
+        dtype: The dtype of the centres ``up`` returns (the upper level's ``Box`` dtype).
+
+    Example:
+        >>> m = CellIndexMap(Grid([0.0, 0.0], [2.0, 2.0], (2, 2)))
+        >>> int(m.down([1.5, 0.5])), m.up(2).tolist()
+        (2, [1.5, 0.5])
+    """
+
+    def __init__(self, grid: Grid, dtype: DTypeLike = np.float32) -> None:
+        if not isinstance(grid, Grid):
+            raise TypeError(f"CellIndexMap needs a mf_gym.Grid, got {type(grid).__name__}")
+        self.grid = grid
+        self.dtype = np.dtype(dtype)
+
+    def down(self, value: Any) -> np.int64:
+        return np.int64(self.grid.cell_of(np.asarray(value, dtype=np.float64).reshape(-1)))
+
+    def up(self, value: Any) -> NDArray[Any]:
+        return self.grid.center(int(np.asarray(value).reshape(()))).astype(self.dtype)
+
+    def down_space(self, space: spaces.Space[Any]) -> spaces.Discrete:
+        """``Discrete(n_cells)``: the cells, whatever the upper space (a ``Box`` of the grid's
+        dimension)."""
+        return spaces.Discrete(self.grid.n_cells)
+
+    def __repr__(self) -> str:
+        return f"CellIndexMap({self.grid!r})"
+
+
+class SubsetMap:
+    """Between a level that observes some components of a vector and one that observes it all.
+
+    Down: the components ``indices`` of the upper observation; up: the full vector with those
+    components set and every other one at ``fill`` (what the lower level cannot see).
+
+    Args:
+        indices: Positions of the lower level's components in the upper observation.
+        size: Length of the upper observation.
+        fill: The value of the components the lower level does not observe: one number, or one
+            per component (shape ``(size,)``); it must lie in the upper level's space.
+        dtype: The dtype of both observations (the levels' ``Box`` dtype).
+
+    Raises:
+        ValueError: When ``indices`` are not distinct positions in ``[0, size)`` or ``fill``
+            has another shape.
+
+    Example:
+        >>> m = SubsetMap([0, 2], size=4)
+        >>> m.down([1.0, 2.0, 3.0, 4.0]).tolist(), m.up([1.0, 3.0]).tolist()
+        ([1.0, 3.0], [1.0, 0.0, 3.0, 0.0])
+    """
+
+    def __init__(
+        self,
+        indices: Sequence[int],
+        size: int,
+        fill: float | ArrayLike = 0.0,
+        dtype: DTypeLike = np.float32,
+    ) -> None:
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        n = int(size)
+        if idx.size == 0 or len(set(idx.tolist())) != idx.size or idx.min() < 0 or idx.max() >= n:
+            raise ValueError(
+                f"SubsetMap: indices must be distinct positions in [0, {n}), got {idx.tolist()}"
+            )
+        full = np.broadcast_to(np.asarray(fill, dtype=np.float64), (n,)).copy()
+        self.indices, self.size, self.dtype = idx, n, np.dtype(dtype)
+        self.fill = full
+
+    def down(self, value: Any) -> NDArray[Any]:
+        return np.asarray(value).reshape(-1)[self.indices].astype(self.dtype)
+
+    def up(self, value: Any) -> NDArray[Any]:
+        out = self.fill.astype(self.dtype)
+        out[self.indices] = np.asarray(value).reshape(-1)
+        return out
+
+    def down_space(self, space: spaces.Space[Any]) -> spaces.Box:
+        """The upper ``Box``'s bounds on ``indices``."""
+        if not isinstance(space, spaces.Box):
+            raise TypeError(f"SubsetMap needs a Box observation space, got {space}")
+        low, high = space.low.reshape(-1), space.high.reshape(-1)
+        return spaces.Box(low[self.indices], high[self.indices], dtype=self.dtype.type)  # type: ignore[arg-type]
+
+    def __repr__(self) -> str:
+        return f"SubsetMap({self.indices.tolist()}, size={self.size})"

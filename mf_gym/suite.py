@@ -25,9 +25,16 @@ import numpy as np
 
 from mf_gym.core import MultiFidelityEnv
 from mf_gym.shift import shifted_chain
-from mf_gym.spaces import Grid
+from mf_gym.spaces import CellIndexMap, Grid
 
-__all__ = ["MOUNTAIN_CAR_CELLS", "SUITE", "SuiteChain", "make_suite_chain", "mountain_car_planner"]
+__all__ = [
+    "MOUNTAIN_CAR_CELLS",
+    "SUITE",
+    "SuiteChain",
+    "make_mountain_car_coarse",
+    "make_suite_chain",
+    "mountain_car_planner",
+]
 
 
 class SuiteChain(NamedTuple):
@@ -193,7 +200,32 @@ def make_suite_chain(suite_name: str, **chain_kwargs: Any) -> MultiFidelityEnv:
     """
     if suite_name not in SUITE:
         raise KeyError(f"no suite chain {suite_name!r}; the suite has: {', '.join(SUITE)}")
-    entry = SUITE[suite_name]
+    return _make(SUITE[suite_name], **chain_kwargs)
+
+
+def make_mountain_car_coarse(**chain_kwargs: Any) -> MultiFidelityEnv:
+    """``MountainCarMF`` whose cheap level observes less: only the car's cell of the planner's
+    20 × 20 grid (``Discrete(400)``, a [`CellIndexMap`][mf_gym.spaces.CellIndexMap] in its
+    `Shift`'s ``observe``), not the position and velocity (``mf_gym/MountainCarMFCoarse-v0``,
+    outside the suite). The chain observes the top's ``Box`` at both levels: at the cheap one,
+    the cell's centre; ``info["level_obs"]`` holds the cell.
+
+    Args:
+        **chain_kwargs: Passed to [`shifted_chain`][mf_gym.shift.shifted_chain].
+
+    Example:
+        >>> chain = make_mountain_car_coarse()
+        >>> chain.level_observation_spaces[0], chain.observation_space.shape
+        (Discrete(400), (2,))
+    """
+    entry = SUITE["MountainCarMF"]
+    grid = mountain_car_planner()["grid"]
+    cheap = {**entry.levels[0], "observe": CellIndexMap(grid)}
+    return _make(entry._replace(levels=(cheap, *entry.levels[1:])), **chain_kwargs)
+
+
+def _make(entry: SuiteChain, **chain_kwargs: Any) -> MultiFidelityEnv:
+    """The chain of ``entry``, with its costs, reward range and planning inputs as defaults."""
     chain_kwargs.setdefault("costs", (1.0, 100.0) if len(entry.levels) == 2 else (1.0, 10.0, 100.0))
     if entry.reward_range is not None:
         chain_kwargs.setdefault("reward_range", entry.reward_range)

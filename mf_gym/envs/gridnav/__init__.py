@@ -18,7 +18,12 @@ level                      what it is                                           
 =========================  ======================================================  =====
 
 Chains: `make_gridnav` (Grid → Physics, as in the paper) and `make_gridnav3`
-(Grid → Physics → Bullet). Down to the grid a state goes to its cell's centre
+(Grid → Physics → Bullet). With ``tabular=True`` (``mf_gym/GridNavTabular-v0``,
+``mf_gym/GridNav3Tabular-v0``) the grid level is `GridNavTabular`, which observes its cell
+(``Discrete(441)``) as the paper's tabular Σ1 does; a
+[`CellIndexMap`][mf_gym.spaces.CellIndexMap] joins it to the pymunk level's positions, so the
+chain's observations (the top's ``Box``) and samples are those of the untabular chain, and
+``info["level_obs"]`` holds the cell. Down to the grid a state goes to its cell's centre
 ([`CellCenterMap`][mf_gym.spaces.CellCenterMap]); between the physics levels it crosses unchanged. A
 state that lands inside a wall of the target level (a grid cell that is a wall only at the physics
 levels) is moved to the nearest position where the robot fits. The chain's ``reward_fn`` and
@@ -53,7 +58,8 @@ from mf_gym.envs.gridnav.layout import (
     GridNavReward,
 )
 from mf_gym.envs.gridnav.physics import GridNavPhysics
-from mf_gym.spaces import CellCenterMap, Grid, IdentityMap
+from mf_gym.envs.gridnav.tabular import GridNavTabular
+from mf_gym.spaces import CellCenterMap, CellIndexMap, Grid, IdentityMap
 
 __all__ = [
     "ALL_WALLS",
@@ -67,6 +73,7 @@ __all__ = [
     "GridNavLayout",
     "GridNavPhysics",
     "GridNavReward",
+    "GridNavTabular",
     "make_gridnav",
     "make_gridnav3",
 ]
@@ -75,10 +82,22 @@ __all__ = [
 GRIDNAV_COSTS = (1.0, 10.0, 100.0)
 
 
+def _grid_level(
+    noise: float, diagonals: bool, render_mode: str | None, tabular: bool, layout: GridNavLayout
+) -> tuple[GridNavGrid, list[CellIndexMap | None] | None]:
+    """The grid level, and the observation map to the physics level (``None``: the same
+    positions at both)."""
+    if not tabular:
+        return GridNavGrid(noise, diagonals=diagonals, render_mode=render_mode), None
+    level = GridNavTabular(noise, diagonals=diagonals, render_mode=render_mode)
+    return level, [CellIndexMap(layout.grid)]
+
+
 def make_gridnav(
     noise: float = 0.0,
     diagonals: bool = False,
     render_mode: str | None = None,
+    tabular: bool = False,
     **chain_kwargs: Any,
 ) -> MultiFidelityEnv:
     """The paper's grid chain: a 21 × 21 grid world with two walls, then pymunk with four.
@@ -87,6 +106,8 @@ def make_gridnav(
         noise: Displacement noise of the grid level, in cells (the fidelity experiment's knob).
         diagonals: Add the four diagonal moves at every level (``Discrete(8)``).
         render_mode: ``None`` or ``"rgb_array"``, for every level.
+        tabular: The grid level observes its cell (`GridNavTabular`, ``Discrete(441)``),
+            joined to the pymunk level by a ``CellIndexMap`` (``mf_gym/GridNavTabular-v0``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
             defaults to ``(1, 10)``).
 
@@ -96,14 +117,13 @@ def make_gridnav(
         [`make_chain`][mf_gym.wrappers.make_chain]).
     """
     layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
-    envs = [
-        GridNavGrid(noise, diagonals=diagonals, render_mode=render_mode),
-        GridNavPhysics(diagonals=diagonals, render_mode=render_mode),
-    ]
+    grid_level, maps = _grid_level(noise, diagonals, render_mode, tabular, layout)
+    envs = [grid_level, GridNavPhysics(diagonals=diagonals, render_mode=render_mode)]
     chain_kwargs.setdefault("costs", GRIDNAV_COSTS[:2])
     chain = MultiFidelityEnv(
         envs,
         state_maps=[CellCenterMap(layout.grid)],
+        observation_maps=maps,
         reward_fn=GridNavReward(layout),
         terminal_fn=layout.terminal,
         grid=layout.grid,
@@ -124,6 +144,7 @@ def make_gridnav3(
     diagonals: bool = False,
     render_mode: str | None = None,
     planner_resolution: int = GRIDNAV3_PLANNER_RESOLUTION,
+    tabular: bool = False,
     **chain_kwargs: Any,
 ) -> MultiFidelityEnv:
     """Three levels: the grid world, pymunk, then pybullet (ground friction, lag, sensor noise).
@@ -134,6 +155,8 @@ def make_gridnav3(
         render_mode: ``None`` or ``"rgb_array"``, for every level.
         planner_resolution: Planner cells per grid cell along each axis (the chain's ``grid``,
             which the model-based learners plan on); 1 plans on the grid's own cells.
+        tabular: The grid level observes its cell (`GridNavTabular`), joined to the pymunk
+            level by a ``CellIndexMap`` (``mf_gym/GridNav3Tabular-v0``).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (``costs``
             defaults to ``(1, 10, 100)``).
 
@@ -147,8 +170,9 @@ def make_gridnav3(
     if planner_resolution < 1:
         raise ValueError(f"planner_resolution must be at least 1, got {planner_resolution}")
     layout = GridNavLayout(ALL_WALLS, diagonals=diagonals)
+    grid_level, maps = _grid_level(noise, diagonals, render_mode, tabular, layout)
     envs = [
-        GridNavGrid(noise, diagonals=diagonals, render_mode=render_mode),
+        grid_level,
         GridNavPhysics(diagonals=diagonals, render_mode=render_mode),
         GridNavBullet(diagonals=diagonals, render_mode=render_mode),
     ]
@@ -158,6 +182,7 @@ def make_gridnav3(
     chain = MultiFidelityEnv(
         envs,
         state_maps=[CellCenterMap(layout.grid), IdentityMap()],
+        observation_maps=None if maps is None else [*maps, None],
         reward_fn=GridNavReward(layout),
         terminal_fn=layout.terminal,
         grid=planner_grid,

@@ -9,6 +9,12 @@ chain by identity:
 * `LaserNavPhysics` (cost 10): pymunk rigid body with bounded traction and real contacts.
 * `LaserNavBullet` (cost 100): pybullet with ground friction, actuation lag, range noise.
 
+With ``cheap_beams`` (``mf_gym/LaserNav7Under180-v0``: 7 under 180) the kinematic level reads
+fewer beams than the others (`mf_gym.envs.lasernav.beams`): a
+[`BeamMap`][mf_gym.envs.lasernav.beams.BeamMap] joins it to the pymunk level (down: the matching
+beams; up: interpolated between them), the chain observes the top's beams at every level, and
+``info["level_obs"]`` holds the level's own readings.
+
 Constant speed 0.2 m/s; ``Discrete(19)`` angular velocities evenly spaced in [-1, 1] rad/s, each
 held 0.5 s; observation ``n_beams`` ranges in [1e-3, 5] m spread evenly over a 6·π/8 fan centred
 on the heading (7 beams: π/8 apart; 180 beams: 0.76° apart over the same fan); reward the sum of
@@ -42,6 +48,7 @@ from mf_gym.envs.lasernav.arena import (
     get_arena,
 )
 from mf_gym.envs.lasernav.base import COLLISION_REWARD, LaserNavBase
+from mf_gym.envs.lasernav.beams import BeamMap, LaserNavKinematicBeams
 from mf_gym.envs.lasernav.bullet import LaserNavBullet
 from mf_gym.envs.lasernav.kinematic import LaserNavKinematic
 from mf_gym.envs.lasernav.physics import LaserNavPhysics
@@ -50,9 +57,11 @@ from mf_gym.spaces import Grid, IdentityMap
 
 __all__ = [
     "LASERNAV_COSTS",
+    "BeamMap",
     "LaserNavBase",
     "LaserNavBullet",
     "LaserNavKinematic",
+    "LaserNavKinematicBeams",
     "LaserNavPhysics",
     "LaserNavReward",
     "ReadingReward",
@@ -104,6 +113,7 @@ def make_lasernav(
     arena: str | Arena = "cluttered",
     level_kwargs: dict[str, Any] | None = None,
     bullet_kwargs: dict[str, Any] | None = None,
+    cheap_beams: int | None = None,
     **chain_kwargs: Any,
 ) -> MultiFidelityEnv:
     """The three-level LaserNav chain: kinematic → pymunk → pybullet, identity state maps.
@@ -118,6 +128,10 @@ def make_lasernav(
             releases, ``mf_gym/LaserNavOpen-v0``).
         level_kwargs: Extra keyword arguments for every level (e.g. ``start_noise``).
         bullet_kwargs: Extra keyword arguments for the pybullet level (e.g. ``range_noise``).
+        cheap_beams: Beams of the kinematic level when it reads fewer than ``n_beams``
+            (`LaserNavKinematicBeams`, joined to the pymunk level by a `BeamMap`); the
+            chain's ``grid`` then bins those beams only (3 bins each, one cell across every
+            other beam: ``3**cheap_beams`` cells, which the model-based learners plan on).
         **chain_kwargs: Passed to [`MultiFidelityEnv`][mf_gym.core.MultiFidelityEnv] (default costs
             ``(1, 10, 100)``).
 
@@ -141,8 +155,16 @@ def make_lasernav(
         "arena": get_arena(arena),
         **(level_kwargs or {}),
     }
+    cheap: LaserNavKinematic = LaserNavKinematic(**common)
+    if cheap_beams is not None:
+        beams = BeamMap(cheap_beams, n_beams, fan)
+        cheap = LaserNavKinematicBeams(
+            beams, **{k: common[k] for k in common if k not in ("n_beams", "fan")}
+        )
+        chain_kwargs.setdefault("observation_maps", [beams, None])
+        chain_kwargs.setdefault("grid", reading_grid(n_beams, beams=beams.indices))
     envs = [
-        LaserNavKinematic(**common),
+        cheap,
         LaserNavPhysics(**common),
         LaserNavBullet(**common, **(bullet_kwargs or {})),
     ]

@@ -31,6 +31,7 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -119,7 +120,9 @@ class ReadingReward:
         return "ReadingReward()"
 
 
-def reading_grid(n_beams: int = 7, bins: int = READING_BINS) -> Grid:
+def reading_grid(
+    n_beams: int = 7, bins: int = READING_BINS, beams: Sequence[int] | None = None
+) -> Grid:
     """A grid over the readings: ``bins`` equal bins per beam, the lowest the collision region.
 
     The bins have width ``w = (MAX_RANGE - COLLISION_DISTANCE) / (bins - 1)`` and the lowest
@@ -131,6 +134,10 @@ def reading_grid(n_beams: int = 7, bins: int = READING_BINS) -> Grid:
     Args:
         n_beams: Number of beams (the grid's dimension).
         bins: Bins per beam, at least 2.
+        beams: Only these beams get ``bins`` bins; every other one is a single cell over the
+            readings' range, ``[MIN_RANGE, MAX_RANGE]`` (``None``: every beam is binned). A
+            laser of many beams whose cheap level reads a few (``mf_gym/LaserNav7Under180-v0``)
+            plans on the cheap level's beams: ``bins ** len(beams)`` cells.
 
     Returns:
         The grid; it has ``bins ** n_beams`` cells (the number can be far too large to plan
@@ -150,4 +157,9 @@ def reading_grid(n_beams: int = 7, bins: int = READING_BINS) -> Grid:
     low = COLLISION_DISTANCE - width
     assert low < MIN_RANGE
     n = int(n_beams)
-    return Grid(low=np.full(n, low), high=np.full(n, MAX_RANGE), shape=(int(bins),) * n)
+    if beams is None:
+        return Grid(low=np.full(n, low), high=np.full(n, MAX_RANGE), shape=(int(bins),) * n)
+    binned = np.zeros(n, dtype=bool)
+    binned[np.asarray(beams, dtype=np.int64)] = True
+    lows = np.where(binned, low, MIN_RANGE)
+    return Grid(low=lows, high=np.full(n, MAX_RANGE), shape=np.where(binned, int(bins), 1))

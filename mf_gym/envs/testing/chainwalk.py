@@ -27,6 +27,7 @@ __all__ = [
     "GOAL_REWARD",
     "SMALL_GOAL_REWARD",
     "ChainWalkLevel",
+    "ChainWalkTabular",
     "chainwalk_grid",
     "chainwalk_reward",
     "chainwalk_terminal",
@@ -129,6 +130,28 @@ class ChainWalkLevel(gym.Env):
             img[:, self.obstacle * cell : (self.obstacle + 1) * cell] = (60, 60, 60)
         img[4:-4, self._pos * cell + 4 : (self._pos + 1) * cell - 4] = (30, 90, 220)
         return img
+
+
+class ChainWalkTabular(ChainWalkLevel):
+    """A ChainWalk level that observes its position as a table index: ``Discrete(n)``.
+
+    It moves exactly as `ChainWalkLevel` (its state is still the position, shape ``(1,)``); a
+    chain joins it to a ``Box``-observing level with ``CellIndexMap(chainwalk_grid(n))``
+    (``make_chainwalk(tabular=True)``, ``mf_gym/ChainWalkTabular-v0``).
+
+    Example:
+        >>> env = ChainWalkTabular()
+        >>> obs, _ = env.reset(seed=0)
+        >>> int(obs), env.observation_space
+        (3, Discrete(10))
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.observation_space = spaces.Discrete(self.n)
+
+    def _obs(self) -> Any:
+        return np.int64(self._pos)
 
 
 def chainwalk_reward(s: ArrayLike, a: Any, s_next: ArrayLike, n: int = 10) -> Any:
