@@ -154,6 +154,10 @@ class ExactGP(PicklesByStateDict):
         """
         return self._post.weights()
 
+    def memory_bytes(self) -> int:
+        """Bytes held by the data, the Cholesky factor and the query caches."""
+        return int(self._post.nbytes())
+
     def set_kernel(self, kernel: SEKernel) -> None:
         """Use new hyperparameters: refactorise once and rebuild the query caches.
 

@@ -11,8 +11,9 @@ the registered posterior is read in O(m·p):
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg
@@ -54,6 +55,74 @@ def grow_rows(arr: FloatArray, needed: int) -> FloatArray:
     out = np.zeros((cap, *arr.shape[1:]), dtype=arr.dtype)
     out[: arr.shape[0]] = arr
     return out
+
+
+class RowBuffer:
+    """Equal-shaped rows in one array grown geometrically (`grow_rows`), in place of a Python
+    list of small arrays or floats: no object per row, and one allocation per growth instead
+    of a copy of everything per row (``np.concatenate``).
+
+    ``buf[i]`` and ``buf[a:b]`` index the rows in use (views: rows are never changed once
+    written, except by `replace`); ``np.asarray(buf)`` is a copy of them; ``len(buf)``, iteration
+    over rows, `append`, `extend`.
+
+    Args:
+        row_shape: The shape of one row (``()`` for scalars).
+        dtype: The rows' dtype.
+        rows: Initial rows, ``(k, *row_shape)``.
+
+    Example:
+        >>> buf = RowBuffer((2,))
+        >>> buf.append([1.0, 2.0]); buf.extend([[3.0, 4.0], [5.0, 6.0]])
+        >>> len(buf), buf[1:].tolist()
+        (3, [[3.0, 4.0], [5.0, 6.0]])
+    """
+
+    def __init__(self, row_shape: tuple[int, ...] = (), dtype: Any = np.float64, rows: Any = None):
+        self.row_shape = tuple(int(s) for s in row_shape)
+        self._data = np.zeros((0, *self.row_shape), dtype=dtype)
+        self.n = 0
+        if rows is not None:
+            self.extend(rows)
+
+    def view(self) -> NDArray[Any]:
+        """The rows in use, ``(n, *row_shape)`` (a view)."""
+        return self._data[: self.n]
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes allocated (capacity, not only the rows in use)."""
+        return int(self._data.nbytes)
+
+    def append(self, row: Any) -> None:
+        """Add one row."""
+        self._data = grow_rows(self._data, self.n + 1)
+        self._data[self.n] = row
+        self.n += 1
+
+    def extend(self, rows: Any) -> None:
+        """Add rows ``(k, *row_shape)``."""
+        block = np.asarray(rows, dtype=self._data.dtype).reshape(-1, *self.row_shape)
+        self._data = grow_rows(self._data, self.n + len(block))
+        self._data[self.n : self.n + len(block)] = block
+        self.n += len(block)
+
+    def replace(self, rows: Any) -> None:
+        """Replace every row by ``rows`` (in place when they fit)."""
+        self.n = 0
+        self.extend(rows)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, index: Any) -> Any:
+        return self.view()[index]
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter(self.view())
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> NDArray[Any]:
+        return np.array(self.view(), dtype=dtype)
 
 
 @dataclass

@@ -242,9 +242,10 @@ class SparseGP(PicklesByStateDict):
     def memory_bytes(self) -> int:
         """Bytes held by the data, the factors and the query caches."""
         arrays = [self._X, self._Y, self._A, self._res, self._Lu, self._B, self._Binv, self._b]
+        arrays += [self._b1]
         for qs in self._queries.values():
             arrays += [qs.Xq, qs.W, qs.sumsq, qs.quad]
-        return int(sum(a.nbytes for a in arrays))
+        return int(sum(a.nbytes for a in arrays) + self._zidx.nbytes)
 
     # ------------------------------------------------------------ capacity
     def _reserve_n(self, n: int) -> None:

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mf_agents.gp import ExactGP, SEKernel
+from mf_agents.gp.posterior import RowBuffer
 
 __all__ = [
     "LowerLevelPrior",
@@ -370,8 +371,8 @@ class QFunctionGP:
         self._prior_version: Hashable = None  # the prior the stored values were computed with
         self._seen_version: Hashable = None  # the last prior version counted as a change
         self._pending = 0  # samples and prior changes since the last sweep (retrain_every)
-        self._prior_x = np.zeros(0)  # prior at the data's (s_j, a_j)
-        self._prior_next = np.zeros((0, int(n_actions)))  # prior at (s'_j, ·)
+        self._px = RowBuffer()  # prior at the data's (s_j, a_j): `_prior_x`
+        self._pn = RowBuffer((int(n_actions),))  # prior at (s'_j, ·): `_prior_next`
         self.action_scale = float(action_scale)
         self.inducing_fraction = inducing_fraction
         self.refresh_every = int(refresh_every)
@@ -399,11 +400,43 @@ class QFunctionGP:
         self._split: tuple[SEKernel, SEKernel, float] | None = None  # (kernel, k_s, l_a)
         # factored: (the sparse GP's coefficients, the GP, `_factored_weights`)
         self._fweights: tuple[Any, Any, tuple[float, FloatArray, FloatArray]] | None = None
-        self._rewards: list[float] = []
-        self._terminal: list[bool] = []
-        self._next_obs: list[FloatArray] = []
+        self._rewards = RowBuffer()
+        self._terminal = RowBuffer((), bool)
+        self._next_obs = RowBuffer((self.obs_dim,))
+        # (the rewards buffer, rows seen, min(r_min, 0), max(r_max, 0)): `_reward_bounds`
+        self._rbounds: tuple[Any, int, float, float] = (None, 0, 0.0, 0.0)
         self._M = np.zeros((0, 0))  # exact GP: k_s(s'_j, s_i), grown geometrically
         self._kernels_set = 0  # counts set_kernel calls, so `revision` changes with the kernel
+
+    @property
+    def _prior_x(self) -> FloatArray:
+        """The prior at the data's ``(s_j, a_j)``, ``(n,)`` (a view)."""
+        return self._px.view()
+
+    @_prior_x.setter
+    def _prior_x(self, values: FloatArray) -> None:
+        self._px.replace(values)
+
+    @property
+    def _prior_next(self) -> FloatArray:
+        """The prior at every ``(s'_j, a)``, ``(n, A)`` (a view)."""
+        return self._pn.view()
+
+    @_prior_next.setter
+    def _prior_next(self, values: FloatArray) -> None:
+        self._pn.replace(values)
+
+    def _reward_bounds(self) -> tuple[float, float]:
+        """``(min(r_min, 0), max(r_max, 0))`` over every reward seen, kept up to date row by
+        row (not an O(n) pass per sample)."""
+        buf, done, lo, hi = self._rbounds
+        if buf is not self._rewards or done > len(self._rewards):
+            buf, done, lo, hi = self._rewards, 0, 0.0, 0.0
+        if done < len(buf):
+            new = buf[done:]
+            lo, hi = min(lo, float(new.min())), max(hi, float(new.max()))
+        self._rbounds = (buf, len(buf), lo, hi)
+        return lo, hi
 
     @property
     def exact(self) -> bool:
@@ -425,6 +458,21 @@ class QFunctionGP:
         """The GP's current kernel."""
         kernel: SEKernel = self.gp.kernel
         return kernel
+
+    def memory_report(self) -> dict[str, int]:
+        """Bytes of the arrays this level holds, by part (allocated capacity): ``gp`` (the GP's
+        data, factors and query caches), ``blocks`` (the factored means' observations and
+        kernel blocks), ``scaled`` (the local std's scaled inputs and action groups),
+        ``prior`` (the prior's values at the data) and ``transitions`` (rewards, terminal
+        flags, next observations)."""
+        gp = self.gp.memory_bytes()
+        return {
+            "gp": int(gp) + int(self._M.nbytes),
+            "blocks": self._rows.memory_bytes() + self._next_rows.memory_bytes(),
+            "scaled": int(self._scaled[0].nbytes + self._scaled[1].nbytes + self._groups[0].nbytes),
+            "prior": self._px.nbytes + self._pn.nbytes,
+            "transitions": self._rewards.nbytes + self._terminal.nbytes + self._next_obs.nbytes,
+        }
 
     def _make_gp(self, kernel: SEKernel) -> Any:
         if self.inducing_fraction is None:
@@ -653,11 +701,10 @@ class QFunctionGP:
         n = self.n
         S2 = np.asarray(self._next_obs[n - k :], dtype=np.float64).reshape(k, self.obs_dim)
         values = self.mean_all(S2)
-        r = np.asarray(self._rewards, dtype=np.float64)
-        lo = min(float(r.min()), 0.0) / (1.0 - self.gamma)
-        hi = max(float(r.max()), 0.0) / (1.0 - self.gamma)
+        r_lo, r_hi = self._reward_bounds()
+        lo, hi = r_lo / (1.0 - self.gamma), r_hi / (1.0 - self.gamma)
         best = np.clip(values.max(axis=1), lo, hi)
-        y = r[n - k :] + self.gamma * best * ~np.asarray(self._terminal[n - k :], dtype=bool)
+        y = self._rewards[n - k :] + self.gamma * best * ~self._terminal[n - k :]
         if self.prior is not None:
             y = y - self._prior_x[n - k : n]
         if self.exact:
@@ -685,9 +732,9 @@ class QFunctionGP:
         self.sync_prior()
         self._append_prior(S, acts, S2)
         self.gp.add(X, r)
-        self._rewards.extend(r.tolist())
-        self._terminal.extend(bool(t) for t in np.asarray(terminated).reshape(-1))
-        self._next_obs.extend(np.array(s) for s in S2)
+        self._rewards.extend(r)
+        self._terminal.extend(np.asarray(terminated, dtype=bool).reshape(-1))
+        self._next_obs.extend(S2)
         self._extend_next_states(len(S2))
         self.retarget()  # a batch (a load, a warm start) always sweeps
 
@@ -695,8 +742,8 @@ class QFunctionGP:
         if self.prior is None:
             return
         px = self._prior_at(S)[np.arange(len(S)), np.asarray(acts, dtype=np.int64)]
-        self._prior_x = np.concatenate([self._prior_x, px])
-        self._prior_next = np.concatenate([self._prior_next, self._prior_at(S2)])
+        self._px.extend(px)
+        self._pn.extend(self._prior_at(S2))
 
     # ------------------------------------------------------------------ next-state values
     def _split_kernel(self) -> tuple[SEKernel, float]:
@@ -824,9 +871,9 @@ class QFunctionGP:
         """Rebuild from `state_dict` (factor and caches recomputed)."""
         self.gp = type(self.gp).from_state_dict(state["gp"])
         self._qid = int(state["qid"])
-        self._rewards = [float(r) for r in state["rewards"]]
-        self._terminal = [bool(t) for t in state["terminal"]]
-        self._next_obs = [np.array(s) for s in state["next_obs"]]
+        self._rewards = RowBuffer(rows=state["rewards"])
+        self._terminal = RowBuffer((), bool, rows=state["terminal"])
+        self._next_obs = RowBuffer((self.obs_dim,), rows=state["next_obs"])
         self._rows = ObservationKernels(self.obs_dim)
         self._next_rows = ObservationKernels(self.obs_dim)
         self._scaled = (np.zeros((0, self.input_dim)), np.zeros(0), 0, b"")
