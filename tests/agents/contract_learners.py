@@ -79,6 +79,11 @@ def _learners() -> dict[str, tuple[Callable[..., Any], Any]]:
     }
 
 
+def split(case: str) -> tuple[str, str]:
+    name, _, chain = case.partition("@")
+    return name, chain
+
+
 #: learner × chain: the two analytic chains for all, one physics chain where the learner applies
 #: (the grid learners need the chain's planning grid: GridNav; the others LaserNav).
 MODEL_BASED = ("gpvi-mfrl", "gpvi", "rmax-mfrl", "rmax")
@@ -102,11 +107,9 @@ CASES: tuple[str, ...] = tuple(
 )
 #: Box-action learners on the suite's Box-action chains (two and three levels).
 CASES += ("mf-sac@mf_gym/PendulumMF-v0", "mf-sac@mf_gym/PendulumMF3-v0")
-
-
-def split(case: str) -> tuple[str, str]:
-    name, _, chain = case.partition("@")
-    return name, chain
+#: A chain whose levels see the world differently (issue 28): level 0 observes a table index.
+MIXED_CHAIN = "mf_gym/ChainWalkTabular-v0"
+CASES += tuple(f"{split(c)[0]}@{MIXED_CHAIN}" for c in CASES if c.endswith("/ChainWalk-v0"))
 
 
 def build(case: str, seed: int = 0) -> Any:

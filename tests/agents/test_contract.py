@@ -30,9 +30,15 @@ STEPS = 120
 HERE = Path(__file__).parent
 ROOT = HERE.parent.parent
 #: The analytic chains run in the default suite; the physics chains in the slow one.
-FAST: list[Any] = [c for c in CASES if "ChainWalk" in c]
+FAST: list[Any] = [c for c in CASES if "ChainWalk" in c and cl.MIXED_CHAIN not in c]
 PHYSICS: list[Any] = [
     pytest.param(c, marks=pytest.mark.slow) for c in CASES if "ChainWalk" not in c
+]
+#: The chain whose levels see differently: GP-VI-MFRL in the default suite, the rest slow.
+MIXED_CASES = [c for c in CASES if cl.MIXED_CHAIN in c]
+MIXED: list[Any] = [
+    pytest.param(c, marks=[] if c.startswith("gpvi-mfrl@") else [pytest.mark.slow])
+    for c in MIXED_CASES
 ]
 
 
@@ -78,7 +84,7 @@ def _run_script(*args: str) -> Any:
 
 
 # ---------------------------------------------------------------------- learn, predict, count
-@pytest.mark.parametrize("case", FAST + PHYSICS)
+@pytest.mark.parametrize("case", FAST + MIXED + PHYSICS)
 def test_learn_predict_and_one_counter(case: str, tmp_path: Path) -> None:
     model = build(case, seed=0).learn(STEPS)
     _check_counts(model)
@@ -113,16 +119,25 @@ def test_learn_predict_and_one_counter(case: str, tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------- fresh processes
-def test_a_fresh_process_loads_the_same_actions_and_learns_the_same(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "cases",
+    [
+        pytest.param(FAST, id="analytic"),
+        pytest.param(MIXED_CASES, id="mixed", marks=pytest.mark.slow),
+    ],
+)
+def test_a_fresh_process_loads_the_same_actions_and_learns_the_same(
+    cases: list[str], tmp_path: Path
+) -> None:
     """In one fresh process (one interpreter start, one learning pass here): every learner
     saved here and loaded there acts the same, and seeded learning there gives the same
     actions and counts as here."""
     here = []
-    for i, case in enumerate(FAST):
+    for i, case in enumerate(cases):
         model = build(case, seed=0).learn(STEPS)
         model.save(tmp_path / f"{i}.zip")
         here.append({"actions": cl.actions(case, model), "counts": counts(model)})
-    there = _run_script("load-and-learn", str(tmp_path), str(STEPS), *FAST)
+    there = _run_script("load-and-learn", str(tmp_path), str(STEPS), *cases)
     assert there["load"] == here, "save -> load in a fresh process"
     assert there["learn"] == here, "seeded learning in another process"
 
