@@ -33,6 +33,7 @@ nav:
       - Direct, Frozen, Transferred: learners/baselines.md
   - Tutorials:
       - A chain of your own: tutorials/custom-chain.md
+      - Your tabular simulator under your physics simulator: tutorials/tabular-under-physics.md
       - GP-VI-MFRL on GridNav: tutorials/gpvi-gridnav.md
       - GPQ-MFRL vs baselines on LaserNav: tutorials/gpq-lasernav.md
       - Agent switching with PPO: tutorials/agent-switching-ppo.md
@@ -55,7 +56,11 @@ markdown_extensions:
   - toc:
       permalink: true
   - pymdownx.details
-  - pymdownx.superfences
+  - pymdownx.superfences:
+      custom_fences:
+        - name: mermaid
+          class: mermaid
+          format: !!python/name:pymdownx.superfences.fence_code_format
   - pymdownx.highlight:
       anchor_linenums: true
   - pymdownx.inlinehilite

@@ -29,9 +29,9 @@ from mf_gym.spaces import Grid, IdentityMap, ObservationMap, StateMap
 
 __all__ = ["LEVEL_OBS_KEY", "ChainError", "InvalidObservationError", "MultiFidelityEnv"]
 
-#: The ``info`` key under which a chain built with ``observation_maps`` reports the current
-#: level's own observation (the observation itself is that one mapped into the top's space).
 LEVEL_OBS_KEY = "level_obs"
+"""The ``info`` key under which a chain built with ``observation_maps`` reports the current
+level's own observation (the observation itself is that one mapped into the top's space)."""
 #: Samples a map is probed with at construction, per direction (plus the space's own corners).
 _MAP_PROBES = 8
 

@@ -11,7 +11,7 @@ chain by identity:
 
 With ``cheap_beams`` (``mf_gym/LaserNav7Under180-v0``: 7 under 180) the kinematic level reads
 fewer beams than the others (`mf_gym.envs.lasernav.beams`): a
-[`BeamMap`][mf_gym.envs.lasernav.beams.BeamMap] joins it to the pymunk level (down: the matching
+[`BeamMap`][mf_gym.envs.lasernav.BeamMap] joins it to the pymunk level (down: the matching
 beams; up: interpolated between them), the chain observes the top's beams at every level, and
 ``info["level_obs"]`` holds the level's own readings.
 
