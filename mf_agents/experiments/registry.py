@@ -59,6 +59,12 @@ CHAINS: tuple[str, ...] = (
     "mf_gym/RandomNav-v0",
     "mf_gym/RandomControl-v0",
     *(f"mf_gym/{name}-v0" for name in _SUITE),
+    # levels that see the world differently (issue 28)
+    "mf_gym/ChainWalkTabular-v0",
+    "mf_gym/GridNavTabular-v0",
+    "mf_gym/GridNav3Tabular-v0",
+    "mf_gym/LaserNav7Under180-v0",
+    "mf_gym/MountainCarMFCoarse-v0",
 )
 
 #: Top-level samples and total budget of ``value`` and ``mfrl compare``: on GridNav RMax needs
