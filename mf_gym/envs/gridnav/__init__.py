@@ -46,6 +46,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from mf_gym.core import MultiFidelityEnv
 from mf_gym.envs.gridnav.bullet import GridNavBullet
 from mf_gym.envs.gridnav.grid import GridNavGrid
@@ -87,6 +89,8 @@ def _grid_level(
 ) -> tuple[GridNavGrid, list[CellIndexMap | None] | None]:
     """The grid level, and the observation map to the physics level (``None``: the same
     positions at both)."""
+    if not isinstance(tabular, bool | np.bool_):
+        raise TypeError(f"tabular must be True or False, got {tabular!r}")
     if not tabular:
         return GridNavGrid(noise, diagonals=diagonals, render_mode=render_mode), None
     level = GridNavTabular(noise, diagonals=diagonals, render_mode=render_mode)

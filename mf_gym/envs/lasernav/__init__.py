@@ -157,6 +157,15 @@ def make_lasernav(
     }
     cheap: LaserNavKinematic = LaserNavKinematic(**common)
     if cheap_beams is not None:
+        if (
+            not isinstance(cheap_beams, int | np.integer)
+            or isinstance(cheap_beams, bool | np.bool_)
+            or not 2 <= cheap_beams <= n_beams
+        ):
+            raise ValueError(
+                f"cheap_beams must be a whole number in [2, n_beams = {n_beams}] (or None), got "
+                f"{cheap_beams!r}"
+            )
         beams = BeamMap(cheap_beams, n_beams, fan)
         cheap = LaserNavKinematicBeams(
             beams, **{k: common[k] for k in common if k not in ("n_beams", "fan")}

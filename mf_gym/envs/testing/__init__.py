@@ -50,6 +50,8 @@ def make_chainwalk(
         ``switch_penalty`` and ``max_consecutive_switches`` too (see
         [`make_chain`][mf_gym.wrappers.make_chain]).
     """
+    if not isinstance(tabular, bool):
+        raise TypeError(f"tabular must be True or False, got {tabular!r}")
     low = (ChainWalkTabular if tabular else ChainWalkLevel)(n, start, None, render_mode=render_mode)
     envs = [low, ChainWalkLevel(n, start, obstacle, render_mode=render_mode)]
     chain_kwargs.setdefault("costs", CHAINWALK_COSTS[:2])
