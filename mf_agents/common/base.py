@@ -423,6 +423,12 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
     def _uncertainty(self, obs: Any, action: int, level: int) -> float:
         """Posterior std of ``level``'s model at (obs, action), as the switching rules read it."""
 
+    def _window_std(self, obs: Any, action: int, level: int, std_here: float) -> float:
+        """What the up rule's window records for the chosen pair, before its sample is
+        absorbed: its std (the paper's rule); a learner may count a pair it is still unsure
+        how to act at as unknown (``inf``), e.g. GPQ-MFRL's ``up_when_settled``."""
+        return std_here
+
     @abstractmethod
     def _absorb(
         self, level: int, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool
@@ -663,6 +669,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
             if target is not None:
                 self._switch(chain, level, target, "down: pair unknown below")
                 return True
+            window_std = self._window_std(obs, action, level, std_here)
         next_obs, reward, terminated, truncated, info = env.step(action)
         self.num_timesteps = chain.total_samples
         self._absorb(level, obs, action, float(reward), next_obs, bool(terminated))
@@ -672,7 +679,7 @@ class MultiFidelityAlgorithm(BaseAlgorithm):
         if not self.top_only:
             # The window sums the std of each executed pair as it was when chosen: a learner
             # still trying unknown pairs is still exploring this level.
-            target = rule.after_action(level, std_here)
+            target = rule.after_action(level, window_std)
         self._obs = next_obs
         cb.update_locals(locals())
         keep_going = cb.on_step()

@@ -39,8 +39,9 @@ __all__ = [
 ]
 
 #: First generator seed of the held-out chains: drawn with ``numpy.random.SeedSequence()``
-#: on 2026-12-22, before any chain of this set was run.
-HELDOUT_BASE = 360_226
+#: on 2026-12-22, after RandomControl was redrawn to need swinging, before any chain of this
+#: set was run. (The first held-out set, seeds 360 226 onwards, has been looked at since.)
+HELDOUT_BASE = 123_660
 #: Smoke runs draw their chains this far above the set's seeds.
 SMOKE_OFFSET = 10_000_000
 #: Real (top-level) samples a learner may take on one chain.
@@ -73,6 +74,9 @@ LEARNERS: dict[str, tuple[str, dict[str, Any]]] = {
     # ablations of GPQ-MFRL's defaults
     "GPQ-MFRL (paper targets)": ("gpq-mfrl", {"known_targets": False}),
     "GPQ-MFRL (width kernel)": ("gpq-mfrl", {"reach_samples": None}),
+    # candidate up rules (tuning chains)
+    "GPQ-MFRL (settled)": ("gpq-mfrl", {"up_when_settled": True}),
+    "GPQ-MFRL (window 20)": ("gpq-mfrl", {"window": 20}),
     # the deep family (not in PAIRS by default: see DEEP_PAIRS)
     "MF-DQN": ("mf-dqn", {}),
     "Direct DQN": ("direct", {"learner": "dqn"}),

@@ -217,6 +217,14 @@ class GPQMFRL(MultiFidelityAlgorithm):
             [`QFunction`][mf_agents.common.protocols.QFunction] for a level: your own Q
             function in place of the GP (``kernel``, ``q_init`` and the GP options then unused;
             ``hyperparameters`` must stay ``"fixed"``).
+        up_when_settled: Go up only from pairs where the level has settled how to act: the
+            chosen action's *pessimistic* value is at least every other action's value, so
+            no optimism about unexplored pairs can change the choice (an action-elimination
+            test; see the class). Each level below the top then keeps a pessimistic twin of
+            its ``Q̂``: the same data and kernel with the prior mean ``q_low`` (below every
+            return) in place of ``q_init`` (above the lowest level the twin below plus β),
+            which doubles the cost of those levels. Unused with ``cross_fidelity`` or
+            ``q_function``. ``False``: the paper's up rule (the last ``window`` pairs known).
         **kwargs: SB3 options of
             [`MultiFidelityAlgorithm`][mf_agents.common.base.MultiFidelityAlgorithm] (``top_only``,
             ``seed``, ``verbose``, ``tensorboard_log``, ...).
@@ -267,10 +275,12 @@ class GPQMFRL(MultiFidelityAlgorithm):
         delta_kernel: SEKernel | None = None,
         rho: float | Sequence[float] = 1.0,
         q_function: QFunctionFactory | None = None,
+        up_when_settled: bool = False,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
         self.q_function = q_function
+        self.up_when_settled = bool(up_when_settled)
         if q_function is not None and (cross_fidelity or hyperparameters != "fixed"):
             raise ValueError(
                 "q_function replaces the GP: it takes neither cross_fidelity nor fitted "
@@ -457,7 +467,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         return int(self.action_space.n)
 
     def _live(self) -> list[str]:
-        return ["models", "_cache", "_joint"]
+        return ["models", "twins", "_cache", "_joint"]
 
     def _build_models(self) -> None:
         assert self.observation_space is not None
@@ -467,6 +477,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         self._cache: dict[int, tuple[bytes, Any, NDArray[np.float64], NDArray[np.float64]]] = {}
         self._joint: CrossFidelityQFunctions | None = None
         self.models: dict[int, QFunctionGP | CrossFidelityQFunction]
+        self.twins: dict[int, QFunctionGP] = {}
         if self.cross_fidelity:
             self._joint = CrossFidelityQFunctions(
                 obs_dim,
@@ -486,35 +497,55 @@ class GPQMFRL(MultiFidelityAlgorithm):
             self.models = {k: self._make_q_function(k, obs_dim) for k in self.levels}
             return
         self.models = {}
+        twins = getattr(self, "up_when_settled", False) and not self.top_only
+        q_low = (self.scale or PAPER_SCALE).q_low
         for k in self.levels:
-            below = self.models.get(k - 1)
-            prior = None
-            if self.prior_from_below and isinstance(below, QFunctionGP):
-                prior = LowerLevelPrior(below, float(self.beta[k]))
-            options: dict[str, Any] = {}
-            cls: type[QFunctionGP] = QFunctionGP
-            # above the lowest level only (the lowest has no estimate below it, just the bound
-            # q_init); archives saved before known_targets: the paper's targets
-            known_targets = getattr(self, "known_targets", False)
-            if known_targets and prior is not None and self.inducing_fraction is None:
-                cls, options = KnownTargetsQFunctionGP, {"sigma_th": self.sigma_th}
-            self.models[k] = cls(
-                obs_dim,
-                self.n_actions,
-                self.kernel.copy(),
-                q_init=self.q_init,
-                gamma=self.gamma,
-                action_scale=self.action_scale,
-                inducing_fraction=self.inducing_fraction,
-                refresh_every=self.refresh_every,
-                fit_every=self.fit_every,
-                prior=prior,
-                local_std=getattr(self, "local_std", None),  # archives saved before it: None
-                max_inducing=getattr(self, "max_inducing", None),
-                retrain_every=getattr(self, "retrain_every", 1),
-                factored=getattr(self, "factored", False),
-                **options,
-            )
+            self.models[k] = self._level_q_function(obs_dim, k, self.models, self.q_init)
+            if twins and k < self.top:  # the pessimistic twins of `up_when_settled`
+                self.twins[k] = self._level_q_function(obs_dim, k, self.twins, q_low)
+
+    def _level_q_function(self, obs_dim: int, level: int, below: Any, q_init: float) -> QFunctionGP:
+        """An empty ``Q̂`` for ``level`` with the constant prior mean ``q_init``, or above the
+        lowest level (``prior_from_below``) the prior ``below[level - 1] + β_level`` (a twin's
+        prior is the twin below)."""
+        lower = below.get(level - 1)
+        prior = None
+        if self.prior_from_below and isinstance(lower, QFunctionGP):
+            prior = LowerLevelPrior(lower, float(self.beta[level]))
+        options: dict[str, Any] = {}
+        cls: type[QFunctionGP] = QFunctionGP
+        # above the lowest level only (the lowest has no estimate below it, just the bound
+        # q_init); archives saved before known_targets: the paper's targets
+        known_targets = getattr(self, "known_targets", False)
+        if known_targets and prior is not None and self.inducing_fraction is None:
+            cls, options = KnownTargetsQFunctionGP, {"sigma_th": self.sigma_th}
+        assert self.kernel is not None
+        return cls(
+            obs_dim,
+            self.n_actions,
+            self.kernel.copy(),
+            q_init=q_init,
+            gamma=self.gamma,
+            action_scale=self.action_scale,
+            inducing_fraction=self.inducing_fraction,
+            refresh_every=self.refresh_every,
+            fit_every=self.fit_every,
+            prior=prior,
+            local_std=getattr(self, "local_std", None),  # archives saved before it: None
+            max_inducing=getattr(self, "max_inducing", None),
+            retrain_every=getattr(self, "retrain_every", 1),
+            factored=getattr(self, "factored", False),
+            **options,
+        )
+
+    def _set_kernel(self, kernel: SEKernel) -> None:
+        """Give every level (and its twin) ``kernel``, lowest first: each level's prior is
+        the level below."""
+        for k in self.levels:
+            self.models[k].set_kernel(kernel.copy())
+            if k in self.twins:
+                self.twins[k].set_kernel(kernel.copy())
+        self._cache.clear()
 
     def _make_q_function(self, level: int, obs_dim: int) -> Any:
         assert self.q_function is not None
@@ -613,10 +644,35 @@ class GPQMFRL(MultiFidelityAlgorithm):
     def _uncertainty(self, obs: Any, action: int, level: int) -> float:
         return float(self._predict(obs, level)[1][int(action)])
 
+    def _window_std(self, obs: Any, action: int, level: int, std_here: float) -> float:
+        """``up_when_settled``: a pair the level has not settled counts as unknown."""
+        twin = self.twins.get(level)
+        if twin is None or self.settled(obs, action, level):
+            return std_here
+        return float("inf")
+
+    def settled(self, obs: Any, action: int, level: int) -> bool:
+        """Whether ``level`` has settled ``action`` at ``obs``: its pessimistic twin values the
+        action at least as highly as the level's ``Q̂`` values every other action (values
+        within the tie-break tolerance tie). ``True`` at the top and without twins."""
+        twin = self.twins.get(level)
+        if twin is None:
+            return True
+        q = self._predict(obs, level)[0]
+        others = np.delete(q, int(action))
+        if not len(others):
+            return True
+        low = float(twin.predict_all(obs)[0][int(action)])
+        span = (self.scale or PAPER_SCALE).span
+        return low >= float(others.max()) - span / TIE_DIVISOR
+
     def _absorb(
         self, level: int, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool
     ) -> None:
         self.model_for(level).add(obs, action, reward, next_obs, terminated)
+        twin = self.twins.get(level)
+        if twin is not None:
+            twin.add(obs, action, reward, next_obs, terminated)
         if self._derives_reach():
             base = self.models[self.levels[0]]
             assert self.reach_samples is not None
@@ -661,9 +717,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
             self.kernel = SEKernel(
                 np.append(ls[:d] * factor, ls[d]), self.kernel.outputscale, self.kernel.noise
             )
-            for k in self.levels:  # lowest first: each level's prior is the level below
-                self.models[k].set_kernel(self.kernel.copy())
-            self._cache.clear()
+            self._set_kernel(self.kernel)
         return factor
 
     def _greedy_action(self, obs: Any, deterministic: bool = True) -> int:
@@ -777,9 +831,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
             warnings.warn(f"GPQ-MFRL: fitting the kernel failed ({exc}); kept it", stacklevel=2)
             kernel = self.kernel
         self.kernel = kernel
-        for m in self.models.values():
-            m.set_kernel(kernel.copy())
-        self._cache.clear()
+        self._set_kernel(kernel)
         self._batch_fitted = True
         return kernel
 
@@ -787,6 +839,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
     def _learned_state(self) -> dict[str, Any]:
         return {
             "models": {k: m.state_dict() for k, m in self.models.items()},
+            "twins": {k: m.state_dict() for k, m in self.twins.items()},
             "batch_fitted": self._batch_fitted,
             "reach_stretch": self.reach_stretch,
         }
@@ -794,6 +847,8 @@ class GPQMFRL(MultiFidelityAlgorithm):
     def _restore_learned(self, state: dict[str, Any]) -> None:
         for k, s in state["models"].items():
             self.models[int(k)].load_state_dict(s)
+        for k, s in state.get("twins", {}).items():
+            self.twins[int(k)].load_state_dict(s)
         self._batch_fitted = bool(state["batch_fitted"])
         self.reach_stretch = state.get("reach_stretch", self.reach_stretch)
         self._cache.clear()

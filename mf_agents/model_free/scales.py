@@ -143,6 +143,12 @@ class QScale:
         return max(self.r_max, self.r_max / (1.0 - self.gamma))
 
     @property
+    def q_low(self) -> float:
+        """A pessimistic prior mean: ``min(r_min, r_min / (1 - γ))``, below every return (the
+        mirror of `q_init`)."""
+        return min(self.r_min, self.r_min / (1.0 - self.gamma))
+
+    @property
     def sigma_th(self) -> float:
         """σ_th: `SIGMA_TH_FRACTION` of the span."""
         return SIGMA_TH_FRACTION * self.span

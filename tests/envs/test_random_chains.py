@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 
 import gymnasium as gym
@@ -12,6 +13,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import mf_gym
 from mf_gym.envs.random import FAMILIES, GeneratedChain
+from mf_gym.envs.random.control import ControlLevel
 from mf_gym.envs.random.nav import NavLevel, _reachable
 
 CASES = [(family, seed, levels) for family in FAMILIES for seed, levels in ((1, 2), (2, 3), (3, 4))]
@@ -91,6 +93,24 @@ def test_goal_is_reachable_at_the_top_and_declared_range_bounds_rewards() -> Non
             assert lo - 1e-9 <= r <= hi + 1e-9
             if term or trunc:
                 top.reset()
+
+
+def test_control_chains_need_swinging_and_the_level_steps_the_task_physics() -> None:
+    for seed in range(12):
+        task = mf_gym.random_chain(seed, "control").task
+        for action in range(3):  # no constant action arrives
+            assert not task.arrives(lambda x, v, a=action: a), (seed, action)
+        assert task.arrives(lambda x, v: 2 if v >= 0 else 0), seed  # pumping energy does
+    task = mf_gym.random_chain(3, "control").task
+    quiet = dataclasses.replace(task.levels[0], noise=0.0)
+    task = dataclasses.replace(task, levels=(quiet, *task.levels[1:]))
+    level = ControlLevel(task, 0)
+    level.reset(seed=0)
+    x, v = level.get_state()
+    for action in (2, 2, 0, 1):  # without noise a step is exactly the task's physics
+        s, *_ = level.step(action)
+        x, v = task.advance(quiet, x, v, action)
+        assert np.allclose(s, [x, v], atol=1e-5)
 
 
 @pytest.mark.parametrize("family", FAMILIES)

@@ -3,8 +3,10 @@
 A cart on a track ``[0, L]`` with a hilly profile ``h(x) = A sin(2π f x / L + φ)`` pushes left,
 coasts or pushes right (three actions); gravity pulls it along the slope, friction slows it. It
 starts at rest in the first part of the track and must reach ``x ≥ x_goal`` near the right end.
-Where the push is weaker than the steepest slope the cart has to swing back and forth first (a
-drawn mountain car); where it is stronger it can drive straight up. What the seed draws: the
+The push is weaker than the steepest slope's pull and every chain is drawn so that the cart
+has to swing back and forth first (a drawn mountain car): a seed redraws its world until, on the
+top's physics without noise, pushing right throughout does not arrive and pumping energy
+(pushing along the speed) does, so no constant action solves a chain. What the seed draws: the
 track's length, the hills, the push, friction, the time step, the goal; the reward's shape
 (``"goal"``, ``"cost"``, ``"mixed"`` as in RandomNav, with a cost per push in some chains), its
 scale (log-uniform over ``[0.1, 100]``) and whether the range is declared; the top's noise; and
@@ -25,6 +27,9 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from mf_gym.envs.random.nav import draw_reward_shape
+
+#: Draws a seed may take to find a chain that needs swinging (see `draw_control`).
+MAX_DRAWS = 200
 
 __all__ = ["ControlLevel", "ControlLevelSpec", "ControlReward", "ControlTask", "draw_control"]
 
@@ -120,6 +125,28 @@ class ControlTask:
         """The steepest slope of the track."""
         return float(self.amplitude * 2.0 * np.pi * self.frequency / self.length)
 
+    def advance(
+        self, spec: ControlLevelSpec, x: float, v: float, action: int, kick: float = 0.0
+    ) -> tuple[float, float]:
+        """One time step of a level's physics from ``(x, v)``: the new ``(x, v)`` (``kick`` is
+        the noise added to the speed)."""
+        acc = spec.push * (action - 1) - spec.gravity * self.slope(x) - spec.friction * v
+        v = float(np.clip(v + self.dt * acc + kick, -self.v_max, self.v_max))
+        x = x + self.dt * v
+        if x <= 0.0:  # the left end stops the cart
+            x, v = 0.0, 0.0
+        return min(x, self.length), v
+
+    def arrives(self, policy: Any) -> bool:
+        """Whether ``policy(x, v) -> action`` takes the top level's cart, without noise, from
+        the start to the goal within the time limit."""
+        x, v = self.x_start, 0.0
+        for _ in range(self.max_steps):
+            x, v = self.advance(self.levels[-1], x, v, int(policy(x, v)))
+            if x >= self.reward.x_goal:
+                return True
+        return False
+
     def describe(self) -> str:
         """A one-line summary."""
         top = self.levels[-1]
@@ -181,16 +208,8 @@ class ControlLevel(gym.Env[NDArray[np.float32], np.int64]):
         if not self.action_space.contains(a):
             raise ValueError(f"action must be 0, 1 or 2, got {action!r}")
         task, lv = self.task, self.spec_
-        x, v = float(self._s[0]), float(self._s[1])
-        acc = lv.push * (a - 1) - lv.gravity * task.slope(x) - lv.friction * v
-        v = v + task.dt * acc
-        if lv.noise > 0:
-            v += float(self.np_random.normal(0.0, lv.noise))
-        v = float(np.clip(v, -task.v_max, task.v_max))
-        x = x + task.dt * v
-        if x <= 0.0:  # the left end stops the cart
-            x, v = 0.0, 0.0
-        x = min(x, task.length)
+        kick = float(self.np_random.normal(0.0, lv.noise)) if lv.noise > 0 else 0.0
+        x, v = task.advance(lv, float(self._s[0]), float(self._s[1]), a, kick)
         s_next = np.array([x, v])
         reward = float(task.reward(self._s, a, s_next))
         self._s = s_next
@@ -214,55 +233,61 @@ def draw_control(
     n_levels = drawn_levels if n_levels is None else n_levels
     if n_levels not in (2, 3, 4):
         raise ValueError(f"n_levels must be 2, 3 or 4, got {n_levels!r}")
-    length = float(rng.uniform(1.0, 3.0))
-    frequency = float(rng.choice([0.75, 1.0, 1.25]))
-    phase = float(rng.uniform(0, 2 * np.pi))
-    amplitude = float(rng.uniform(0.03, 0.12)) * length
-    gravity = 9.8
-    max_slope = amplitude * 2.0 * np.pi * frequency / length
-    ratio = float(rng.uniform(0.5, 1.4))  # push over the steepest slope's pull
-    push = ratio * gravity * max_slope
-    friction = float(rng.uniform(0.0, 0.5))
-    v_max = float(np.sqrt(2.0 * push * length)) * 0.8
-    # a time step in which a push changes the speed by about one of the planner's cells (a
-    # finer one leaves every step inside its cell, and no grid model can plan with that)
-    dt = float(2.0 * v_max / GRID_CELLS / push * rng.uniform(0.8, 1.25))
-    reward_shape, scale, r_step, r_goal = draw_reward_shape(rng)
-    r_push = -float(rng.uniform(0.0, 0.3)) * max(abs(r_step), 0.05) * (rng.random() < 0.4)
-    reward = ControlReward(
-        float(length * rng.uniform(0.85, 0.93)), r_step * scale, r_goal * scale, r_push * scale
-    )
-    drawn_declare = bool(rng.random() < 0.5)
-    declare_range = drawn_declare if declare_range is None else declare_range
-    top = ControlLevelSpec(gravity, push, friction, float(rng.uniform(0.0, 0.05)) * v_max)
-    levels = [top]
-    misleads = rng.random() < 0.25
-    mislead_level = int(rng.integers(0, n_levels - 1)) if misleads else -1
-    for k in range(n_levels - 2, -1, -1):
-        above = levels[0]
-        distance = n_levels - 1 - k
-        g = above.gravity * (1.0 + rng.uniform(-0.15, 0.15) * distance)
-        p = above.push * (1.0 + rng.uniform(-0.1, 0.1) * distance)
-        mu = above.friction * rng.uniform(0.5, 1.5)
-        gaps = [f"gravity x{g / above.gravity:.2f}", f"push x{p / above.push:.2f}"]
-        if k == mislead_level:
-            p = max(p, 1.5 * g * max_slope)
-            gaps.append("a misleading push")
-        noise = above.noise * float(rng.uniform(0.0, 0.6))
-        levels.insert(0, ControlLevelSpec(g, p, mu, noise, tuple(gaps)))
-    return ControlTask(
-        seed=int(seed),
-        length=length,
-        amplitude=amplitude,
-        frequency=frequency,
-        phase=phase,
-        v_max=v_max,
-        dt=dt,
-        x_start=float(length * rng.uniform(0.1, 0.4)),
-        reward=reward,
-        reward_shape=reward_shape,
-        reward_scale=scale,
-        declare_range=bool(declare_range),
-        levels=tuple(levels),
-        max_steps=60,
-    )
+    # Redraw until the cart must swing and can: pushing right throughout does not arrive,
+    # pumping energy (push along the speed) does, on the top's physics without noise.
+    for _ in range(MAX_DRAWS):
+        length = float(rng.uniform(1.0, 3.0))
+        frequency = float(rng.choice([0.75, 1.0, 1.25]))
+        phase = float(rng.uniform(0, 2 * np.pi))
+        amplitude = float(rng.uniform(0.03, 0.12)) * length
+        gravity = 9.8
+        max_slope = amplitude * 2.0 * np.pi * frequency / length
+        ratio = float(rng.uniform(0.4, 1.0))  # push over the steepest slope's pull
+        push = ratio * gravity * max_slope
+        friction = float(rng.uniform(0.0, 0.5))
+        v_max = float(np.sqrt(2.0 * push * length)) * 0.8
+        # a time step in which a push changes the speed by about one of the planner's cells (a
+        # finer one leaves every step inside its cell, and no grid model can plan with that)
+        dt = float(2.0 * v_max / GRID_CELLS / push * rng.uniform(0.8, 1.25))
+        reward_shape, scale, r_step, r_goal = draw_reward_shape(rng)
+        r_push = -float(rng.uniform(0.0, 0.3)) * max(abs(r_step), 0.05) * (rng.random() < 0.4)
+        reward = ControlReward(
+            float(length * rng.uniform(0.85, 0.93)), r_step * scale, r_goal * scale, r_push * scale
+        )
+        drawn_declare = bool(rng.random() < 0.5)
+        declare_range = drawn_declare if declare_range is None else declare_range
+        top = ControlLevelSpec(gravity, push, friction, float(rng.uniform(0.0, 0.05)) * v_max)
+        levels = [top]
+        misleads = rng.random() < 0.25
+        mislead_level = int(rng.integers(0, n_levels - 1)) if misleads else -1
+        for k in range(n_levels - 2, -1, -1):
+            above = levels[0]
+            distance = n_levels - 1 - k
+            g = above.gravity * (1.0 + rng.uniform(-0.15, 0.15) * distance)
+            p = above.push * (1.0 + rng.uniform(-0.1, 0.1) * distance)
+            mu = above.friction * rng.uniform(0.5, 1.5)
+            gaps = [f"gravity x{g / above.gravity:.2f}", f"push x{p / above.push:.2f}"]
+            if k == mislead_level:
+                p = max(p, 1.5 * g * max_slope)
+                gaps.append("a misleading push")
+            noise = above.noise * float(rng.uniform(0.0, 0.6))
+            levels.insert(0, ControlLevelSpec(g, p, mu, noise, tuple(gaps)))
+        task = ControlTask(
+            seed=int(seed),
+            length=length,
+            amplitude=amplitude,
+            frequency=frequency,
+            phase=phase,
+            v_max=v_max,
+            dt=dt,
+            x_start=float(length * rng.uniform(0.1, 0.4)),
+            reward=reward,
+            reward_shape=reward_shape,
+            reward_scale=scale,
+            declare_range=bool(declare_range),
+            levels=tuple(levels),
+            max_steps=60,
+        )
+        if not task.arrives(lambda x, v: 2) and task.arrives(lambda x, v: 2 if v >= 0 else 0):
+            return task
+    raise RuntimeError(f"RandomControl seed {seed}: no swinging chain in {MAX_DRAWS} draws")
