@@ -689,7 +689,10 @@ class MultiFidelityEnv(gym.Env):
         info["cost"] = cost
         if self.observation_maps is not None:
             # a copy: an info shares no object with the observation or another info
-            info[LEVEL_OBS_KEY] = copy.deepcopy(self._last_level_obs)
+            level_obs = self._last_level_obs
+            info[LEVEL_OBS_KEY] = (
+                level_obs.copy() if isinstance(level_obs, np.ndarray) else copy.deepcopy(level_obs)
+            )
         return info
 
     # ------------------------------------------------------------------ observation and action maps

@@ -11,6 +11,7 @@ the other's observation and that one.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -108,6 +109,8 @@ class Grid:
     high: NDArray[np.float64]
     shape: tuple[int, ...]
     width: NDArray[np.float64] = field(init=False, repr=False)
+    _strides: NDArray[np.int64] | None = field(init=False, repr=False, compare=False)
+    _sizes: NDArray[np.int64] = field(init=False, repr=False, compare=False)
 
     def __init__(self, low: ArrayLike, high: ArrayLike, shape: ArrayLike) -> None:
         lo = np.atleast_1d(np.asarray(low, dtype=np.float64))
@@ -130,6 +133,17 @@ class Grid:
         object.__setattr__(self, "high", hi)
         object.__setattr__(self, "shape", shp)
         object.__setattr__(self, "width", (hi - lo) / np.asarray(shp, dtype=np.float64))
+        # cells between neighbours along each dimension (C order), for cell_of and center
+        strides, step = [], 1
+        for n in reversed(shp):
+            strides.append(step)
+            step *= n
+        # a grid of 2^63 cells or more (3 bins over 180 readings) has no int64 cell index
+        fits = step < 2**63
+        object.__setattr__(
+            self, "_strides", np.asarray(strides[::-1], dtype=np.int64) if fits else None
+        )
+        object.__setattr__(self, "_sizes", np.asarray(shp, dtype=np.int64))
 
     @property
     def ndim(self) -> int:
@@ -139,7 +153,7 @@ class Grid:
     @property
     def n_cells(self) -> int:
         """Number of cells."""
-        return int(np.prod(self.shape))
+        return math.prod(self.shape)
 
     def cell_of(self, states: ArrayLike) -> NDArray[np.int64]:
         """Flat index of the cell holding each state; states outside are clipped to the box.
@@ -153,28 +167,30 @@ class Grid:
         s = np.asarray(states, dtype=np.float64)
         if s.shape[-1] != self.ndim:
             raise ValueError(f"Grid: states of dimension {s.shape[-1]}, grid has {self.ndim}")
-        idx = np.floor((s - self.low) / self.width).astype(np.int64)
-        idx = np.clip(idx, 0, np.asarray(self.shape) - 1)
+        # truncation, then clipping below at 0, is flooring then clipping
+        idx = np.minimum(
+            np.maximum(((s - self.low) / self.width).astype(np.int64), 0), self._sizes - 1
+        )
         # C order, as np.ravel_multi_index (which takes at most 64 dimensions: a grid over 180
         # laser readings that bins a few of them has more)
-        flat: NDArray[np.int64] = (idx * self._strides()).sum(axis=-1)
+        flat: NDArray[np.int64] = (idx * self._indexable()).sum(axis=-1)
         return flat if flat.ndim else np.int64(flat)  # type: ignore[return-value]
 
     def center(self, cells: ArrayLike) -> NDArray[np.float64]:
         """Centre of each cell: shape ``(d,)`` for one index, ``(n, d)`` for several."""
+        strides = self._indexable()
         c = np.asarray(cells, dtype=np.int64)
-        if np.any((c < 0) | (c >= self.n_cells)):
+        if c.min(initial=0) < 0 or c.max(initial=0) >= strides[0] * self._sizes[0]:
             raise ValueError(f"Grid: cell indices must be in [0, {self.n_cells}), got {c.tolist()}")
-        multi = (c[..., None] // self._strides()) % np.asarray(self.shape, dtype=np.int64)
+        multi = (c[..., None] // strides) % self._sizes
         return self.low + (multi + 0.5) * self.width
 
-    def _strides(self) -> NDArray[np.int64]:
-        """Cells between neighbours along each dimension (C order)."""
-        out, step = [], 1
-        for n in reversed(self.shape):
-            out.append(step)
-            step *= n
-        return np.asarray(out[::-1], dtype=np.int64)
+    def _indexable(self) -> NDArray[np.int64]:
+        """The strides of the flat cell index, or a ``ValueError`` for a grid too large to
+        number its cells in int64."""
+        if self._strides is None:
+            raise ValueError(f"Grid: {self.n_cells} cells are too many to number (more than 2^63)")
+        return self._strides
 
     def centers(self) -> NDArray[np.float64]:
         """Centres of all cells in index order, shape ``(n_cells, d)``."""
