@@ -83,6 +83,43 @@ def proc_status() -> dict[str, float]:
     return out
 
 
+def malloc_info() -> dict[str, float]:
+    """glibc's ``mallinfo2``: ``heap_mib`` (the arenas' size: freed memory the allocator
+    keeps counts here, fragmentation included), ``heap_used_mib`` (in use in the arenas) and
+    ``mmap_mib`` (blocks mapped on their own, returned to the system when freed); empty off
+    glibc."""
+    import ctypes
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [
+            (name, ctypes.c_size_t)
+            for name in (
+                "arena",
+                "ordblks",
+                "smblks",
+                "hblks",
+                "hblkhd",
+                "usmblks",
+                "fsmblks",
+                "uordblks",
+                "fordblks",
+                "keepcost",
+            )
+        ]
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallinfo2.restype = MallInfo2
+        info = libc.mallinfo2()
+    except (OSError, AttributeError):
+        return {}
+    return {
+        "heap_mib": round(info.arena / MIB, 1),
+        "heap_used_mib": round(info.uordblks / MIB, 1),
+        "mmap_mib": round(info.hblkhd / MIB, 1),
+    }
+
+
 def torch_bytes() -> int:
     """Bytes of the storage of every live torch tensor (0 without torch imported)."""
     torch = sys.modules.get("torch")
@@ -162,6 +199,7 @@ def run(args: argparse.Namespace) -> list[dict[str, Any]]:
             row["traced_mib"] = round(current / MIB, 1)
             row["traced_peak_mib"] = round(peak / MIB, 1)
             tracemalloc.reset_peak()
+        row.update(malloc_info())
         row["torch_mib"] = round(torch_bytes() / MIB, 1)
         row["parts_mib"] = {k: round(v / MIB, 1) for k, v in parts.items()}
         row["rss_mib"], row["hwm_mib"] = round(row["rss_mib"], 1), round(row["hwm_mib"], 1)

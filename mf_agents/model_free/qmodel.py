@@ -216,9 +216,12 @@ class ObservationKernels:
         _, _, done, rows, K = entry
         u0 = len(done)
         if K.shape[0] < k or K.shape[1] < u:
-            grown = np.zeros(
-                (max(k, int(K.shape[0] * 1.25) + 64), max(u, int(K.shape[1] * 1.25) + 16))
-            )
+            # each side grows (×1.25) only when it is short: growing both whenever either was
+            # short compounded the spare columns (179 for 30 inducing points after 600 samples
+            # in tests/agents/test_qmodel_memory.py's chain)
+            kcap = K.shape[0] if K.shape[0] >= k else max(k, int(K.shape[0] * 1.25) + 64)
+            ucap = K.shape[1] if K.shape[1] >= u else max(u, int(K.shape[1] * 1.25) + 16)
+            grown = np.zeros((kcap, ucap))
             grown[:rows, :u0] = K[:rows, :u0]
             K = entry[4] = grown
         Zs = gp._X[zidx, : self.obs_dim]
