@@ -27,6 +27,9 @@ from mf_agents.deep import MFDQN
 
 GRID = "mf_gym/GridNavTabular-v0"
 LASER = "mf_gym/LaserNav7Under180-v0"
+#: The deep learners and the baselines on GridNavTabular in the slow tier (GP-VI-MFRL and GPQ-MFRL
+#: cover it in the default run; the learners see there what they see on GridNav).
+GRID_SLOW = pytest.param(GRID, marks=pytest.mark.slow)
 
 
 @pytest.fixture(autouse=True)
@@ -79,7 +82,7 @@ def test_gpq_mfrl_runs_with_its_defaults_and_counts_every_level(chain_id: str) -
     assert np.isfinite(model.value(_probes(chain_id)[0]))
 
 
-@pytest.mark.parametrize("chain_id", [GRID, LASER])
+@pytest.mark.parametrize("chain_id", [GRID_SLOW, LASER])
 def test_mf_dqn_runs_with_its_defaults_and_counts_every_level(chain_id: str) -> None:
     model = MFDQN(gym.make(chain_id), seed=0).learn(120)
     assert int(model.samples_per_fidelity.sum()) == 120
@@ -88,7 +91,7 @@ def test_mf_dqn_runs_with_its_defaults_and_counts_every_level(chain_id: str) -> 
     assert all(model.chain.action_space.contains(int(a)) for a in actions)
 
 
-@pytest.mark.parametrize("chain_id", [GRID, LASER])
+@pytest.mark.parametrize("chain_id", [GRID_SLOW, LASER])
 def test_direct_frozen_and_transferred_count_their_levels(chain_id: str) -> None:
     top = gym.make(chain_id).unwrapped.n_fidelities - 1
     direct = Direct(DQN, gym.make(chain_id), seed=0).learn(60)
