@@ -211,17 +211,18 @@ def test_suite_chains_run_in_sb3s_subproc_vec_env_with_agent_switching() -> None
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
+    # one spawned worker (each one starts an interpreter and imports SB3, about 2.4 s of CPU)
     envs = make_vec_env(
         "mf_gym:mf_gym/CartPoleMF-v0",  # "module:id": a spawned worker imports mf_gym first
-        n_envs=2,
+        n_envs=1,
         vec_env_cls=SubprocVecEnv,
         env_kwargs={"switching": "agent"},
         vec_env_kwargs={"start_method": "spawn"},
     )
     obs = envs.reset()
-    assert obs.shape == (2, 4 + 2)  # the level, one-hot, appended
+    assert obs.shape == (1, 4 + 2)  # the level, one-hot, appended
     for _ in range(5):
-        actions = np.array([envs.action_space.sample() for _ in range(2)])
+        actions = np.array([envs.action_space.sample()])
         obs, _, _, info = envs.step(actions)
     assert {"fidelity", "cost"} <= set(info[0])
     envs.close()

@@ -27,6 +27,9 @@ from stable_baselines3.common.logger import configure
 from threadpoolctl import threadpool_limits
 
 STEPS = 120
+#: The fresh-process check's budget: every learner trains within it (DQN from step 20, PPO after
+#: a 32-step rollout, the GP learners from their first samples).
+FRESH_STEPS = 60
 HERE = Path(__file__).parent
 ROOT = HERE.parent.parent
 #: The analytic chains run in the default suite; the physics chains in the slow one.
@@ -122,7 +125,12 @@ def test_learn_predict_and_one_counter(case: str, tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     "cases",
     [
-        pytest.param(FAST, id="analytic"),
+        pytest.param([c for c in FAST if "ChainWalk-v0" in c], id="analytic"),
+        # the same learners on ChainWalk3: the same save / load and seeding code (in this
+        # process test_learn_predict_and_one_counter saves and loads them on three levels)
+        pytest.param(
+            [c for c in FAST if "ChainWalk-v0" not in c], id="analytic3", marks=pytest.mark.slow
+        ),
         pytest.param(MIXED_CASES, id="mixed", marks=pytest.mark.slow),
     ],
 )
@@ -134,10 +142,10 @@ def test_a_fresh_process_loads_the_same_actions_and_learns_the_same(
     actions and counts as here."""
     here = []
     for i, case in enumerate(cases):
-        model = build(case, seed=0).learn(STEPS)
+        model = build(case, seed=0).learn(FRESH_STEPS)
         model.save(tmp_path / f"{i}.zip")
         here.append({"actions": cl.actions(case, model), "counts": counts(model)})
-    there = _run_script("load-and-learn", str(tmp_path), str(STEPS), *cases)
+    there = _run_script("load-and-learn", str(tmp_path), str(FRESH_STEPS), *cases)
     assert there["load"] == here, "save -> load in a fresh process"
     assert there["learn"] == here, "seeded learning in another process"
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -53,12 +54,24 @@ def _check_outputs(name: str, folder: Path, files: list[str]) -> None:
     assert _md_table(summary) == rows
 
 
+#: A cap on the greedy evaluation episodes of the default run's smoke trials that set none: a
+#: smoke run's greedy policy that reaches GridNav's goal does so well within it, one that does
+#: not would walk the chain's 200 steps at every evaluation (on GridNav3's physics level about
+#: 1.5 s of CPU per trial); the slow tier's full smoke runs them uncapped.
+EVAL_CAP = 50
+
+
+def _capped(t: Trial) -> Trial:
+    return t if t.eval_max_steps is not None else dataclasses.replace(t, eval_max_steps=EVAL_CAP)
+
+
 def _small_smoke_trials(name: str) -> list[Trial]:
     """The experiment's smallest smoke trial of each learner on each chain (every label the
-    analysis pairs is there); cross-fidelity without GridNav3's four trials (about 10 s each:
-    the learner tabulates GridNav3's rewards), whose settings
-    ``test_cross_fidelity_smoke_runs_every_chain_and_variant`` checks."""
-    trials = experiment(name).make_trials([0], True)
+    analysis pairs is there), evaluation episodes capped at :data:`EVAL_CAP` steps;
+    cross-fidelity without GridNav3's four trials (about 10 s each: the learner tabulates
+    GridNav3's rewards), whose settings ``test_cross_fidelity_smoke_runs_every_chain_and_variant``
+    checks."""
+    trials = [_capped(t) for t in experiment(name).make_trials([0], True)]
     if name == "cross-fidelity":
         return [t for t in trials if t.env_id != "mf_gym/GridNav3-v0"]
     smallest: dict[tuple[str, str], Trial] = {}
@@ -259,7 +272,26 @@ def test_ray_backend_equals_local(tmp_path: Path) -> None:
         _assert_same(a, b)
 
 
-def test_compare_smoke_writes_figure_and_table(tmp_path: Path) -> None:
+@pytest.mark.parametrize("every_trial", [False, pytest.param(True, marks=pytest.mark.slow)])
+def test_compare_smoke_writes_figure_and_table(
+    every_trial: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``mfrl compare --smoke``: in the default run on two of its seven trials (GP-VI-MFRL and
+    GP-VI with their defaults, one pair, evaluation capped), the CLI's path from arguments to
+    files; the analysis of every pair is the value experiment's (its smoke test runs each
+    learner); the slow tier runs all seven trials."""
+    if not every_trial:
+        from mf_agents.experiments import model_based
+
+        value_trials = model_based.value_trials
+
+        def one_pair(*args: Any, **kwargs: Any) -> list[Trial]:
+            trials = value_trials(*args, **kwargs)
+            pair = [t for t in trials if t.learner in ("gpvi-mfrl", "gpvi") and not t.params]
+            assert len(pair) == 2
+            return [_capped(t) for t in pair]
+
+        monkeypatch.setattr(model_based, "value_trials", one_pair)
     argv = ["compare", "--smoke", "--seeds", "1", "--jobs", "1", "--out", str(tmp_path)]
     assert main(argv) == 0
     for name in ("compare.png", "compare.csv", "ratios.csv", "summary.md"):

@@ -6,8 +6,6 @@ import pickle
 
 import numpy as np
 import pytest
-from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
 from mf_agents.gp import CholeskyError, ExactGP, SEKernel
 
@@ -31,6 +29,10 @@ def _dense(kernel: SEKernel, X, Y, Xs, c=0.0):
 
 
 def _sklearn(kernel: SEKernel, X, Y, Xs):
+    # imported here, not at collection: about 1.6 s in every pytest-xdist worker otherwise
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel
+
     k = ConstantKernel(kernel.outputscale, "fixed") * RBF(kernel.lengthscales(3), "fixed")
     reg = GaussianProcessRegressor(k, alpha=kernel.noise, optimizer=None, normalize_y=False)
     reg.fit(X, Y)
