@@ -403,6 +403,8 @@ class QFunctionGP:
         self._split: tuple[SEKernel, SEKernel, float] | None = None  # (kernel, k_s, l_a)
         # factored: (the sparse GP's coefficients, the GP, `_factored_weights`)
         self._fweights: tuple[Any, Any, tuple[float, FloatArray, FloatArray]] | None = None
+        # factored: (`_factored_weights`' tuple, {observations' bytes: mean}): `_obs_mean`
+        self._obs_means: tuple[Any, dict[bytes, FloatArray]] = (None, {})
         self._rewards = RowBuffer()
         self._terminal = RowBuffer((), bool)
         self._next_obs = RowBuffer((self.obs_dim,))
@@ -540,12 +542,13 @@ class QFunctionGP:
         self._prior_version = self._seen_version = version
         n = self.n
         if n:
-            acts = np.asarray(self.gp.X[:n, self.obs_dim] / self.action_scale).round()
+            data = self.gp.X if self.exact else self.gp._X  # (SparseGP.X copies all of it)
+            acts = np.asarray(data[:n, self.obs_dim] / self.action_scale).round()
             if self.factored and hasattr(self.prior, "values_at"):
                 self._prior_x = self._prior_rows(self._rows)[np.arange(n), acts.astype(np.int64)]
                 self._prior_next = self._prior_rows(self._next_rows)
             else:
-                S = self.gp.X[:n, : self.obs_dim]
+                S = data[:n, : self.obs_dim]
                 self._prior_x = self._prior_at(S)[np.arange(n), acts.astype(np.int64)]
                 S2 = np.asarray(self._next_obs, dtype=np.float64).reshape(n, self.obs_dim)
                 self._prior_next = self._prior_at(S2)
@@ -661,8 +664,7 @@ class QFunctionGP:
         if self.factored:
             if rows is not None:
                 return self._factored_mean(rows.block(self)) + prior
-            k_s, _ = self._split_kernel()
-            return self._factored_mean(k_s(S, self._factored_weights()[2])) + prior
+            return self._obs_mean(S) + prior
         if not self.exact:
             X = np.concatenate([self.inputs(s) for s in S])
             mean, _ = self.gp.predict(X)
@@ -802,6 +804,27 @@ class QFunctionGP:
             mean, _ = self.gp.predict_registered(self._qid)
             return np.asarray(mean)[:, 0].reshape(n, self.n_actions) + prior
         return self._base + prior + self._M[:n, :n] @ self._action_weights()
+
+    def _obs_mean(self, S: FloatArray) -> FloatArray:
+        """The factored mean (no prior) at observations ``S (k, d)``, kept for a few ``S``
+        until the sparse GP's coefficients change: in one step chooseAction, the levels
+        above (through their prior) and the new sample's own target read it at the same
+        observation several times."""
+        weights = self._factored_weights()
+        cached, means = self._obs_means
+        if cached is not weights:
+            means = {}
+            self._obs_means = (weights, means)
+        key = S.tobytes()
+        mean = means.get(key)
+        if mean is None:
+            k_s, _ = self._split_kernel()
+            mean = self._factored_mean(k_s(S, weights[2]))
+            if len(S) <= 2:
+                if len(means) >= 8:
+                    means.clear()
+                means[key] = mean
+        return mean
 
     def _factored_mean(self, K_s: FloatArray) -> FloatArray:
         """The sparse GP's mean ``c + K_s (α ⊙ K_a)`` (no prior) at the observations whose
