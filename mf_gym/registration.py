@@ -75,6 +75,8 @@ ENV_SPECS: tuple[EnvSpec, ...] = (
     *(_chain(name, "mf_gym.suite:make_suite_chain", None, suite_name=name) for name in SUITE),
     # ... and MountainCarMF whose cheap level observes only its cell (outside the suite)
     _chain("MountainCarMFCoarse", "mf_gym.suite:make_mountain_car_coarse", None),
+    # The solve-budget chains (mf_gym.solve): gym.make(id, task="CartPole", chain="mild")
+    _chain("Solve", "mf_gym.solve:make_solve_chain", None),
 )
 
 CHAIN_IDS: tuple[str, ...] = tuple(s.id for s in ENV_SPECS if s.is_chain)

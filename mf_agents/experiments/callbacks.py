@@ -27,10 +27,13 @@ if TYPE_CHECKING:
     from mf_gym import MultiFidelityEnv
 
 __all__ = [
+    "HOLD_EXTRA",
     "STOP_EXTRA",
     "SWITCH_FIELDS",
     "GreedyEvaluation",
     "SwitchLog",
+    "hold_extra",
+    "parse_hold",
     "probe_grid",
     "switch_record",
 ]
@@ -49,6 +52,29 @@ N_PROBES = 32
 #: (chains with a reference, `mf_gym.random_chain`); the policy is then evaluated only after new
 #: top-level samples.
 STOP_EXTRA = "stop_near_optimal"
+#: The prefix of the extra that stops a trial once its greedy return has reached a target
+#: and held it: ``"hold=475.0x2"`` stops after two consecutive evaluations at 475 or more (the
+#: ``solve`` experiment; the target is the task's solved threshold).
+HOLD_EXTRA = "hold="
+
+
+def hold_extra(target: float, checks: int) -> str:
+    """The extra that stops a trial once ``checks`` consecutive evaluations reach ``target``.
+
+    Example:
+        >>> hold_extra(-200.0, 2), parse_hold(("levels", hold_extra(-200.0, 2)))
+        ('hold=-200.0x2', (-200.0, 2))
+    """
+    return f"{HOLD_EXTRA}{float(target)!r}x{int(checks)}"
+
+
+def parse_hold(extras: Sequence[str]) -> tuple[float, int] | None:
+    """``(target, checks)`` of a trial's hold extra (`hold_extra`), ``None`` without one."""
+    for extra in extras:
+        if extra.startswith(HOLD_EXTRA):
+            target, _, checks = extra.removeprefix(HOLD_EXTRA).rpartition("x")
+            return float(target), int(checks)
+    return None
 
 
 def probe_grid(space: gym.spaces.Space[Any]) -> NDArray[np.float64] | None:
@@ -141,6 +167,7 @@ class GreedyEvaluation(BaseCallback):
         self.probes = self._probe_states(eval_env) if "levels" in trial.extras else None
         self.stop_return = self._stop_return(eval_env) if STOP_EXTRA in trial.extras else None
         self.reached: dict[str, Any] | None = None
+        self.hold = parse_hold(trial.extras)
         self.start = time.perf_counter()
         self._last = -1
 
@@ -253,6 +280,14 @@ class GreedyEvaluation(BaseCallback):
         self.reached = state["reached"]
         self.start = time.perf_counter() - float(state["elapsed"])
 
+    def _held(self) -> bool:
+        """Whether the hold extra's last ``checks`` evaluations all reached its target."""
+        if self.hold is None:
+            return False
+        target, checks = self.hold
+        last = self.records[-checks:]
+        return len(last) == checks and all(r["greedy_return"] >= target for r in last)
+
     def _on_training_start(self) -> None:
         if not self.records:
             self.record()
@@ -261,7 +296,7 @@ class GreedyEvaluation(BaseCallback):
         samples = np.asarray(self.chain.samples_per_fidelity)
         if int(samples.sum()) % self.trial.eval_every == 0:
             self.record()
-        if self.reached is not None:
+        if self.reached is not None or self._held():
             return False
         top_steps = self.trial.top_steps
         return not (top_steps is not None and samples[self.top] >= top_steps)

@@ -65,6 +65,8 @@ CHAINS: tuple[str, ...] = (
     "mf_gym/GridNav3Tabular-v0",
     "mf_gym/LaserNav7Under180-v0",
     "mf_gym/MountainCarMFCoarse-v0",
+    # the solve-budget benchmark's chains (issue 27): gym.make(id, task=..., chain=...)
+    "mf_gym/Solve-v0",
 )
 
 #: Top-level samples and total budget of ``value`` and ``mfrl compare``: on GridNav RMax needs
@@ -351,6 +353,7 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "deep",
     "suite",
     "random_chains",
+    "solve",
 )
 
 

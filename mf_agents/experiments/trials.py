@@ -249,8 +249,9 @@ def run_trial(
         ``top``, ``samples`` ``(m, d)``, ``greedy_return``, ``value``, ``wall`` and any extras),
         ``top_rewards`` (reward of every top-level sample, in order), ``level_rewards`` (the
         same per level), ``switches`` (records of
-        ``step``, ``from_level``, ``to_level``, ``reason``), ``samples_per_fidelity`` and
-        ``wall_time`` (seconds).
+        ``step``, ``from_level``, ``to_level``, ``reason``), ``samples_per_fidelity``,
+        ``wall_time`` and ``cpu_time`` (seconds; the process's CPU, since this run's start or
+        resume).
 
     Raises:
         UnknownNameError: For an unknown chain, learner or inner learner.
@@ -393,6 +394,7 @@ def _run(trial: Trial, out_dir: str | None, checkpoint_every: int | None, resume
     callbacks: list[Any] = [evaluation]
     switch_log = None
     start = time.perf_counter()
+    cpu_start = time.process_time()
     if out is not None:
         from stable_baselines3.common.logger import configure
 
@@ -423,6 +425,7 @@ def _run(trial: Trial, out_dir: str | None, checkpoint_every: int | None, resume
     model.learn(remaining, callback=callbacks, reset_num_timesteps=restored is None)
     evaluation.record()  # the final state, whatever the budget's remainder
     wall = done_before + time.perf_counter() - start
+    cpu = time.process_time() - cpu_start
     switches = [switch_record(e) for e in _switch_history(model)]
     records = evaluation.records
     curve: dict[str, Any] = {
@@ -442,6 +445,7 @@ def _run(trial: Trial, out_dir: str | None, checkpoint_every: int | None, resume
         "switches": switches,
         "samples_per_fidelity": np.asarray(chain.samples_per_fidelity, dtype=np.int64),
         "wall_time": wall,
+        "cpu_time": cpu,
     }
 
 

@@ -211,6 +211,7 @@ def test_registry_collects_each_module_experiments_once() -> None:
         "highway",
         "random-chains",
         "random-chains-tune",
+        "solve",
     ]
     assert all(experiment(n).name == n and experiment(n).description for n in EXPERIMENTS)
 
