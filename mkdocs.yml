@@ -31,6 +31,7 @@ nav:
       - GPQ: learners/gpq.md
       - MF-DQN and MF-SAC: learners/mf-dqn.md
       - Direct, Frozen, Transferred: learners/baselines.md
+      - Write your own learner: learners/your-own.md
   - Tutorials:
       - A chain of your own: tutorials/custom-chain.md
       - Your tabular simulator under your physics simulator: tutorials/tabular-under-physics.md
@@ -42,6 +43,7 @@ nav:
   - Cross-fidelity results: results_cross_fidelity.md
   - API reference:
       - mf_gym: api/mf_gym.md
+      - Learners (the registry): api/learners.md
       - mf_agents.common: api/common.md
       - mf_agents.model_based: api/model_based.md
       - mf_agents.model_free: api/model_free.md
@@ -67,6 +69,10 @@ markdown_extensions:
   - pymdownx.snippets:
       base_path: ["."]
       check_paths: true
+      dedent_subsections: true
+
+hooks:
+  - docs/scripts/registry_pages.py
 
 plugins:
   - search

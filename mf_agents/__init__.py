@@ -1,7 +1,8 @@
 """mf_agents: multi-fidelity learners (GP-VI-MFRL, GPQ-MFRL) and their baselines.
 
 The learners are Stable-Baselines3 algorithms: ``Model(env, ...).learn(n)``, ``predict``,
-``save`` / ``load``, callbacks and the SB3 logger. Heavy pieces load on first use.
+``save`` / ``load``, callbacks and the SB3 logger. Every learner of `mf_agents.registry` is
+exported here by its class name; heavy pieces load on first use.
 """
 
 from __future__ import annotations
@@ -9,19 +10,12 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
+from mf_agents.registry import LEARNERS as _LEARNERS
+
 __version__ = "0.1.0"
 
 _LAZY = {
-    "GPVIMFRL": "mf_agents.model_based",
-    "GPVI": "mf_agents.model_based",
-    "RMax": "mf_agents.model_based",
-    "RMaxMFRL": "mf_agents.model_based",
-    "GPQMFRL": "mf_agents.model_free",
-    "GPQ": "mf_agents.model_free",
-    "Direct": "mf_agents.baselines",
-    "Frozen": "mf_agents.baselines",
-    "Transferred": "mf_agents.baselines",
-    "AgentSwitching": "mf_agents.baselines",
+    **{entry.class_name: entry.module for entry in _LEARNERS.values()},
     "MultiFidelityAlgorithm": "mf_agents.common",
     "LearningCurveCallback": "mf_agents.common.callbacks",
 }

@@ -32,6 +32,7 @@ from hypothesis import strategies as st
 
 import mf_gym
 from mf_agents.experiments.registry import INNER_DEFAULTS, LEARNERS, _own_params, inner_learner
+from mf_agents.registry import learner
 
 SETTINGS = settings(
     max_examples=5,
@@ -60,7 +61,8 @@ def _learner_case(name: str) -> tuple[str, type[Any], list[str], set[str]]:
     """The chain a learner runs on, its class, the arguments drawn and those that are its
     own (drawn with any value; the others, an SB3 learner's inside a baseline, by kind)."""
     spec = LEARNERS[name]
-    chain = "mf_gym/PendulumMF-v0" if name == "mf-sac" else "mf_gym/ChainWalk-v0"
+    box_only = "Discrete" not in learner(name).actions
+    chain = "mf_gym/PendulumMF-v0" if box_only else "mf_gym/ChainWalk-v0"
     params = [p for p in spec.valid_params() if p != "learner" and p not in SKIP.get(name, ())]
     own = set(_own_params(spec.load(), follow=not spec.baseline)) - {"learner"}
     if spec.baseline:

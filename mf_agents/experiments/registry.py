@@ -1,11 +1,12 @@
 """What the ``mfrl`` command knows by name: learners, chains and experiments.
 
-Learners are named as on the command line (``gpvi-mfrl``, ``gpq``, ``transferred``, ...). Each
-has a class, a kind (a multi-fidelity learner whose budget counts every level, or a
-single-fidelity baseline whose budget counts top-level samples) and default parameters per
-chain. Experiments are defined in their modules and collected by :func:`experiments`. Nothing
-heavy is imported here: learner classes load when a trial builds one, experiment modules when
-the experiments are first asked for.
+Learners are named as on the command line (``gpvi-mfrl``, ``gpq``, ``transferred``, ...), as
+`mf_agents.registry` lists them (a learner registered there is known here). Each has a class, a
+kind (a multi-fidelity learner whose budget counts every level, or a single-fidelity baseline
+whose budget counts top-level samples) and default parameters per chain. Experiments are
+defined in their modules and collected by :func:`experiments`. Nothing heavy is imported here:
+learner classes load when a trial builds one, experiment modules when the experiments are first
+asked for.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import inspect
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from mf_agents.registry import LEARNERS as _LIBRARY
 from mf_gym.suite import SUITE as _SUITE
 
 if TYPE_CHECKING:
@@ -163,74 +165,22 @@ class LearnerSpec:
 
 
 _BASELINE_DEFAULTS = {"*": {"learner": "gpq", "sim_samples": 500}}
-_TOP_ONLY_NOTE = "the top level only"
 
+#: Default parameters of the learners that need some on the command line, per chain id (the
+#: inner learner of a baseline); a learner not named here runs with its constructor's defaults.
+_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
+    "direct": {"*": {"learner": "gpq"}},
+    "frozen": _BASELINE_DEFAULTS,
+    "transferred": _BASELINE_DEFAULTS,
+    "agent-switching": {"*": {"learner": "dqn"}},
+}
+
+#: Every learner of `mf_agents.registry`, by its command-line name, in its order.
 LEARNERS: dict[str, LearnerSpec] = {
-    s.name: s
-    for s in (
-        LearnerSpec(
-            "gpvi-mfrl",
-            "mf_agents.model_based:GPVIMFRL",
-            False,
-            "GP-VI-MFRL: GP transition models per level + multi-fidelity value iteration",
-        ),
-        LearnerSpec("gpvi", "mf_agents.model_based:GPVI", False, f"GP-VI: {_TOP_ONLY_NOTE}"),
-        LearnerSpec(
-            "rmax-mfrl",
-            "mf_agents.model_based:RMaxMFRL",
-            False,
-            "RMax-MFRL (Cutler et al.): tabular RMax per level",
-        ),
-        LearnerSpec("rmax", "mf_agents.model_based:RMax", False, f"RMax: {_TOP_ONLY_NOTE}"),
-        LearnerSpec(
-            "gpq-mfrl",
-            "mf_agents.model_free:GPQMFRL",
-            False,
-            "GPQ-MFRL: one GP Q function per level",
-        ),
-        LearnerSpec("gpq", "mf_agents.model_free:GPQ", False, f"GPQ: {_TOP_ONLY_NOTE}"),
-        LearnerSpec(
-            "direct",
-            "mf_agents.baselines:Direct",
-            True,
-            "Direct: a single-fidelity learner (--param learner=gpq|dqn) at the top only",
-            {"*": {"learner": "gpq"}},
-        ),
-        LearnerSpec(
-            "frozen",
-            "mf_agents.baselines:Frozen",
-            True,
-            "Frozen: sim_samples in the lowest level, then act frozen at the top",
-            _BASELINE_DEFAULTS,
-        ),
-        LearnerSpec(
-            "transferred",
-            "mf_agents.baselines:Transferred",
-            True,
-            "Transferred: sim_samples in the lowest level, then keep learning at the top",
-            _BASELINE_DEFAULTS,
-        ),
-        LearnerSpec(
-            "agent-switching",
-            "mf_agents.baselines:AgentSwitching",
-            True,
-            "AgentSwitching: an SB3 agent (--param learner=dqn|ppo) that picks the level "
-            "itself; its budget counts every level",
-            {"*": {"learner": "dqn"}},
-        ),
-        LearnerSpec(
-            "mf-dqn",
-            "mf_agents.deep:MFDQN",
-            False,
-            "MF-DQN: randomised-prior Q ensembles per level, the paper's switching rule",
-        ),
-        LearnerSpec(
-            "mf-sac",
-            "mf_agents.deep:MFSAC",
-            False,
-            "MF-SAC: SAC with randomised-prior critic ensembles per level (Box actions)",
-        ),
+    entry.name: LearnerSpec(
+        entry.name, entry.target, entry.wraps, entry.summary, _DEFAULTS.get(entry.name, {})
     )
+    for entry in _LIBRARY.values()
 }
 
 #: The single-fidelity learners a baseline can hold (``--param learner=...``): GPQ, SB3's DQN

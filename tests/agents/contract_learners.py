@@ -1,7 +1,9 @@
-"""Every learner the contract suite covers, built the same way in the test process and in the
-fresh processes it starts (``python tests/agents/contract_learners.py ...``).
+"""Every learner of `mf_agents.registry` as the contract suite covers it, built the same way in
+the test process and in the fresh processes it starts (``python tests/agents/contract_learners.py
+...``). A learner registered there is covered here with its defaults, unless `SMALL` gives it
+faster settings; one that holds another learner needs its cases in `WRAPPED`.
 
-A learner is named ``"<learner>@<chain id>"``; `build` makes it with small, fast settings and a
+A case is named ``"<learner>@<chain id>"``; `build` makes it with small, fast settings and a
 seed, `probe_observations` gives the fixed observations whose actions are compared.
 
 Run as a script it answers for the fresh-process tests, one JSON line on stdout:
@@ -16,6 +18,7 @@ Run as a script it answers for the fresh-process tests, one JSON line on stdout:
 
 from __future__ import annotations
 
+import importlib
 import json
 import sys
 from collections.abc import Callable
@@ -26,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import mf_gym  # noqa: F401  (registers the chains)
+from mf_agents.registry import LEARNERS as REGISTRY
 
 DQN_KWARGS: dict[str, Any] = {
     "learning_starts": 20,
@@ -42,41 +46,61 @@ DEEP_KWARGS: dict[str, Any] = {
 }
 
 
+#: Small, fast settings of the learners that need them; a registered learner not named here runs
+#: with its constructor's defaults.
+SMALL: dict[str, dict[str, Any]] = {
+    "gpq-mfrl": {"q_init": 100.0},
+    "gpq": {"q_init": 100.0},
+    "mf-dqn": DEEP_KWARGS,
+    "mf-sac": DEEP_KWARGS,
+}
+#: A learner that holds another (``wraps``) is tested with one inner learner each:
+#: case name -> (registered name, inner learner, settings).
+WRAPPED: dict[str, tuple[str, str, dict[str, Any]]] = {
+    "direct-dqn": ("direct", "stable_baselines3:DQN", DQN_KWARGS),
+    "frozen-ppo": (
+        "frozen",
+        "stable_baselines3:PPO",
+        {"sim_samples": 40, "n_steps": 32, "batch_size": 16, "n_epochs": 2},
+    ),
+    "transferred-gpq": ("transferred", "mf_agents:GPQ", {"sim_samples": 40, "q_init": 100.0}),
+    "agent-switching-dqn": (
+        "agent-switching",
+        "stable_baselines3:DQN",
+        {"cost_penalty": 0.01, "switch_penalty": 0.1, **DQN_KWARGS},
+    ),
+}
+
+
+def _load(target: str) -> Any:
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _maker(cls: Any, inner: str | None, kwargs: dict[str, Any]) -> Callable[..., Any]:
+    if inner is None:
+        return lambda env, seed: cls(env, seed=seed, **kwargs)
+    return lambda env, seed: cls(_load(inner), env, seed=seed, **kwargs)
+
+
 def _learners() -> dict[str, tuple[Callable[..., Any], Any]]:
-    """``name -> (build(env, seed), class with load)``."""
-    from stable_baselines3 import DQN, PPO
+    """``case name -> (build(env, seed), class with load)`` for every registered learner."""
+    out: dict[str, tuple[Callable[..., Any], Any]] = {}
+    for entry in REGISTRY.values():
+        cls = entry.load()
+        if not entry.wraps:
+            out[entry.name] = (_maker(cls, None, SMALL.get(entry.name, {})), cls)
+        for case, (name, inner, kwargs) in WRAPPED.items():
+            if name == entry.name:
+                out[case] = (_maker(cls, inner, kwargs), cls)
+    return out
 
-    from mf_agents import GPQ, GPQMFRL, GPVI, GPVIMFRL, RMax, RMaxMFRL
-    from mf_agents.baselines import AgentSwitching, Direct, Frozen, Transferred
-    from mf_agents.deep import MFDQN, MFSAC
 
-    return {
-        "gpvi-mfrl": (lambda env, seed: GPVIMFRL(env, seed=seed), GPVIMFRL),
-        "gpvi": (lambda env, seed: GPVI(env, seed=seed), GPVI),
-        "rmax-mfrl": (lambda env, seed: RMaxMFRL(env, seed=seed), RMaxMFRL),
-        "rmax": (lambda env, seed: RMax(env, seed=seed), RMax),
-        "gpq-mfrl": (lambda env, seed: GPQMFRL(env, seed=seed, q_init=100.0), GPQMFRL),
-        "gpq": (lambda env, seed: GPQ(env, seed=seed, q_init=100.0), GPQ),
-        "direct-dqn": (lambda env, seed: Direct(DQN, env, seed=seed, **DQN_KWARGS), Direct),
-        "frozen-ppo": (
-            lambda env, seed: Frozen(
-                PPO, env, sim_samples=40, seed=seed, n_steps=32, batch_size=16, n_epochs=2
-            ),
-            Frozen,
-        ),
-        "transferred-gpq": (
-            lambda env, seed: Transferred(GPQ, env, sim_samples=40, seed=seed, q_init=100.0),
-            Transferred,
-        ),
-        "agent-switching-dqn": (
-            lambda env, seed: AgentSwitching(
-                DQN, env, cost_penalty=0.01, switch_penalty=0.1, seed=seed, **DQN_KWARGS
-            ),
-            AgentSwitching,
-        ),
-        "mf-dqn": (lambda env, seed: MFDQN(env, seed=seed, **DEEP_KWARGS), MFDQN),
-        "mf-sac": (lambda env, seed: MFSAC(env, seed=seed, **DEEP_KWARGS), MFSAC),
-    }
+def cases_of(entry: Any) -> list[str]:
+    """The contract cases of a registered learner: its name, or its wrapped cases."""
+    if not entry.wraps:
+        return [entry.name]
+    return [case for case, (name, _, _) in WRAPPED.items() if name == entry.name]
 
 
 def split(case: str) -> tuple[str, str]:
@@ -84,29 +108,23 @@ def split(case: str) -> tuple[str, str]:
     return name, chain
 
 
-#: learner × chain: the two analytic chains for all, one physics chain where the learner applies
-#: (the grid learners need the chain's planning grid: GridNav; the others LaserNav).
-MODEL_BASED = ("gpvi-mfrl", "gpvi", "rmax-mfrl", "rmax")
+def _chains(entry: Any) -> tuple[str, ...]:
+    """The two analytic chains for all, one physics chain where the learner applies (a
+    learner on the chain's grid: GridNav; the others LaserNav); a learner of ``Box`` actions
+    only: the suite's Box-action chains (two and three levels)."""
+    if "Discrete" not in entry.actions:
+        return ("mf_gym/PendulumMF-v0", "mf_gym/PendulumMF3-v0")
+    physics = "mf_gym/GridNav-v0" if entry.observations == "grid" else "mf_gym/LaserNav-v0"
+    return ("mf_gym/ChainWalk-v0", "mf_gym/ChainWalk3-v0", physics)
+
+
+#: Every registered learner × its chains.
 CASES: tuple[str, ...] = tuple(
     f"{name}@{chain}"
-    for name in (
-        *MODEL_BASED,
-        "gpq-mfrl",
-        "gpq",
-        "direct-dqn",
-        "frozen-ppo",
-        "transferred-gpq",
-        "agent-switching-dqn",
-        "mf-dqn",
-    )
-    for chain in (
-        "mf_gym/ChainWalk-v0",
-        "mf_gym/ChainWalk3-v0",
-        "mf_gym/GridNav-v0" if name in MODEL_BASED else "mf_gym/LaserNav-v0",
-    )
+    for entry in REGISTRY.values()
+    for name in cases_of(entry)
+    for chain in _chains(entry)
 )
-#: Box-action learners on the suite's Box-action chains (two and three levels).
-CASES += ("mf-sac@mf_gym/PendulumMF-v0", "mf-sac@mf_gym/PendulumMF3-v0")
 #: A chain whose levels see the world differently (issue 28): level 0 observes a table index.
 MIXED_CHAIN = "mf_gym/ChainWalkTabular-v0"
 CASES += tuple(f"{split(c)[0]}@{MIXED_CHAIN}" for c in CASES if c.endswith("/ChainWalk-v0"))
