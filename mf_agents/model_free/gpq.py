@@ -98,6 +98,22 @@ class GPQMFRL(MultiFidelityAlgorithm):
     pair is unknown below, up when the last ``window`` pairs are known in sum) are the base class's;
     σ is the posterior standard deviation throughout.
 
+    **Going up once a level has settled** (``up_when_settled``, default with exact GPs; beyond
+    the paper). The paper's up rule fires when the last L executed pairs are known. On a sparse
+    goal that says little: the agent walks through the explored interior toward its frontier
+    along known pairs, so on generated navigation chains the lowest level went up after 6 of
+    its steps, every time it came down, having met the goal 0–2 times in 74–232 samples, and
+    the top then explored on a prior that had never seen the goal. With this option each
+    level below the top also keeps a pessimistic twin of its ``Q̂`` (the same data, the prior
+    mean ``q_low`` below every return in place of the optimistic ``q_init``), and a pair
+    counts as known in the window only where the level has settled how to act: the chosen
+    action's pessimistic value is at least the level's value of every other action, so no
+    optimism about unexplored pairs could change the choice (the action-elimination test of
+    Even-Dar, Mannor & Mansour, 2006). The cheap level then explores until its decisions
+    along the route are settled, and the top inherits them. Chosen on the 32 tuning chains
+    of ``mfrl reproduce random-chains-tune`` against the paper's rule and against a longer
+    window (L = 20), and reported on held-out chains (docs/results.md).
+
     Above the lowest level the GP's prior mean is, by default, the level below's estimate plus
     β (``prior_from_below``): a pair without data of its own at level ``i`` is worth ``Q̂_{i-1} +
     β_i`` in the targets as in ``chooseAction`` (with the paper's constant prior the targets
@@ -225,6 +241,9 @@ class GPQMFRL(MultiFidelityAlgorithm):
             return) in place of ``q_init`` (above the lowest level the twin below plus β),
             which doubles the cost of those levels. Unused with ``cross_fidelity`` or
             ``q_function``. ``False``: the paper's up rule (the last ``window`` pairs known).
+            ``None`` (default): on with exact GPs, off with sparse ones (``inducing_fraction``;
+            not measured there, and it would double a long run's cost), cross-fidelity and
+            ``hyperparameters="online"`` (which it does not take).
         **kwargs: SB3 options of
             [`MultiFidelityAlgorithm`][mf_agents.common.base.MultiFidelityAlgorithm] (``top_only``,
             ``seed``, ``verbose``, ``tensorboard_log``, ...).
@@ -275,11 +294,20 @@ class GPQMFRL(MultiFidelityAlgorithm):
         delta_kernel: SEKernel | None = None,
         rho: float | Sequence[float] = 1.0,
         q_function: QFunctionFactory | None = None,
-        up_when_settled: bool = False,
+        up_when_settled: bool | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
         self.q_function = q_function
+        if up_when_settled is None:  # the default: with exact GPs, where it was chosen
+            up_when_settled = (
+                inducing_fraction is None and not cross_fidelity and hyperparameters != "online"
+            )
+        elif up_when_settled and hyperparameters == "online":
+            raise ValueError(
+                "up_when_settled keeps twins on the level's kernel: it takes fixed or batch "
+                "hyperparameters, not 'online'"
+            )
         self.up_when_settled = bool(up_when_settled)
         if q_function is not None and (cross_fidelity or hyperparameters != "fixed"):
             raise ValueError(
@@ -519,6 +547,8 @@ class GPQMFRL(MultiFidelityAlgorithm):
         known_targets = getattr(self, "known_targets", False)
         if known_targets and prior is not None and self.inducing_fraction is None:
             cls, options = KnownTargetsQFunctionGP, {"sigma_th": self.sigma_th}
+            if below is self.twins:  # a twin: its variances are its level's
+                options["known_from"] = self.models[level]
         assert self.kernel is not None
         return cls(
             obs_dim,

@@ -53,6 +53,9 @@ class KnownTargetsQFunctionGP(QFunctionGP):
     Args:
         *args: As for [`QFunctionGP`][mf_agents.model_free.qmodel.QFunctionGP].
         sigma_th: σ_th: a next pair is known when its posterior std is at most this.
+        known_from: A level's Q function over the same transitions and kernel whose
+            variances to read instead of computing them (the variance does not depend on
+            the targets or the prior; GPQ-MFRL's pessimistic twins share their level's).
         **kwargs: As for `QFunctionGP` (``inducing_fraction`` must stay ``None``).
 
     Raises:
@@ -70,19 +73,29 @@ class KnownTargetsQFunctionGP(QFunctionGP):
         -1.0
     """
 
-    def __init__(self, *args: Any, sigma_th: float, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        *args: Any,
+        sigma_th: float,
+        known_from: KnownTargetsQFunctionGP | None = None,
+        **kwargs: Any,
+    ) -> None:
         if kwargs.get("inducing_fraction") is not None:
             raise ValueError("KnownTargetsQFunctionGP needs an exact GP (inducing_fraction=None)")
         if not sigma_th >= 0.0:
             raise ValueError(f"sigma_th must be >= 0, got {sigma_th}")
         self.sigma_th = float(sigma_th)
+        self.known_from = known_from
         self._loaded_var: np.ndarray | None = None
         super().__init__(*args, **kwargs)
         self._var_next = np.zeros((0, self.n_actions))
 
     # ------------------------------------------------------------------ the variances
     def next_known(self) -> np.ndarray:
-        """Whether the level knows each next pair ``(s'_j, a)``, shape ``(n, A)``."""
+        """Whether the level knows each next pair ``(s'_j, a)``, shape ``(n, A)`` (``known_from``'s,
+        which holds the same data, or a sample more while this one catches up)."""
+        if self.known_from is not None:
+            return self.known_from.next_known()[: self.n]
         return np.asarray(self._var_next[: self.n] <= self.sigma_th**2)
 
     def _next_inputs(self, start: int = 0) -> np.ndarray:
@@ -99,6 +112,8 @@ class KnownTargetsQFunctionGP(QFunctionGP):
 
     def _extend_next_states(self, k: int) -> None:
         super()._extend_next_states(k)
+        if self.known_from is not None:  # its variances are known_from's
+            return
         n = self.n
         if k != 1 or n == 1:  # a batch (or the first sample): every variance afresh
             self._var_next = self._full_variances()
@@ -124,6 +139,8 @@ class KnownTargetsQFunctionGP(QFunctionGP):
 
     def _rebuild_next_states(self) -> None:
         super()._rebuild_next_states()
+        if self.known_from is not None:
+            return
         loaded, self._loaded_var = self._loaded_var, None
         if loaded is not None and loaded.shape == (self.n, self.n_actions):
             self._var_next = loaded

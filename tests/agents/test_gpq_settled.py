@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import mf_gym  # noqa: F401  (registers the chains)
 from mf_agents.model_free import GPQMFRL
@@ -38,13 +39,13 @@ def test_settled_needs_the_chosen_actions_pessimistic_value_to_beat_the_others()
     assert not model.settled(obs, 0, 0)
     assert model.settled(obs, 0, model.top)  # no twin at the top
     assert model._window_std(obs, 0, 0, 0.0) == float("inf")
-    paper = GPQMFRL(_chain(), seed=0)
+    paper = GPQMFRL(_chain(), seed=0, up_when_settled=False)
     assert paper.twins == {} and paper._window_std(obs, 0, 0, 0.25) == 0.25
 
 
 def test_settled_rule_keeps_the_lowest_level_longer_than_the_papers() -> None:
     settled = GPQMFRL(_chain(), seed=0, up_when_settled=True).learn(150)
-    paper = GPQMFRL(_chain(), seed=0).learn(150)
+    paper = GPQMFRL(_chain(), seed=0, up_when_settled=False).learn(150)
     first_up = [
         next(e.step for e in m.switch_history if e.from_level == 0 and e.to_level == 1)
         for m in (settled, paper)
@@ -53,3 +54,15 @@ def test_settled_rule_keeps_the_lowest_level_longer_than_the_papers() -> None:
     assert settled.samples_per_fidelity[0] > paper.samples_per_fidelity[0] or (
         len(first_up) == 2 and first_up[0] > first_up[1]
     )
+
+
+def test_twins_share_their_levels_variances_and_refuse_online_kernels() -> None:
+    model = GPQMFRL(_chain(), seed=0, up_when_settled=True).learn(150)
+    twin, level = model.twins[1], model.models[1]
+    assert twin.known_from is level  # the variance does not depend on targets or prior
+    assert twin.next_known().shape == (twin.n, model.n_actions)
+    assert np.array_equal(twin.next_known(), level.next_known())
+    with pytest.raises(ValueError, match="online"):
+        GPQMFRL(_chain(), up_when_settled=True, hyperparameters="online")
+    assert not GPQMFRL(_chain(), hyperparameters="online").up_when_settled
+    assert not GPQMFRL(_chain(), inducing_fraction=0.25).up_when_settled
