@@ -366,16 +366,22 @@ def _row(
     }
 
 
-def _ratio(
-    num: list[tuple[float, float, float, bool]], den: list[tuple[float, float, float, bool]]
-) -> str:
-    """Real samples to the target, ``num`` over ``den`` paired by seed, with a 95 % CI; a
-    censored side makes the ratio a bound."""
-    k = min(len(num), len(den))
-    ratio, low, high = bootstrap_ratio([x[0] for x in num[:k]], [x[0] for x in den[:k]])
-    censored = (not all(x[3] for x in num[:k]), not all(x[3] for x in den[:k]))
+def _ratio(num: list[Result], den: list[Result], costs: np.ndarray) -> str:
+    """Real samples to the target, ``num``'s runs over ``den``'s, with a 95 % CI: paired by
+    seed over the seeds both have, else resampled apart; a censored side makes it a bound."""
+    by_seed = [{int(r["trial"]["seed"]): to_target(r, costs) for r in rs} for rs in (num, den)]
+    common = sorted(set(by_seed[0]) & set(by_seed[1]))
+    if common:
+        sides = [[side[s] for s in common] for side in by_seed]
+    else:
+        sides = [list(side.values()) for side in by_seed]
+    ratio, low, high = bootstrap_ratio(
+        [x[0] for x in sides[0]], [x[0] for x in sides[1]], paired=bool(common)
+    )
+    censored = (not all(x[3] for x in sides[0]), not all(x[3] for x in sides[1]))
     prefix = {(True, False): "≥ ", (False, True): "≤ ", (True, True): "? "}.get(censored, "")
-    return f"{prefix}{fmt(ratio, 2)} [{fmt(low, 2)}, {fmt(high, 2)}]"
+    paired = f"{len(common)} seeds paired" if common else "unpaired"
+    return f"{prefix}{fmt(ratio, 2)} [{fmt(low, 2)}, {fmt(high, 2)}] ({paired})"
 
 
 def _figure(rows: list[dict[str, Any]], out: Path) -> None:
@@ -436,7 +442,6 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
                         "cpu_s": _cpu(r),
                     }
                 )
-        runs = {k: _runs(v, costs) for k, v in groups.items()}
         for learner in groups:
             if learner == "Direct":
                 continue
@@ -445,13 +450,15 @@ def _analyse(results: Sequence[Result], out: Path) -> list[str]:
                     "task": task,
                     "chain": chain,
                     "learner": learner,
-                    "real samples / Direct's [95% CI]": _ratio(runs[learner], runs["Direct"])
-                    if "Direct" in runs
+                    "real samples / Direct's [95% CI]": _ratio(
+                        groups[learner], groups["Direct"], costs
+                    )
+                    if "Direct" in groups
                     else "n/a",
                     "real samples / Transferred's [95% CI]": _ratio(
-                        runs[learner], runs["Transferred"]
+                        groups[learner], groups["Transferred"], costs
                     )
-                    if "Transferred" in runs and learner != "Transferred"
+                    if "Transferred" in groups and learner != "Transferred"
                     else "n/a",
                 }
             )
