@@ -70,10 +70,13 @@ def _small_smoke_trials(name: str) -> list[Trial]:
     analysis pairs is there), evaluation episodes capped at :data:`EVAL_CAP` steps;
     cross-fidelity without GridNav3's four trials (about 10 s each: the learner tabulates
     GridNav3's rewards), whose settings ``test_cross_fidelity_smoke_runs_every_chain_and_variant``
-    checks."""
+    checks; random-chains-tune on its RandomNav chain only (its analysis is random-chains', whose
+    test runs both families; the RandomControl half costs about 1.5 s of CPU)."""
     trials = [_capped(t) for t in experiment(name).make_trials([0], True)]
     if name == "cross-fidelity":
         return [t for t in trials if t.env_id != "mf_gym/GridNav3-v0"]
+    if name == "random-chains-tune":
+        trials = [t for t in trials if t.env_id == "mf_gym/RandomNav-v0"]
     smallest: dict[tuple[str, str], Trial] = {}
     for t in trials:
         key = (t.learner, t.env_id)
