@@ -69,16 +69,16 @@ LEARNERS: dict[str, tuple[str, dict[str, Any]]] = {
     "GP-VI-MFRL (self-correcting)": ("gpvi-mfrl", {"self_correcting": True}),
     "GPQ-MFRL": ("gpq-mfrl", {}),
     "GPQ": ("gpq", {}),
-    # Algorithm 2 as published: the constant prior and the paper's up rule
-    "GPQ-MFRL (paper)": ("gpq-mfrl", {"prior_from_below": False, "up_when_settled": False}),
-    # GPQ-MFRL's defaults until 2026-12-22: the paper's up rule (the last L pairs known)
-    "GPQ-MFRL (paper up rule)": ("gpq-mfrl", {"up_when_settled": False}),
+    # Algorithm 2 as published: the constant prior (and the paper's up rule, the default)
+    "GPQ-MFRL (paper)": ("gpq-mfrl", {"prior_from_below": False}),
+    # up once a level has settled (chosen on the tuning chains, not confirmed held out)
+    "GPQ-MFRL (settled)": ("gpq-mfrl", {"up_when_settled": True}),
     "GPQ-MFRL (cross-fidelity)": ("gpq-mfrl", {"cross_fidelity": True}),
     # ablations of GPQ-MFRL's defaults
     "GPQ-MFRL (paper targets)": ("gpq-mfrl", {"known_targets": False}),
     "GPQ-MFRL (width kernel)": ("gpq-mfrl", {"reach_samples": None}),
     # the up rule the settled test was chosen against on the tuning chains (not in PAIRS)
-    "GPQ-MFRL (window 20)": ("gpq-mfrl", {"window": 20, "up_when_settled": False}),
+    "GPQ-MFRL (window 20)": ("gpq-mfrl", {"window": 20}),
     # the deep family (not in PAIRS by default: see DEEP_PAIRS)
     "MF-DQN": ("mf-dqn", {}),
     "Direct DQN": ("direct", {"learner": "dqn"}),
@@ -90,7 +90,7 @@ PAIRS: tuple[tuple[str, str], ...] = (
     ("GP-VI-MFRL (fitted, self-correcting)", "GP-VI (fitted, self-correcting)"),
     ("GP-VI-MFRL (cross-fidelity)", "GP-VI"),
     ("GPQ-MFRL", "GPQ"),
-    ("GPQ-MFRL (paper up rule)", "GPQ"),
+    ("GPQ-MFRL (settled)", "GPQ"),
     ("GPQ-MFRL (paper)", "GPQ"),
     ("GPQ-MFRL (cross-fidelity)", "GPQ"),
 )

@@ -98,8 +98,8 @@ class GPQMFRL(MultiFidelityAlgorithm):
     pair is unknown below, up when the last ``window`` pairs are known in sum) are the base class's;
     σ is the posterior standard deviation throughout.
 
-    **Going up once a level has settled** (``up_when_settled``, default with exact GPs; beyond
-    the paper). The paper's up rule fires when the last L executed pairs are known. On a sparse
+    **Going up once a level has settled** (``up_when_settled=True``; beyond the paper, not the
+    default). The paper's up rule fires when the last L executed pairs are known. On a sparse
     goal that says little: the agent walks through the explored interior toward its frontier
     along known pairs, so on generated navigation chains the lowest level went up after 6 of
     its steps, every time it came down, having met the goal 0–2 times in 74–232 samples, and
@@ -110,9 +110,12 @@ class GPQMFRL(MultiFidelityAlgorithm):
     action's pessimistic value is at least the level's value of every other action, so no
     optimism about unexplored pairs could change the choice (the action-elimination test of
     Even-Dar, Mannor & Mansour, 2006). The cheap level then explores until its decisions
-    along the route are settled, and the top inherits them. Chosen on the 32 tuning chains
-    of ``mfrl reproduce random-chains-tune`` against the paper's rule and against a longer
-    window (L = 20), and reported on held-out chains (docs/results.md).
+    along the route are settled, and the top inherits them. On the 32 tuning chains of
+    ``mfrl reproduce random-chains-tune`` it beat the paper's rule (21 chains reached
+    near-optimal against 18, fails where GPQ succeeds 9 % against 12 %); on the 32 held-out
+    chains it did not: a lower median of real samples where it got there (0.18 of GPQ's
+    against 0.37) but 17 chains reached against 22 and fails on 22 % against 6 %, so the
+    default stays the paper's rule (docs/results.md).
 
     Above the lowest level the GP's prior mean is, by default, the level below's estimate plus
     β (``prior_from_below``): a pair without data of its own at level ``i`` is worth ``Q̂_{i-1} +
@@ -240,10 +243,8 @@ class GPQMFRL(MultiFidelityAlgorithm):
             its ``Q̂``: the same data and kernel with the prior mean ``q_low`` (below every
             return) in place of ``q_init`` (above the lowest level the twin below plus β),
             which doubles the cost of those levels. Unused with ``cross_fidelity`` or
-            ``q_function``. ``False``: the paper's up rule (the last ``window`` pairs known).
-            ``None`` (default): on with exact GPs, off with sparse ones (``inducing_fraction``;
-            not measured there, and it would double a long run's cost), cross-fidelity and
-            ``hyperparameters="online"`` (which it does not take).
+            ``q_function``; refused with ``hyperparameters="online"``. ``False`` (default): the
+            paper's up rule (the last ``window`` pairs known); see the class for why it stays.
         **kwargs: SB3 options of
             [`MultiFidelityAlgorithm`][mf_agents.common.base.MultiFidelityAlgorithm] (``top_only``,
             ``seed``, ``verbose``, ``tensorboard_log``, ...).
@@ -294,16 +295,12 @@ class GPQMFRL(MultiFidelityAlgorithm):
         delta_kernel: SEKernel | None = None,
         rho: float | Sequence[float] = 1.0,
         q_function: QFunctionFactory | None = None,
-        up_when_settled: bool | None = None,
+        up_when_settled: bool = False,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
         self.q_function = q_function
-        if up_when_settled is None:  # the default: with exact GPs, where it was chosen
-            up_when_settled = (
-                inducing_fraction is None and not cross_fidelity and hyperparameters != "online"
-            )
-        elif up_when_settled and hyperparameters == "online":
+        if up_when_settled and hyperparameters == "online":
             raise ValueError(
                 "up_when_settled keeps twins on the level's kernel: it takes fixed or batch "
                 "hyperparameters, not 'online'"

@@ -64,5 +64,4 @@ def test_twins_share_their_levels_variances_and_refuse_online_kernels() -> None:
     assert np.array_equal(twin.next_known(), level.next_known())
     with pytest.raises(ValueError, match="online"):
         GPQMFRL(_chain(), up_when_settled=True, hyperparameters="online")
-    assert not GPQMFRL(_chain(), hyperparameters="online").up_when_settled
-    assert not GPQMFRL(_chain(), inducing_fraction=0.25).up_when_settled
+    assert not GPQMFRL(_chain()).up_when_settled  # the paper's rule stays the default

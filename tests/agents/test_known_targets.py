@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
 
 import numpy as np
@@ -115,9 +114,6 @@ def test_three_levels_reach_the_goal_where_the_gp_mean_targets_got_stuck(seed: i
     seed 1 pushed into a corner when the targets took the level below's mean where
     chooseAction took the level two below (the known test recursion). Seed 1's run is slow;
     the recursion it caught is checked directly by
-    ``test_choose_action_values_a_pair_unknown_from_the_level_up_by_the_levels_prior``.
-    Both were found under the paper's up rule, which this test keeps (``up_when_settled``
-    changes when the levels switch, so the same seeds meet other states)."""
-    learner = functools.partial(GPQMFRL, up_when_settled=False)
-    reached, _ = top_samples_to_goal(learner, 3, seed, 3000)
+    ``test_choose_action_values_a_pair_unknown_from_the_level_up_by_the_levels_prior``."""
+    reached, _ = top_samples_to_goal(GPQMFRL, 3, seed, 3000)
     assert reached
