@@ -673,10 +673,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
 
     def _window_std(self, obs: Any, action: int, level: int, std_here: float) -> float:
         """``up_when_settled``: a pair the level has not settled counts as unknown."""
-        twin = self.twins.get(level)
-        if twin is None or self.settled(obs, action, level):
-            return std_here
-        return float("inf")
+        return std_here if self.settled(obs, action, level) else float("inf")
 
     def settled(self, obs: Any, action: int, level: int) -> bool:
         """Whether ``level`` has settled ``action`` at ``obs``: its pessimistic twin values the
@@ -689,7 +686,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         others = np.delete(q, int(action))
         if not len(others):
             return True
-        low = float(twin.predict_all(obs)[0][int(action)])
+        low = float(twin.mean_all(np.asarray(obs, dtype=np.float64)[None])[0, int(action)])
         span = (self.scale or PAPER_SCALE).span
         return low >= float(others.max()) - span / TIE_DIVISOR
 
