@@ -1,6 +1,6 @@
 """Cross-fidelity GPs and cost-aware switching: a thin wrapper of ``mfrl reproduce cross-fidelity``.
 
-The experiment lives in :mod:`mf_agents.experiments.cross_fidelity` (trials, convergence, costs,
+The experiment lives in :mod:`mfrl_bench.cross_fidelity` (trials, convergence, costs,
 figure and tables); this script only forwards its arguments to the command, so both give the same
 results and resume from the same ``trials/`` folder.
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 
-from mf_agents.experiments.cli import main
+from mfrl_bench.cli import main
 
 if __name__ == "__main__":
     raise SystemExit(main(["reproduce", "cross-fidelity", *sys.argv[1:]]))

@@ -33,8 +33,8 @@ import gymnasium as gym
 import numpy as np
 
 import mf_gym  # noqa: F401  (registers the chains)
-from mf_agents.experiments.trials import TopRewards
 from mf_agents.model_free import GPQ, GPQMFRL, LASERNAV_KERNEL, QFunctionGP
+from mfrl_bench.trials import TopRewards
 
 LASERNAV = "mf_gym/LaserNav-v0"
 

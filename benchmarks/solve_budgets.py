@@ -12,8 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mf_agents.experiments.backends import run_trials
-from mf_agents.experiments.solve import EXPERIMENTS, SOLVE_SPECS, solve_trials
+from mfrl_bench.backends import run_trials
+from mfrl_bench.solve import EXPERIMENTS, SOLVE_SPECS, solve_trials
 
 
 def main() -> None:

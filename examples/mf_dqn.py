@@ -9,7 +9,7 @@ and first 20 % shorter (cost 1 a sample) and the unchanged Acrobot ("the real wo
   it a pair the simulator does not know. ``--steps`` counts its samples at all levels; it stops
   at ``--real`` real samples.
 * **Direct DQN** learns in the real world only, with the same network and DQN settings
-  (``mf_agents.experiments.deep.DQN_SETTINGS``), for the
+  (``mfrl_bench.deep.DQN_SETTINGS``), for the
   same number of real samples as MF-DQN took.
 * **MF-SAC** (:class:`~mf_agents.deep.MFSAC`) is the same idea for continuous actions, on
   PendulumMF (gravity and mass 20 % lower in the simulator).
@@ -40,7 +40,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 import mf_gym
 from mf_agents.baselines import Direct
 from mf_agents.deep import MFDQN, MFSAC
-from mf_agents.experiments.deep import DQN_SETTINGS
+from mfrl_bench.deep import DQN_SETTINGS
 
 ACROBOT, PENDULUM = "mf_gym/AcrobotMF-v0", "mf_gym/PendulumMF-v0"
 

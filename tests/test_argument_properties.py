@@ -31,8 +31,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import mf_gym
-from mf_agents.experiments.registry import INNER_DEFAULTS, LEARNERS, _own_params, inner_learner
 from mf_agents.registry import learner
+from mfrl_bench.registry import INNER_DEFAULTS, LEARNERS, _own_params, inner_learner
 
 SETTINGS = settings(
     max_examples=5,

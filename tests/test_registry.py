@@ -34,7 +34,7 @@ def _module(path: Path) -> Any:
 
 def test_reading_the_registry_imports_no_learner() -> None:
     code = (
-        "import sys, mf_agents, mf_agents.experiments.registry as cli\n"
+        "import sys, mf_agents, mfrl_bench.registry as cli\n"
         "assert mf_agents.__all__ and list(cli.LEARNERS)\n"
         "heavy = ('torch', 'stable_baselines3', 'mf_agents.model_based', 'mf_agents.deep')\n"
         "print([m for m in heavy if m in sys.modules])"
@@ -59,7 +59,7 @@ def test_every_entry_is_a_learner_that_mf_agents_exports() -> None:
 
 
 def test_the_command_knows_every_learner_by_its_registered_name() -> None:
-    from mf_agents.experiments.registry import LEARNERS as COMMAND
+    from mfrl_bench.registry import LEARNERS as COMMAND
 
     assert list(COMMAND) == list(LEARNERS)
     for name, spec in COMMAND.items():

@@ -87,8 +87,8 @@ def test_gp_learner_needs_fewer_top_samples_than_rmax_on_chainwalk() -> None:
 
 def test_gpvi_mfrl_reaches_the_goal_on_gridnav() -> None:
     """Seed 0 of the slow test below: GP-VI-MFRL's greedy policy reaches GridNav's goal."""
-    from mf_agents.experiments.convergence import samples_to_target
-    from mf_agents.experiments.trials import Trial, run_trial
+    from mfrl_bench.convergence import samples_to_target
+    from mfrl_bench.trials import Trial, run_trial
 
     trial = Trial("test", "gpvi-mfrl", "mf_gym/GridNav-v0", 4000, 0, top_steps=800)
     curve = run_trial(trial)["curve"]
@@ -99,8 +99,8 @@ def test_gpvi_mfrl_reaches_the_goal_on_gridnav() -> None:
 @pytest.mark.slow  # an effect size over 3 seeds (about 25 s of CPU)
 def test_gp_learner_needs_fewer_top_samples_than_rmax_on_gridnav() -> None:
     """The paper's direction of effect: the GP generalises where the table has to visit."""
-    from mf_agents.experiments.convergence import samples_to_target
-    from mf_agents.experiments.trials import Trial, run_trial
+    from mfrl_bench.convergence import samples_to_target
+    from mfrl_bench.trials import Trial, run_trial
 
     top: dict[str, list[float]] = {"gpvi-mfrl": [], "rmax-mfrl": []}
     for seed in range(3):
@@ -411,8 +411,8 @@ def test_noisy_grid_self_correcting_reaches_the_goal_where_the_paper_does_not() 
     """GridNav with 0.5 cells of noise on the grid level, seed 0, 2500 samples: the paper's
     Algorithm 1 (fixed 2.5-cell kernel) settles on a policy that never reaches the goal; the
     default learner reaches it."""
-    from mf_agents.experiments.trials import Trial, run_trial
     from mf_agents.model_based.gpvi import PAPER_ALGORITHM
+    from mfrl_bench.trials import Trial, run_trial
 
     final = {}
     for name, params in (("paper", PAPER_ALGORITHM), ("default", {})):

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from mf_agents import TabularQMFRL
-from mf_agents.experiments.cli import main
 from mf_gym import MultiFidelityEnv
 from mf_gym.envs.testing import ChainWalkLevel, chainwalk_grid
+from mfrl_bench.cli import main
 
 POSITIONS = np.arange(10, dtype=np.float32)[:, None]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mf_agents.experiments.trials import Trial, run_trial
+from mfrl_bench.trials import Trial, run_trial
 
 
 def test_a_box_action_learner_is_evaluated_greedily_in_a_trial() -> None:

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from mf_agents.common import SwitchEvent
-from mf_agents.experiments.backends import (
+from mfrl_bench.backends import (
     CorruptResultWarning,
     StaleResultWarning,
     code_version,
@@ -22,10 +22,10 @@ from mf_agents.experiments.backends import (
     run_trials,
     save_result,
 )
-from mf_agents.experiments.callbacks import SwitchLog
-from mf_agents.experiments.cli import main, reproduce
-from mf_agents.experiments.registry import learner_spec, parse_params
-from mf_agents.experiments.trials import LearnerParameterError, Trial
+from mfrl_bench.callbacks import SwitchLog
+from mfrl_bench.cli import main, reproduce
+from mfrl_bench.registry import learner_spec, parse_params
+from mfrl_bench.trials import LearnerParameterError, Trial
 
 CHAIN = ["--env", "mf_gym/ChainWalk-v0"]
 RUN = ["run", "gpvi-mfrl", *CHAIN, "--steps", "20"]
@@ -244,7 +244,7 @@ def _tiny(seed: int = 0) -> Trial:
 def test_a_crafted_pickle_in_trials_is_refused_and_nothing_runs(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from mf_agents.experiments.backends import LegacyResultError
+    from mfrl_bench.backends import LegacyResultError
 
     marker = tmp_path / "marker"
     trials = tmp_path / "out" / "trials"
@@ -300,7 +300,7 @@ def _replace_fails_after(monkeypatch: pytest.MonkeyPatch, allowed: int) -> None:
     import os
     import types
 
-    from mf_agents.experiments import backends
+    from mfrl_bench import backends
 
     calls = {"n": 0}
 
@@ -317,7 +317,7 @@ def _replace_fails_after(monkeypatch: pytest.MonkeyPatch, allowed: int) -> None:
 def test_a_folder_turning_read_only_keeps_every_finished_trial(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from mf_agents.experiments.backends import ResultNotSavedError
+    from mfrl_bench.backends import ResultNotSavedError
 
     trials = [_tiny(0), _tiny(1), _tiny(2)]
     _replace_fails_after(monkeypatch, allowed=1)

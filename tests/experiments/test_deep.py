@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mf_agents.experiments import deep
-from mf_agents.experiments.registry import experiment
-from mf_agents.experiments.trials import Trial
+from mfrl_bench import deep
+from mfrl_bench.registry import experiment
+from mfrl_bench.trials import Trial
 
 
 def test_every_chain_gets_mf_dqn_and_the_four_dqn_baselines_with_one_setting() -> None:
@@ -106,7 +106,7 @@ def test_the_analysis_times_each_row_to_the_level_and_ratios_against_the_best(
 
 @pytest.mark.slow
 def test_the_smoke_run_writes_its_tables(tmp_path: Path) -> None:
-    from mf_agents.experiments.cli import reproduce
+    from mfrl_bench.cli import reproduce
 
     files = reproduce("deep", tmp_path, seeds=1, smoke=True, progress=False)
     assert "summary.md" in files and (tmp_path / "deep.png").stat().st_size > 0

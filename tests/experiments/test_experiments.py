@@ -10,16 +10,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mf_agents.experiments.backends import result_path, run_trials
-from mf_agents.experiments.cli import main, reproduce
-from mf_agents.experiments.convergence import (
+from mfrl_bench.backends import result_path, run_trials
+from mfrl_bench.cli import main, reproduce
+from mfrl_bench.convergence import (
     convergence_index,
     samples_to_convergence,
     samples_to_target,
 )
-from mf_agents.experiments.registry import experiment, experiments
-from mf_agents.experiments.tables import convergence_rows, top_samples_to_best
-from mf_agents.experiments.trials import Trial, run_trial
+from mfrl_bench.registry import experiment, experiments
+from mfrl_bench.tables import convergence_rows, top_samples_to_best
+from mfrl_bench.trials import Trial, run_trial
 
 EXPERIMENTS = list(experiments())
 
@@ -93,7 +93,7 @@ def test_smoke_writes_figures_tables_summary(name: str, tmp_path: Path) -> None:
     files = experiment(name).analyse(results, tmp_path)
     _check_outputs(name, tmp_path, files)
     if name == "cross-fidelity":
-        from mf_agents.experiments.cross_fidelity import CROSS_CHAINS
+        from mfrl_bench.cross_fidelity import CROSS_CHAINS
 
         chains = [c for c in CROSS_CHAINS if c != "mf_gym/GridNav3-v0"]
         assert len(chains) == len(CROSS_CHAINS) - 1
@@ -107,7 +107,7 @@ def test_smoke_runs_every_trial(name: str, tmp_path: Path) -> None:
     files = reproduce(name, tmp_path, seeds=1, smoke=True, progress=False)
     _check_outputs(name, tmp_path, files)
     if name == "cross-fidelity":
-        from mf_agents.experiments.cross_fidelity import CROSS_CHAINS
+        from mfrl_bench.cross_fidelity import CROSS_CHAINS
 
         _check_cross_fidelity(tmp_path, files, list(CROSS_CHAINS))
 
@@ -188,12 +188,12 @@ def test_list_and_demo(capsys: pytest.CaptureFixture[str]) -> None:
 def test_registry_collects_each_module_experiments_once() -> None:
     import importlib
 
-    from mf_agents.experiments.registry import EXPERIMENT_MODULES
+    from mfrl_bench.registry import EXPERIMENT_MODULES
 
     defined = [
         e.name
         for m in EXPERIMENT_MODULES
-        for e in importlib.import_module(f"mf_agents.experiments.{m}").EXPERIMENTS
+        for e in importlib.import_module(f"mfrl_bench.{m}").EXPERIMENTS
     ]
     assert defined == EXPERIMENTS  # in module order, none lost, none twice
     assert EXPERIMENTS == [
@@ -285,7 +285,7 @@ def test_compare_smoke_writes_figure_and_table(
     files; the analysis of every pair is the value experiment's (its smoke test runs each
     learner); the slow tier runs all seven trials."""
     if not every_trial:
-        from mf_agents.experiments import model_based
+        from mfrl_bench import model_based
 
         value_trials = model_based.value_trials
 
@@ -305,14 +305,14 @@ def test_compare_smoke_writes_figure_and_table(
 
 def test_registry_lists_every_registered_chain() -> None:
     import mf_gym
-    from mf_agents.experiments.registry import CHAINS
+    from mfrl_bench.registry import CHAINS
 
     assert set(CHAINS) == set(mf_gym.CHAIN_IDS)
 
 
 def _check_cross_fidelity(folder: Path, files: list[str], chains: list[str]) -> None:
     """Every chain with every variant in the runs; a ratio row per chain and non-paper variant."""
-    from mf_agents.experiments.cross_fidelity import VARIANTS
+    from mfrl_bench.cross_fidelity import VARIANTS
 
     assert {"cross_fidelity.png", "runs.csv", "ratios.csv"} <= set(files)
     with (folder / "runs.csv").open() as f:
@@ -326,7 +326,7 @@ def _check_cross_fidelity(folder: Path, files: list[str], chains: list[str]) -> 
 
 def test_cross_fidelity_smoke_runs_every_chain_and_variant() -> None:
     """The smoke grid is every chain × variant; GridNav3's trials keep its short kernel."""
-    from mf_agents.experiments.cross_fidelity import CROSS_CHAINS, VARIANTS
+    from mfrl_bench.cross_fidelity import CROSS_CHAINS, VARIANTS
 
     trials = experiment("cross-fidelity").make_trials([0], True)
     assert {t.label for t in trials} == {

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from mf_agents.experiments.cli import reproduce
-from mf_agents.experiments.registry import experiment
-from mf_agents.experiments.suite import HIGHWAY_BUDGETS
+from mfrl_bench.cli import reproduce
+from mfrl_bench.registry import experiment
+from mfrl_bench.suite import HIGHWAY_BUDGETS
 
 
 def test_highway_rows_are_both_families_around_the_full_level() -> None:

@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from mf_agents.experiments.random_chains import (
+from mfrl_bench.random_chains import (
     HELDOUT_BASE,
     PAIRS,
     SMOKE_OFFSET,
@@ -14,7 +14,7 @@ from mf_agents.experiments.random_chains import (
     chain_trials,
     pair_rows,
 )
-from mf_agents.experiments.trials import run_trial
+from mfrl_bench.trials import run_trial
 
 
 def test_the_sets_do_not_overlap_and_cycle_through_the_cases() -> None:

@@ -11,17 +11,17 @@ import numpy as np
 import pytest
 
 import mf_gym
-from mf_agents.experiments.callbacks import GreedyEvaluation, probe_grid
-from mf_agents.experiments.model_free import (
+from mfrl_bench.callbacks import GreedyEvaluation, probe_grid
+from mfrl_bench.model_free import (
     LEVEL_SHARE,
     LEVEL_WINDOW,
     PAPER_SIM_SAMPLES,
     _reward_analyse,
     _reward_trials,
 )
-from mf_agents.experiments.registry import PPO_DEFAULTS, learner_spec, parse_params
-from mf_agents.experiments.tables import bootstrap_ratio, running_level, samples_to_level
-from mf_agents.experiments.trials import Trial, build_learner
+from mfrl_bench.registry import PPO_DEFAULTS, learner_spec, parse_params
+from mfrl_bench.tables import bootstrap_ratio, running_level, samples_to_level
+from mfrl_bench.trials import Trial, build_learner
 
 # ---------------------------------------------------------------------- levels
 

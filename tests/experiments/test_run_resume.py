@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from mf_agents import GPQMFRL
-from mf_agents.experiments.cli import main
+from mfrl_bench.cli import main
 
 CHAIN = "mf_gym/ChainWalk-v0"
 RUN = ["run", "gpq-mfrl", "--env", CHAIN, "--steps", "300", "--seed", "1", "--eval-every", "100"]
@@ -46,7 +46,7 @@ def _same(a: Any, b: Any) -> bool:
 
 def _kill_after_first_checkpoint(out: Path) -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "mf_agents.experiments.cli", *RUN, *EVERY, "--out", str(out)]
+    cmd = [sys.executable, "-m", "mfrl_bench.cli", *RUN, *EVERY, "--out", str(out)]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     latest = out / "checkpoints" / "latest.json"
     deadline = time.monotonic() + 120

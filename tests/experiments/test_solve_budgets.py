@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 
 import mf_gym  # noqa: F401
-from mf_agents.experiments.callbacks import hold_extra
-from mf_agents.experiments.cli import reproduce
-from mf_agents.experiments.solve import (
+from mf_gym.solve import SOLVE_TASKS, make_solve_chain
+from mfrl_bench.callbacks import hold_extra
+from mfrl_bench.cli import reproduce
+from mfrl_bench.solve import (
     SOLVE_SPECS,
     solve_trials,
     target_of,
     to_target,
     zoo_settings,
 )
-from mf_gym.solve import SOLVE_TASKS, make_solve_chain
 
 pytest.importorskip("rl_zoo3")
 

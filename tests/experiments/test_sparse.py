@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mf_agents.experiments.registry import experiment
-from mf_agents.experiments.sparse import FRACTIONS, LASERNAV180, MIDDLE, REFIT_EVERY, label_of
-from mf_agents.experiments.trials import run_trial
+from mfrl_bench.registry import experiment
+from mfrl_bench.sparse import FRACTIONS, LASERNAV180, MIDDLE, REFIT_EVERY, label_of
+from mfrl_bench.trials import run_trial
 
 SPARSE = experiment("sparse")
 
@@ -109,7 +109,7 @@ def test_rows_share_columns_when_runs_stop_at_different_steps(tmp_path: Path) ->
 
 
 def test_fixed_kernel_runs_report_every_gp_per_seed() -> None:
-    from mf_agents.experiments.sparse import fixed_kernel_runs
+    from mfrl_bench.sparse import fixed_kernel_runs
 
     rows = fixed_kernel_runs([0], samples=30)
     assert [r["gp"] for r in rows] == [label_of(f) for f in FRACTIONS]

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mf_agents.experiments.cli import reproduce
-from mf_agents.experiments.registry import experiment
-from mf_agents.experiments.suite import (
+from mfrl_bench.cli import reproduce
+from mfrl_bench.registry import experiment
+from mfrl_bench.suite import (
     LEVEL_SHARE,
     SUITE_BUDGETS,
     _ratio_rows,
@@ -96,7 +96,7 @@ def test_every_suite_chain_has_rows_of_both_families_where_they_apply() -> None:
 
 
 def test_a_box_chain_given_a_discrete_family_is_refused() -> None:
-    from mf_agents.experiments.suite import ChainBudgets
+    from mfrl_bench.suite import ChainBudgets
 
     with pytest.raises(ValueError, match="PendulumMF-v0 has Box actions"):
         _rows("mf_gym/PendulumMF-v0", ChainBudgets(10, 10, 20, 0, 0, 10))

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mf_agents.experiments.registry import experiment
-from mf_agents.experiments.trials import Trial, run_trial
-from mf_agents.experiments.vi_vs_q import CHAINS, LASER_BUDGET, LEARNERS
+from mfrl_bench.registry import experiment
+from mfrl_bench.trials import Trial, run_trial
+from mfrl_bench.vi_vs_q import CHAINS, LASER_BUDGET, LEARNERS
 
 VI_VS_Q = experiment("vi-vs-q")
 

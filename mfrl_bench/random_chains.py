@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.trials import Experiment, Result, Trial
+from mfrl_bench.trials import Experiment, Result, Trial
 
 __all__ = [
     "DEEP_PAIRS",
@@ -252,7 +252,7 @@ def pair_rows(
 
 
 def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
-    from mf_agents.experiments import plotting
+    from mfrl_bench import plotting
 
     outcomes: Outcomes = {}
     per_chain: dict[tuple[str, int], dict[str, Any]] = {}
@@ -311,7 +311,7 @@ def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
 
 
 def _plot(outcomes: Outcomes, out: Path, name: str) -> str:
-    from mf_agents.experiments import plotting
+    from mfrl_bench import plotting
 
     pairs = [p for p in PAIRS + DEEP_PAIRS if p[0] in outcomes and p[1] in outcomes]
     fig, axes = plotting.subplots(width=7.0, height=1.0 + 0.55 * max(len(pairs), 1))

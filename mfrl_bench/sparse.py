@@ -16,15 +16,15 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.plotting import (
+from mfrl_bench.plotting import (
     save,
     shaded_ragged,
     subplots,
     write_csv,
     write_summary,
 )
-from mf_agents.experiments.tables import Result, by_label, fmt, mean_std
-from mf_agents.experiments.trials import Experiment, Trial
+from mfrl_bench.tables import Result, by_label, fmt, mean_std
+from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS", "FRACTIONS", "LASERNAV180", "MIDDLE", "REFIT_EVERY"]
 
@@ -281,7 +281,7 @@ def fixed_kernel_runs(seeds: Sequence[int], samples: int = 600) -> list[dict[str
     return rows
 
 
-if __name__ == "__main__":  # python -m mf_agents.experiments.sparse [seeds] [samples]
+if __name__ == "__main__":  # python -m mfrl_bench.sparse [seeds] [samples]
     import sys
 
     n_seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 5

@@ -10,18 +10,18 @@
 * Direct, Frozen and Transferred around the fitting SB3 algorithm (DQN and PPO for discrete
   actions, SAC for ``Box`` actions), and AgentSwitching around DQN or SAC;
 * on the suite, MF-DQN or MF-SAC, the project's multi-fidelity deep learners, with the DQN and
-  SAC settings of the ``deep`` experiment (`mf_agents.experiments.deep.DQN_SETTINGS`,
+  SAC settings of the ``deep`` experiment (`mfrl_bench.deep.DQN_SETTINGS`,
   ``SAC_SETTINGS``), which the suite's DQN and SAC rows share.
 
 Every row is measured as the ``reward`` experiment's rows are
-(:mod:`mf_agents.experiments.model_free`): greedy episodes at the top level every few samples
+(:mod:`mfrl_bench.model_free`): greedy episodes at the top level every few samples
 (not counted), and the samples per level. These chains are episodic with a return to maximise,
 so the level a learner is timed to is a *greedy return*: :data:`LEVEL_SHARE` of the way from
 the runs' first greedy return (the mean over every run of the chain, before learning) to the
 best learner's final one, as the ``deep`` experiment times its rows. The table gives the real
 (top-level) samples and the total cost until a run's greedy return reaches that level and
 stays there; a run that never does counts what it took (a lower bound), as
-[`samples_to_target`][mf_agents.experiments.convergence.samples_to_target] counts it. A chain on
+[`samples_to_target`][mfrl_bench.convergence.samples_to_target] counts it. A chain on
 which no learner ends above the start has no level (the table says so).
 """
 
@@ -34,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
-from mf_agents.experiments.tables import (
+from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mfrl_bench.tables import (
     Result,
     bootstrap_ratio,
     by_label,
@@ -46,7 +46,7 @@ from mf_agents.experiments.tables import (
     mean_std,
     row_name,
 )
-from mf_agents.experiments.trials import Experiment, Trial
+from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS", "HIGHWAY_BUDGETS", "LEVEL_SHARE", "SUITE_BUDGETS", "ChainBudgets"]
 
@@ -216,7 +216,7 @@ def _has_grid(env_id: str) -> bool:
 
 def _settings(family: str, b: ChainBudgets) -> dict[str, Any]:
     """The SB3 settings of ``family``'s rows (over the registry's defaults)."""
-    from mf_agents.experiments.deep import DQN_SETTINGS, SAC_SETTINGS
+    from mfrl_bench.deep import DQN_SETTINGS, SAC_SETTINGS
 
     if not b.deep:
         return {}

@@ -1,7 +1,7 @@
 """The model-free experiments: reward and value-change (LaserNav).
 
 They run on the paper's 3-level laser chain (``mf_gym/LaserNav-v0``, 7 beams). ``vi-vs-q`` lives
-in :mod:`mf_agents.experiments.vi_vs_q`, ``sparse`` in :mod:`mf_agents.experiments.sparse`.
+in :mod:`mfrl_bench.vi_vs_q`, ``sparse`` in :mod:`mfrl_bench.sparse`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.plotting import (
+from mfrl_bench.plotting import (
     on_grid,
     save,
     shaded,
@@ -22,7 +22,7 @@ from mf_agents.experiments.plotting import (
     write_csv,
     write_summary,
 )
-from mf_agents.experiments.tables import (
+from mfrl_bench.tables import (
     Result,
     bootstrap_ratio,
     by_label,
@@ -33,7 +33,7 @@ from mf_agents.experiments.tables import (
     running_level,
     samples_to_level,
 )
-from mf_agents.experiments.trials import Experiment, Trial
+from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS"]
 

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.model_based import GRIDNAV
-from mf_agents.experiments.model_free import LASERNAV, _cum_rows, _reward_figure
-from mf_agents.experiments.plotting import (
+from mfrl_bench.model_based import GRIDNAV
+from mfrl_bench.model_free import LASERNAV, _cum_rows, _reward_figure
+from mfrl_bench.plotting import (
     on_grid,
     save,
     shaded,
@@ -25,7 +25,7 @@ from mf_agents.experiments.plotting import (
     write_csv,
     write_summary,
 )
-from mf_agents.experiments.tables import (
+from mfrl_bench.tables import (
     Result,
     by_label,
     convergence_note,
@@ -35,7 +35,7 @@ from mf_agents.experiments.tables import (
     mean_std,
     ratio_rows,
 )
-from mf_agents.experiments.trials import Experiment, Trial
+from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["CHAINS", "EXPERIMENTS", "LASER_BUDGET", "LEARNERS"]
 

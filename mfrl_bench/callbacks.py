@@ -23,8 +23,8 @@ from mf_agents.common import MultiFidelityAlgorithm, SwitchEvent
 from mf_agents.model_based.base import ModelBasedAlgorithm
 
 if TYPE_CHECKING:
-    from mf_agents.experiments.trials import Trial
     from mf_gym import MultiFidelityEnv
+    from mfrl_bench.trials import Trial
 
 __all__ = [
     "HOLD_EXTRA",

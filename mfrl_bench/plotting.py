@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from mf_agents.experiments.tables import markdown_table
+from mfrl_bench.tables import markdown_table
 
 __all__ = [
     "on_grid",
@@ -120,7 +120,7 @@ def write_summary(
 ) -> list[str]:
     """Write ``summary.csv`` and ``summary.md`` (a title, a table of ``rows``, notes, figures).
 
-    ``rows`` hold strings already formatted with :func:`~mf_agents.experiments.tables.fmt`: both
+    ``rows`` hold strings already formatted with :func:`~mfrl_bench.tables.fmt`: both
     files show exactly them.
 
     Args:

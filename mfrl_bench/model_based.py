@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.convergence import trial_convergence
-from mf_agents.experiments.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
-from mf_agents.experiments.registry import VALUE_TOP, VALUE_TOTAL
-from mf_agents.experiments.tables import (
+from mfrl_bench.convergence import trial_convergence
+from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mfrl_bench.registry import VALUE_TOP, VALUE_TOTAL
+from mfrl_bench.tables import (
     Result,
     by_label,
     convergence_note,
@@ -35,7 +35,7 @@ from mf_agents.experiments.tables import (
     ratio_rows,
     top_samples_to_best,
 )
-from mf_agents.experiments.trials import Experiment, Trial
+from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS", "FITTED", "GRIDNAV", "PAPER", "value_analyse", "value_trials"]
 

@@ -22,7 +22,7 @@ from mf_agents.registry import LEARNERS as _LIBRARY
 from mf_gym.suite import SUITE as _SUITE
 
 if TYPE_CHECKING:
-    from mf_agents.experiments.trials import Experiment
+    from mfrl_bench.trials import Experiment
 
 __all__ = [
     "CHAINS",
@@ -292,7 +292,7 @@ def parse_params(items: list[str] | None, spec: LearnerSpec) -> dict[str, Any]:
     return out
 
 
-#: The modules under ``mf_agents.experiments`` whose ``EXPERIMENTS`` tuple is collected, in
+#: The modules under ``mfrl_bench`` whose ``EXPERIMENTS`` tuple is collected, in
 #: ``mfrl list`` order.
 EXPERIMENT_MODULES: tuple[str, ...] = (
     "model_based",
@@ -319,7 +319,7 @@ def experiments() -> dict[str, Experiment]:
     """
     out: dict[str, Experiment] = {}
     for name in EXPERIMENT_MODULES:
-        module = importlib.import_module(f"mf_agents.experiments.{name}")
+        module = importlib.import_module(f"mfrl_bench.{name}")
         for exp in module.EXPERIMENTS:
             if exp.name in out:
                 raise RuntimeError(f"experiment {exp.name!r} is defined twice (in {name})")

@@ -29,7 +29,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from mf_agents.experiments.registry import (
+from mfrl_bench.registry import (
     CHAINS,
     DEFAULT_CHAIN,
     LEARNERS,
@@ -128,8 +128,8 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from mf_agents.experiments.registry import check_chain, learner_spec, parse_params
-    from mf_agents.experiments.trials import Trial, run_trial
+    from mfrl_bench.registry import check_chain, learner_spec, parse_params
+    from mfrl_bench.trials import Trial, run_trial
 
     spec = learner_spec(args.learner)
     check_chain(args.env)
@@ -194,8 +194,8 @@ def reproduce(
         UnknownNameError: For an unknown experiment.
         LearnerParameterError: When a learner rejects a parameter of the experiment.
     """
-    from mf_agents.experiments.backends import run_trials
-    from mf_agents.experiments.registry import experiment
+    from mfrl_bench.backends import run_trials
+    from mfrl_bench.registry import experiment
 
     exp = experiment(name)
     n = exp.default_seeds if seeds is None else seeds
@@ -209,7 +209,7 @@ def reproduce(
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from mf_agents.experiments.registry import experiment
+    from mfrl_bench.registry import experiment
 
     experiment(args.experiment)  # an unknown name is a mistake before any folder is made
     _check_backend(args)
@@ -224,8 +224,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from mf_agents.experiments.backends import run_trials
-    from mf_agents.experiments.model_based import value_analyse, value_trials
+    from mfrl_bench.backends import run_trials
+    from mfrl_bench.model_based import value_analyse, value_trials
 
     _check_backend(args)
     out = _out_dir(Path(args.out))
@@ -329,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _one_line_warnings(shown: Callable[..., None]) -> Callable[..., None]:
     """A ``warnings.showwarning`` printing ours (an unreadable cached trial) as ``mfrl: warning:
     ...``, one line, and passing the others to ``shown``."""
-    from mf_agents.experiments.backends import CorruptResultWarning
+    from mfrl_bench.backends import CorruptResultWarning
 
     def show(message: Warning | str, category: type[Warning], *args: Any, **kw: Any) -> None:
         if issubclass(category, CorruptResultWarning):
@@ -352,8 +352,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         SystemExit: With status 2 for a mistake in the arguments, after one line on stderr
             naming it (argparse's ``error``).
     """
-    from mf_agents.experiments.backends import ResultNotSavedError
-    from mf_agents.experiments.trials import ModelNotSavedError
+    from mfrl_bench.backends import ResultNotSavedError
+    from mfrl_bench.trials import ModelNotSavedError
 
     args = build_parser().parse_args(argv)
     if args.command == "reproduce" and args.out is None:

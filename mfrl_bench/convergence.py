@@ -140,7 +140,7 @@ def trial_convergence(result: dict[str, Any]) -> dict[str, float]:
     """Convergence of one trial's greedy-return curve.
 
     Args:
-        result: What :func:`~mf_agents.experiments.trials.run_trial` returned.
+        result: What :func:`~mfrl_bench.trials.run_trial` returned.
 
     Returns:
         ``top`` (top-level samples to convergence), ``total`` (samples at every level by then),

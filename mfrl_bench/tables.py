@@ -6,7 +6,7 @@ several experiments compare learners by (:func:`convergence_rows`, :func:`top_sa
 :func:`ratio_rows`), and the reward-level figures of the model-free tables with their bootstrap
 confidence intervals (:func:`running_level`, :func:`samples_to_level`, :func:`bootstrap_ratio`).
 A result is what
-:func:`~mf_agents.experiments.trials.run_trial` returns.
+:func:`~mfrl_bench.trials.run_trial` returns.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from mf_agents.experiments.convergence import (
+from mfrl_bench.convergence import (
     CONVERGENCE_TOL,
     samples_to_target,
     trial_convergence,
@@ -42,7 +42,7 @@ __all__ = [
     "top_samples_to_best",
 ]
 
-#: One trial's result, as :func:`~mf_agents.experiments.trials.run_trial` returns it.
+#: One trial's result, as :func:`~mfrl_bench.trials.run_trial` returns it.
 Result = dict[str, Any]
 
 
@@ -94,7 +94,7 @@ def censored_note(runs: Sequence[tuple[float, bool]]) -> str:
 
     Args:
         runs: ``(samples, reached)`` per run, as
-            [`samples_to_target`][mf_agents.experiments.convergence.samples_to_target] returns.
+            [`samples_to_target`][mfrl_bench.convergence.samples_to_target] returns.
 
     Returns:
         ``""`` when every run reached the target, else how many did not (a lower bound).
@@ -110,8 +110,8 @@ def censored_note(runs: Sequence[tuple[float, bool]]) -> str:
 
 
 def convergence_note() -> str:
-    """The convergence definition of :mod:`mf_agents.experiments.convergence`, on one line."""
-    from mf_agents.experiments.convergence import __doc__ as doc
+    """The convergence definition of :mod:`mfrl_bench.convergence`, on one line."""
+    from mfrl_bench.convergence import __doc__ as doc
 
     return "Convergence: " + " ".join((doc or "").split("**Definition.**")[-1].split())
 
@@ -134,7 +134,7 @@ def top_samples_to_best(groups: dict[str, list[Result]]) -> dict[str, list[tuple
     """Per label and run: top-level samples to the best final return of the table, and reached.
 
     The target is the best final greedy return (the mean of the last evaluations) of any run in
-    ``groups``; see [`samples_to_target`][mf_agents.experiments.convergence.samples_to_target]. A
+    ``groups``; see [`samples_to_target`][mfrl_bench.convergence.samples_to_target]. A
     run that never reaches it counts its whole top-level budget.
     """
     finals = [trial_convergence(r)["final_return"] for rs in groups.values() for r in rs]

@@ -6,7 +6,7 @@ over its own and every lower level's samples), ``cost`` (``cost_aware=True``: go
 ``i`` needs the window's std sum at most ``σ_th^sum · (c_i / c_{i+1})^0.5``) and ``cross+cost``.
 GP-VI-MFRL runs on GridNav and GridNav3 (pose observations), GPQ-MFRL on LaserNav (laser
 readings). From each run's greedy-return curve (the convergence definition of
-:mod:`mf_agents.experiments.convergence`):
+:mod:`mfrl_bench.convergence`):
 
 * **top samples to convergence**: top-level samples at the evaluation where the run converged;
 * **cost to convergence**: ``Σ_k samples_k · c_k`` (the chain's costs) at that evaluation;
@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.convergence import convergence_index, trial_convergence
-from mf_agents.experiments.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
-from mf_agents.experiments.tables import (
+from mfrl_bench.convergence import convergence_index, trial_convergence
+from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mfrl_bench.tables import (
     Result,
     by_label,
     censored_note,
@@ -35,7 +35,7 @@ from mf_agents.experiments.tables import (
     mean_std,
     top_samples_to_best,
 )
-from mf_agents.experiments.trials import Experiment, Trial
+from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["CROSS_CHAINS", "EXPERIMENTS", "VARIANTS", "cross_fidelity_trials"]
 

@@ -2,7 +2,7 @@
 
 :func:`run_trial` is what every backend executes: picklable input, plain arrays and records out,
 the same output for the same trial (wall-clock times aside). While the learner learns, a
-:class:`~mf_agents.experiments.callbacks.GreedyEvaluation` callback runs its greedy policy on a
+:class:`~mfrl_bench.callbacks.GreedyEvaluation` callback runs its greedy policy on a
 separate copy of the chain pinned at the top level every ``eval_every`` samples (those samples
 are not counted) and records the return, ``V(s0)``, the samples per level and, when asked,
 per-level statistics of the models; :class:`TopRewards` records the reward of every real sample.
@@ -22,7 +22,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
-from mf_agents.experiments.registry import UsageError
+from mfrl_bench.registry import UsageError
 
 __all__ = [
     "CheckpointMismatchError",
@@ -49,7 +49,7 @@ class Trial:
 
     Attributes:
         experiment: The experiment id it belongs to (or ``"run"``).
-        learner: The learner's command-line name (see :mod:`mf_agents.experiments.registry`).
+        learner: The learner's command-line name (see :mod:`mfrl_bench.registry`).
         env_id: The chain's registered id.
         steps: Sample budget: over all levels for a multi-fidelity learner, top-level samples for
             a baseline (its simulator phase comes on top).
@@ -201,7 +201,7 @@ def build_learner(trial: Trial, env: Any, tensorboard_log: str | None = None) ->
         LearnerParameterError: When the constructor rejects a value (``ValueError`` or
             ``TypeError``); the message names the parameter.
     """
-    from mf_agents.experiments.registry import INNER_DEFAULTS, inner_learner, learner_spec
+    from mfrl_bench.registry import INNER_DEFAULTS, inner_learner, learner_spec
 
     spec = learner_spec(trial.learner)
     params = {**spec.params_for(trial.env_id), **trial.params}
@@ -354,8 +354,8 @@ def _restore_progress(logger: Any, header: list[str], rows: list[str]) -> None:
 def _run(trial: Trial, out_dir: str | None, checkpoint_every: int | None, resume: bool) -> Result:
     import mf_gym  # registers the chains
     from mf_agents.common.checkpoint import ResumableCheckpoint, load_checkpoint
-    from mf_agents.experiments.callbacks import GreedyEvaluation, SwitchLog, switch_record
-    from mf_agents.experiments.registry import check_chain
+    from mfrl_bench.callbacks import GreedyEvaluation, SwitchLog, switch_record
+    from mfrl_bench.registry import check_chain
 
     check_chain(trial.env_id)
     out = None if out_dir is None else Path(out_dir)

@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.registry import UsageError
-from mf_agents.experiments.trials import Result, Trial, run_trial
+from mfrl_bench.registry import UsageError
+from mfrl_bench.trials import Result, Trial, run_trial
 
 __all__ = [
     "BACKENDS",
@@ -293,7 +293,7 @@ def run_trials(
         on_run: Called with each trial about to run (tests count executions with it).
 
     Returns:
-        One result per trial, as :func:`~mf_agents.experiments.trials.run_trial` returns it.
+        One result per trial, as :func:`~mfrl_bench.trials.run_trial` returns it.
 
     Warns:
         CorruptResultWarning: For each cached result that cannot be read (its trial runs again).

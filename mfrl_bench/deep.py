@@ -10,7 +10,7 @@ AgentSwitching picks its level itself with a cost penalty derived from the chain
 **What is timed.** Real (top-level) samples until the learner reaches a level: where the reward
 of a step says how well the learner does (Highway: speed and lane, LaserNav: clearance), the
 running reward per real sample over ``window`` samples, as the ``reward`` experiment measures it
-([`samples_to_level`][mf_agents.experiments.tables.samples_to_level]); on the episodic suite
+([`samples_to_level`][mfrl_bench.tables.samples_to_level]); on the episodic suite
 chains, whose step reward is the same whatever the policy (Acrobot, MountainCar: -1), the greedy
 return at the top (evaluated every ``eval_every`` samples, not counted), as the running mean of
 ``window`` consecutive evaluations. The level is :data:`LEVEL_SHARE` of the way from where the
@@ -18,11 +18,11 @@ runs start (the mean first running value of every run) to the best row's final l
 where no row ends above the start gets no level (nothing was learned). A run that never reaches
 it counts all its real samples (a lower bound). The ratio of MF-DQN's real samples to each
 baseline's comes with a paired percentile bootstrap CI over seeds
-([`bootstrap_ratio`][mf_agents.experiments.tables.bootstrap_ratio]).
+([`bootstrap_ratio`][mfrl_bench.tables.bootstrap_ratio]).
 
 **MF-SAC** (Box actions, PendulumMF) runs outside ``mfrl reproduce``: the greedy evaluation of
-[`GreedyEvaluation`][mf_agents.experiments.callbacks.GreedyEvaluation] casts an action to an
-``int``, which a ``Box`` chain refuses. ``python -m mf_agents.experiments.deep sac`` runs its
+[`GreedyEvaluation`][mfrl_bench.callbacks.GreedyEvaluation] casts an action to an
+``int``, which a ``Box`` chain refuses. ``python -m mfrl_bench.deep sac`` runs its
 trials with the same learners and budgets through :func:`run_reward_trial` (the per-step reward
 of the real samples, no greedy evaluation) and writes the same tables.
 """
@@ -38,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from mf_agents.experiments.plotting import save, shaded, subplots, write_csv, write_summary
-from mf_agents.experiments.tables import (
+from mfrl_bench.plotting import save, shaded, subplots, write_csv, write_summary
+from mfrl_bench.tables import (
     Result,
     bootstrap_ratio,
     by_label,
@@ -52,7 +52,7 @@ from mf_agents.experiments.tables import (
     running_level,
     samples_to_level,
 )
-from mf_agents.experiments.trials import Experiment, Trial
+from mfrl_bench.trials import Experiment, Trial
 
 __all__ = [
     "BUDGETS",
@@ -136,7 +136,7 @@ _SMOKE: dict[str, DeepBudget] = {
     "mf_gym/LaserNav-v0": DeepBudget(40, 30, 120, "reward", 10, 10_000, 10),
     "mf_gym/AcrobotMF-v0": DeepBudget(40, 30, 120, "return", 2, 40, 50),
 }
-#: The SAC family's chain (``python -m mf_agents.experiments.deep sac``).
+#: The SAC family's chain (``python -m mfrl_bench.deep sac``).
 SAC_BUDGETS: dict[str, DeepBudget] = {
     "mf_gym/PendulumMF-v0": DeepBudget(2000, 2000, 4000, "reward", 200, 10**9, None, 3),
 }
@@ -506,7 +506,7 @@ def run_reward_trial(trial: Trial) -> Result:
     from stable_baselines3.common.callbacks import BaseCallback
 
     import mf_gym  # noqa: F401
-    from mf_agents.experiments.trials import TopRewards, build_learner
+    from mfrl_bench.trials import TopRewards, build_learner
 
     torch.set_num_threads(1)
     env = TopRewards(gym.make(trial.env_id, **trial.env_kwargs))
@@ -538,7 +538,7 @@ def reproduce_sac(seeds: int, out: Path, smoke: bool = False) -> list[str]:
     cached under ``out/trials`` as ``mfrl reproduce`` caches them."""
     from tqdm.auto import tqdm
 
-    from mf_agents.experiments.backends import (
+    from mfrl_bench.backends import (
         check_no_legacy_results,
         load_result,
         result_path,

@@ -1,1 +1,0 @@
-"""The experiments of the paper as code, and the ``mfrl`` command."""

@@ -1,0 +1,65 @@
+"""The layers: the library (``mf_agents``, ``mf_gym``) never imports the benchmark
+(``mfrl_bench``), at the top of a module or inside a function."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LIBRARY = ("mf_agents", "mf_gym")
+BENCH = "mfrl_bench"
+
+
+def imported_modules(path: Path, package: str) -> set[str]:
+    """Every module ``path`` imports anywhere in its body (relative imports resolved against
+    ``package``, the dotted name of the package holding ``path``)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".")
+                base = parts[: len(parts) - node.level + 1]
+                module = ".".join([*base, node.module] if node.module else base)
+            else:
+                module = node.module or ""
+            names.add(module)
+            names.update(f"{module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def package_of(path: Path) -> str:
+    """The dotted package holding the module at ``path`` (a path under :data:`ROOT`)."""
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = rel.parts if rel.name == "__init__" else rel.parts[:-1]
+    return ".".join(p for p in parts if p != "__init__")
+
+
+def _is_bench(name: str) -> bool:
+    return name == BENCH or name.startswith(f"{BENCH}.")
+
+
+def test_imported_modules_sees_function_level_and_relative_imports(tmp_path: Path) -> None:
+    source = tmp_path / "m.py"
+    source.write_text("def f():\n    import mfrl_bench.cli\n    from ..x import y\n")
+    names = imported_modules(source, "mf_agents.common")
+    assert "mfrl_bench.cli" in names
+    assert "mf_agents.x.y" in names
+
+
+@pytest.mark.parametrize("package", LIBRARY)
+def test_library_does_not_import_the_benchmark(package: str) -> None:
+    files = sorted((ROOT / package).rglob("*.py"))
+    assert files, f"no modules under {package}"
+    offenders = {
+        str(f.relative_to(ROOT)): sorted(
+            n for n in imported_modules(f, package_of(f)) if _is_bench(n)
+        )
+        for f in files
+    }
+    assert {f: n for f, n in offenders.items() if n} == {}
