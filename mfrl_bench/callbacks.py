@@ -21,10 +21,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 from mf_agents.baselines import PinnedFidelity
 from mf_agents.common import MultiFidelityAlgorithm, SwitchEvent
 from mf_agents.model_based.base import ModelBasedAlgorithm
+from mfrl_bench.spec import HOLD_EXTRA, STOP_EXTRA, Trial, hold_extra, parse_hold
 
 if TYPE_CHECKING:
     from mf_gym import MultiFidelityEnv
-    from mfrl_bench.trials import Trial
 
 __all__ = [
     "HOLD_EXTRA",
@@ -48,33 +48,6 @@ PROBE_FRACTIONS = (0.2, 0.6, 1.0)
 PROBE_SECTORS = 7
 #: Random-walk observations the ``levels`` extra falls back to when the grid does not apply.
 N_PROBES = 32
-#: The extra that stops a trial once its greedy return reaches the chain's near-optimal return
-#: (chains with a reference, `mf_gym.random_chain`); the policy is then evaluated only after new
-#: top-level samples.
-STOP_EXTRA = "stop_near_optimal"
-#: The prefix of the extra that stops a trial once its greedy return has reached a target
-#: and held it: ``"hold=475.0x2"`` stops after two consecutive evaluations at 475 or more (the
-#: ``solve`` experiment; the target is the task's solved threshold).
-HOLD_EXTRA = "hold="
-
-
-def hold_extra(target: float, checks: int) -> str:
-    """The extra that stops a trial once ``checks`` consecutive evaluations reach ``target``.
-
-    Example:
-        >>> hold_extra(-200.0, 2), parse_hold(("levels", hold_extra(-200.0, 2)))
-        ('hold=-200.0x2', (-200.0, 2))
-    """
-    return f"{HOLD_EXTRA}{float(target)!r}x{int(checks)}"
-
-
-def parse_hold(extras: Sequence[str]) -> tuple[float, int] | None:
-    """``(target, checks)`` of a trial's hold extra (`hold_extra`), ``None`` without one."""
-    for extra in extras:
-        if extra.startswith(HOLD_EXTRA):
-            target, _, checks = extra.removeprefix(HOLD_EXTRA).rpartition("x")
-            return float(target), int(checks)
-    return None
 
 
 def probe_grid(space: gym.spaces.Space[Any]) -> NDArray[np.float64] | None:

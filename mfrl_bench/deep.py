@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from mfrl_bench.plotting import save, shaded, subplots, write_csv, write_summary
+from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
     bootstrap_ratio,
@@ -52,7 +53,6 @@ from mfrl_bench.tables import (
     running_level,
     samples_to_level,
 )
-from mfrl_bench.trials import Experiment, Trial
 
 __all__ = [
     "BUDGETS",

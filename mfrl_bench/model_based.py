@@ -23,6 +23,7 @@ import numpy as np
 from mfrl_bench.convergence import trial_convergence
 from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
 from mfrl_bench.registry import VALUE_TOP, VALUE_TOTAL
+from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
     by_label,
@@ -35,7 +36,6 @@ from mfrl_bench.tables import (
     ratio_rows,
     top_samples_to_best,
 )
-from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS", "FITTED", "GRIDNAV", "PAPER", "value_analyse", "value_trials"]
 

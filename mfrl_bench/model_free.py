@@ -22,6 +22,7 @@ from mfrl_bench.plotting import (
     write_csv,
     write_summary,
 )
+from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
     bootstrap_ratio,
@@ -33,7 +34,6 @@ from mfrl_bench.tables import (
     running_level,
     samples_to_level,
 )
-from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS"]
 

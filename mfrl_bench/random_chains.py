@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from mfrl_bench.trials import Experiment, Result, Trial
+from mfrl_bench import plotting
+from mfrl_bench.spec import Experiment, Result, Trial
 
 __all__ = [
     "DEEP_PAIRS",
@@ -252,8 +253,6 @@ def pair_rows(
 
 
 def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
-    from mfrl_bench import plotting
-
     outcomes: Outcomes = {}
     per_chain: dict[tuple[str, int], dict[str, Any]] = {}
     references: dict[tuple[str, int], Any] = {}
@@ -311,8 +310,6 @@ def _analyse(results: Sequence[Result], out: Path, name: str) -> list[str]:
 
 
 def _plot(outcomes: Outcomes, out: Path, name: str) -> str:
-    from mfrl_bench import plotting
-
     pairs = [p for p in PAIRS + DEEP_PAIRS if p[0] in outcomes and p[1] in outcomes]
     fig, axes = plotting.subplots(width=7.0, height=1.0 + 0.55 * max(len(pairs), 1))
     ax = axes[0, 0]

@@ -16,13 +16,11 @@ import functools
 import importlib
 import inspect
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from mf_agents.registry import LEARNERS as _LIBRARY
 from mf_gym.suite import SUITE as _SUITE
-
-if TYPE_CHECKING:
-    from mfrl_bench.trials import Experiment
+from mfrl_bench.spec import Experiment, UnknownNameError, UsageError
 
 __all__ = [
     "CHAINS",
@@ -74,22 +72,6 @@ CHAINS: tuple[str, ...] = (
 #: Top-level samples and total budget of ``value`` and ``mfrl compare``: on GridNav RMax needs
 #: about 2100 real samples to reach the goal, RMax-MFRL with m = 2 about 4600 samples in all.
 VALUE_TOP, VALUE_TOTAL = 4000, 6000
-
-
-class UsageError(ValueError):
-    """A mistake in what the user asked for: ``mfrl`` prints the message in one line, exits 2."""
-
-
-class UnknownNameError(UsageError):
-    """A name the command does not know; the message lists the valid ones."""
-
-    def __init__(self, what: str, name: str, choices: list[str] | tuple[str, ...]) -> None:
-        super().__init__(f"unknown {what} {name!r}; choose from: {', '.join(choices)}")
-        self._init_args = (what, name, tuple(choices))
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        # raised in worker processes too: pickle with the constructor's arguments
-        return (type(self), self._init_args)
 
 
 #: Constructor arguments the command sets itself, or that take objects a command line cannot

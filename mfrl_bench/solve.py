@@ -20,7 +20,7 @@ InvertedPendulum-v5) the task says what it uses and why (:data:`SOLVE_SPECS`).
 SB3's and the zoo's benchmarks call solved); a run solves the task at the first of
 :data:`HOLD` consecutive greedy evaluations (the mean return of :data:`EVAL_EPISODES`
 deterministic episodes at the top, every ``n_timesteps / 40`` samples over all levels, not
-counted) that all reach it, and stops there (`mfrl_bench.callbacks.hold_extra`).
+counted) that all reach it, and stops there (`mfrl_bench.spec.hold_extra`).
 Its real samples to the target are the top-level samples at that evaluation; a run that never
 gets there is *censored*: it counts every real sample it took (a lower bound) and the table
 says how many were.
@@ -38,8 +38,9 @@ from typing import Any
 import numpy as np
 
 from mfrl_bench.plotting import save, subplots, write_csv, write_summary
+from mfrl_bench.registry import INNER_DEFAULTS
+from mfrl_bench.spec import Experiment, Trial, hold_extra, parse_hold
 from mfrl_bench.tables import Result, bootstrap_ratio, fmt, markdown_table
-from mfrl_bench.trials import Experiment, Trial
 
 __all__ = [
     "EVAL_EPISODES",
@@ -206,8 +207,6 @@ def _mf_params(family: str, settings: dict[str, Any]) -> dict[str, Any]:
 
 def _rows(name: str, smoke: bool) -> list[tuple[str, str, str, int, dict[str, Any], int | None]]:
     """``(chain, label, learner, steps, params, top_steps)`` of task ``name``'s rows."""
-    from mfrl_bench.registry import INNER_DEFAULTS
-
     spec = SOLVE_SPECS[name]
     n, settings = _task_settings(name)
     if smoke:  # seconds: small networks and buffers, a few dozen samples
@@ -240,8 +239,6 @@ def solve_trials(
     ``"Direct"``, ``"Frozen"``, ``"Transferred"``, ``"MF-DQN"``, ``"MF-SAC"``); Direct runs on
     the ``mild`` chain and serves every chain of its task. ``smoke``: CartPole's mild chain, 60
     real samples, one-episode evaluations of at most 20 steps."""
-    from mfrl_bench.callbacks import hold_extra
-
     names = ["CartPole"] if smoke else list(tasks or SOLVE_SPECS)
     trials = []
     for name in names:
@@ -285,15 +282,12 @@ def to_target(r: Result, costs: np.ndarray) -> tuple[float, float, float, bool]:
     checks that all reached its target (a censored run: at its end).
 
     Example:
-        >>> from mfrl_bench.callbacks import hold_extra
         >>> curve = {"top": [0, 10, 20, 30], "greedy_return": [0.0, 9.0, 10.0, 10.0],
         ...          "samples": [[0, 0], [50, 10], [50, 20], [50, 30]]}
         >>> r = {"curve": curve, "trial": {"extras": [hold_extra(10.0, 2)]}}
         >>> to_target(r, np.array([1.0, 100.0]))
         (20.0, 50.0, 2050.0, True)
     """
-    from mfrl_bench.callbacks import parse_hold
-
     hold = parse_hold(tuple(r["trial"]["extras"]))
     assert hold is not None, "a solve trial holds its target"
     target, checks = hold

@@ -23,8 +23,8 @@ from mfrl_bench.plotting import (
     write_csv,
     write_summary,
 )
+from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import Result, by_label, fmt, mean_std
-from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS", "FRACTIONS", "LASERNAV180", "MIDDLE", "REFIT_EVERY"]
 

@@ -34,7 +34,9 @@ from typing import Any
 
 import numpy as np
 
+from mfrl_bench.deep import DQN_SETTINGS, SAC_SETTINGS
 from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
     bootstrap_ratio,
@@ -46,7 +48,6 @@ from mfrl_bench.tables import (
     mean_std,
     row_name,
 )
-from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["EXPERIMENTS", "HIGHWAY_BUDGETS", "LEVEL_SHARE", "SUITE_BUDGETS", "ChainBudgets"]
 
@@ -216,8 +217,6 @@ def _has_grid(env_id: str) -> bool:
 
 def _settings(family: str, b: ChainBudgets) -> dict[str, Any]:
     """The SB3 settings of ``family``'s rows (over the registry's defaults)."""
-    from mfrl_bench.deep import DQN_SETTINGS, SAC_SETTINGS
-
     if not b.deep:
         return {}
     return {"dqn": dict(DQN_SETTINGS), "sac": dict(SAC_SETTINGS)}.get(family, {})

@@ -12,16 +12,17 @@ A result is what
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mfrl_bench import convergence
 from mfrl_bench.convergence import (
     CONVERGENCE_TOL,
     samples_to_target,
     trial_convergence,
 )
+from mfrl_bench.spec import Result
 
 __all__ = [
     "Result",
@@ -41,9 +42,6 @@ __all__ = [
     "samples_to_level",
     "top_samples_to_best",
 ]
-
-#: One trial's result, as :func:`~mfrl_bench.trials.run_trial` returns it.
-Result = dict[str, Any]
 
 
 def fmt(value: float, digits: int = 1) -> str:
@@ -111,9 +109,9 @@ def censored_note(runs: Sequence[tuple[float, bool]]) -> str:
 
 def convergence_note() -> str:
     """The convergence definition of :mod:`mfrl_bench.convergence`, on one line."""
-    from mfrl_bench.convergence import __doc__ as doc
-
-    return "Convergence: " + " ".join((doc or "").split("**Definition.**")[-1].split())
+    return "Convergence: " + " ".join(
+        (convergence.__doc__ or "").split("**Definition.**")[-1].split()
+    )
 
 
 def by_label(results: Sequence[Result]) -> dict[str, list[Result]]:

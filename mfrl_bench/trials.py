@@ -6,23 +6,25 @@ the same output for the same trial (wall-clock times aside). While the learner l
 separate copy of the chain pinned at the top level every ``eval_every`` samples (those samples
 are not counted) and records the return, ``V(s0)``, the samples per level and, when asked,
 per-level statistics of the models; :class:`TopRewards` records the reward of every real sample.
+The types (:class:`~mfrl_bench.spec.Trial`, :class:`~mfrl_bench.spec.Experiment`, ``Result``)
+are :mod:`mfrl_bench.spec`'s, importable from here too.
 """
 
 from __future__ import annotations
 
 import copy
-import hashlib
-import json
 import re
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 
-from mfrl_bench.registry import UsageError
+from mfrl_bench.callbacks import GreedyEvaluation, SwitchLog, switch_record
+from mfrl_bench.registry import INNER_DEFAULTS, check_chain, inner_learner, learner_spec
+from mfrl_bench.spec import Experiment, Result, Trial, UsageError
 
 __all__ = [
     "CheckpointMismatchError",
@@ -35,61 +37,6 @@ __all__ = [
     "build_learner",
     "run_trial",
 ]
-
-#: One trial's result, as :func:`run_trial` returns it.
-Result = dict[str, Any]
-
-#: Extras a trial can ask to record at every evaluation.
-EXTRAS = ("std_map", "levels")
-
-
-@dataclass(frozen=True)
-class Trial:
-    """Everything that defines one run.
-
-    Attributes:
-        experiment: The experiment id it belongs to (or ``"run"``).
-        learner: The learner's command-line name (see :mod:`mfrl_bench.registry`).
-        env_id: The chain's registered id.
-        steps: Sample budget: over all levels for a multi-fidelity learner, top-level samples for
-            a baseline (its simulator phase comes on top).
-        seed: Seeds the learner, the chain and the evaluation copy.
-        env_kwargs: Passed to ``gym.make`` (e.g. ``{"noise": 0.2}``).
-        params: Learner parameters, over the chain's defaults.
-        label: The curve this trial belongs to in the experiment's plots.
-        top_steps: Stop once this many top-level samples were taken (``None``: the budget only).
-        eval_every: Samples between two greedy evaluations.
-        eval_episodes: Episodes per evaluation.
-        eval_max_steps: Cap on the length of an evaluation episode (``None``: the chain's).
-        extras: What else to record: ``"std_map"`` (top-level posterior std per cell, grid
-            learners) and ``"levels"`` (per level: sum of V and mean std over probe states).
-        max_probes: ``"levels"`` only: evaluate on at most this many probe states, evenly
-            spaced through the probe grid (``None``: all of them; the paper's 2187 on LaserNav).
-    """
-
-    experiment: str
-    learner: str
-    env_id: str
-    steps: int
-    seed: int
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    params: dict[str, Any] = field(default_factory=dict)
-    label: str = ""
-    top_steps: int | None = None
-    eval_every: int = 100
-    eval_episodes: int = 1
-    eval_max_steps: int | None = None
-    extras: tuple[str, ...] = ()
-    max_probes: int | None = None
-
-    @property
-    def key(self) -> str:
-        """A stable file name for the trial's result (its settings, hashed)."""
-        text = json.dumps(asdict(self), sort_keys=True, default=str)
-        digest = hashlib.sha1(text.encode()).hexdigest()[:10]
-        name = self.label or self.learner
-        safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
-        return f"{safe}-s{self.seed}-{digest}"
 
 
 def _limit_threads() -> None:
@@ -201,8 +148,6 @@ def build_learner(trial: Trial, env: Any, tensorboard_log: str | None = None) ->
         LearnerParameterError: When the constructor rejects a value (``ValueError`` or
             ``TypeError``); the message names the parameter.
     """
-    from mfrl_bench.registry import INNER_DEFAULTS, inner_learner, learner_spec
-
     spec = learner_spec(trial.learner)
     params = {**spec.params_for(trial.env_id), **trial.params}
     cls = spec.load()
@@ -354,8 +299,6 @@ def _restore_progress(logger: Any, header: list[str], rows: list[str]) -> None:
 def _run(trial: Trial, out_dir: str | None, checkpoint_every: int | None, resume: bool) -> Result:
     import mf_gym  # registers the chains
     from mf_agents.common.checkpoint import ResumableCheckpoint, load_checkpoint
-    from mfrl_bench.callbacks import GreedyEvaluation, SwitchLog, switch_record
-    from mfrl_bench.registry import check_chain
 
     check_chain(trial.env_id)
     out = None if out_dir is None else Path(out_dir)
@@ -464,25 +407,3 @@ def _save_model(model: Any, out: Path) -> None:
         others = sorted(p.name for p in out.glob("model.zip*") if p != path)
         where = f" (the folder holds {', '.join(others)})" if others else ""
         raise ModelNotSavedError(f"the learner's save did not write {path}{where}; {kept}")
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """An experiment (docs/algorithms.md): its trials and the analysis that turns results into
-    files.
-
-    Attributes:
-        name: The experiment id (``mfrl reproduce NAME``).
-        description: One line for ``mfrl list``.
-        make_trials: ``make_trials(seeds, smoke)``: the trials, ``smoke`` shrinking them to
-            seconds.
-        analyse: ``analyse(results, out_dir)``: writes PNGs, CSVs and ``summary.md``; returns
-            the names of the files written.
-        default_seeds: Seeds when ``--seeds`` is not given.
-    """
-
-    name: str
-    description: str
-    make_trials: Any
-    analyse: Any
-    default_seeds: int = 5

@@ -25,6 +25,7 @@ from mfrl_bench.plotting import (
     write_csv,
     write_summary,
 )
+from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
     by_label,
@@ -35,7 +36,6 @@ from mfrl_bench.tables import (
     mean_std,
     ratio_rows,
 )
-from mfrl_bench.trials import Experiment, Trial
 
 __all__ = ["CHAINS", "EXPERIMENTS", "LASER_BUDGET", "LEARNERS"]
 

@@ -63,3 +63,68 @@ def test_library_does_not_import_the_benchmark(package: str) -> None:
         for f in files
     }
     assert {f: n for f, n in offenders.items() if n} == {}
+
+
+def bench_import_graph() -> dict[str, set[str]]:
+    """Module → the benchmark's modules it imports (anywhere in its body, ``TYPE_CHECKING``
+    blocks and function-level imports included), over every module of ``mfrl_bench``."""
+    files = {
+        ".".join(f.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__"): f
+        for f in sorted((ROOT / BENCH).rglob("*.py"))
+    }
+    graph: dict[str, set[str]] = {}
+    for module, path in files.items():
+        names = imported_modules(path, package_of(path))
+        # ``from mfrl_bench import plotting`` names the module ``mfrl_bench.plotting``
+        graph[module] = {n for n in names if n in files and n != module and n != BENCH}
+    return graph
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str]:
+    """One cycle of ``graph`` as ``[a, b, ..., a]``; ``[]`` when it has none.
+
+    Example:
+        >>> find_cycle({"a": {"b"}, "b": {"a"}})
+        ['a', 'b', 'a']
+        >>> find_cycle({"a": {"b"}, "b": set()})
+        []
+    """
+    done: set[str] = set()
+
+    def visit(node: str, path: list[str]) -> list[str]:
+        if node in path:
+            return [*path[path.index(node) :], node]
+        if node in done:
+            return []
+        for child in sorted(graph.get(node, ())):
+            cycle = visit(child, [*path, node])
+            if cycle:
+                return cycle
+        done.add(node)
+        return []
+
+    for start in sorted(graph):
+        cycle = visit(start, [])
+        if cycle:
+            return cycle
+    return []
+
+
+def test_find_cycle_finds_a_three_module_circle() -> None:
+    graph = {"callbacks": {"trials"}, "trials": {"registry"}, "registry": {"callbacks"}}
+    assert find_cycle(graph) == ["callbacks", "trials", "registry", "callbacks"]
+    assert find_cycle({**graph, "registry": set()}) == []
+
+
+def test_benchmark_has_no_import_cycle() -> None:
+    graph = bench_import_graph()
+    assert {"mfrl_bench.trials", "mfrl_bench.registry", "mfrl_bench.spec"} <= set(graph)
+    assert "mfrl_bench.spec" in graph["mfrl_bench.trials"]
+    assert find_cycle(graph) == []
+
+
+def test_spec_is_the_benchmarks_leaf() -> None:
+    """The trial and experiment types import nothing of the benchmark or the library."""
+    path = ROOT / BENCH / "spec.py"
+    names = imported_modules(path, BENCH)
+    assert not {n for n in names if n.split(".")[0] in (BENCH, *LIBRARY)}

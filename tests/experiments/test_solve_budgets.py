@@ -11,7 +11,6 @@ import pytest
 
 import mf_gym  # noqa: F401
 from mf_gym.solve import SOLVE_TASKS, make_solve_chain
-from mfrl_bench.callbacks import hold_extra
 from mfrl_bench.cli import reproduce
 from mfrl_bench.solve import (
     SOLVE_SPECS,
@@ -20,6 +19,7 @@ from mfrl_bench.solve import (
     to_target,
     zoo_settings,
 )
+from mfrl_bench.spec import hold_extra
 
 pytest.importorskip("rl_zoo3")
 
