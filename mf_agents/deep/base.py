@@ -27,6 +27,16 @@ span rounds differently in float32 (decisions can part after a near tie), a ``be
 baselines (``Direct(DQN)`` trains on raw rewards: on PondWalk × 10 its decisions part within 200
 samples).
 
+**Switching.** The default ``rule="plateau"``
+([`PlateauSwitching`][mf_agents.deep.switching.PlateauSwitching]) goes up once a level's
+returns stop improving (or the levels below the top hold ``cheap_share`` of the ``learn`` call)
+and down where the level below is unsure of the pairs the level executes, with a minimum stay of
+``min_stay`` of the ``learn`` call; the learner acts greedily on its own level's Q, which starts
+as the level below's (centred priors, zero heads:
+[`PriorEnsemble`][mf_agents.deep.ensemble.PriorEnsemble]).
+``rule="paper"`` keeps the paper's [`SwitchingRule`][mf_agents.common.SwitchingRule] and
+GPQ-MFRL's ``chooseAction`` on the thresholds below.
+
 **Thresholds.** At that moment, before the first gradient step, the learner measures ``σ_0``, the
 mean std of the lowest level's ensemble over the pairs in its buffer, and sets σ_th and
 σ_th^sum from it ([`thresholds_from_spread`][mf_agents.deep.ensemble.thresholds_from_spread]):
@@ -51,9 +61,15 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from mf_agents.common.base import MultiFidelityAlgorithm
 from mf_agents.common.validation import check_finite, check_integer, check_integers
 from mf_agents.deep.ensemble import thresholds_from_spread
+from mf_agents.deep.switching import PlateauSwitching
 from mf_agents.model_free.scales import QScale
 
-__all__ = ["DeepMultiFidelity", "LevelBuffer"]
+__all__ = ["DEEP_RULES", "DeepMultiFidelity", "LevelBuffer"]
+
+#: The switching rules a deep learner takes by name (see the module).
+DEEP_RULES = ("plateau", "paper")
+#: Pairs of a level's buffer (the newest) whose σ sets its reference as the learner leaves it.
+REFERENCE_PAIRS = 2_000
 
 
 class LevelBuffer:
@@ -177,6 +193,18 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
         train_freq: Samples at a level between two rounds of gradient steps there.
         gradient_steps: Gradient steps per round.
         reward_range: ``(r_min, r_max)`` of one step (default: the chain's, else measured).
+        rule: ``"plateau"`` (default) or ``"paper"`` (see the module).
+        min_stay: Plateau rule: the shortest stay at a level, as a share of the ``learn`` call's
+            samples, in ``(0, 1]``.
+        patience: Plateau rule: episodes without a better mean return that make a plateau.
+        cheap_share: Plateau rule: share of the ``learn`` call's samples below the top after
+            which it goes up whatever the returns, in ``(0, 1]``.
+        down_fraction: Plateau rule: share of a stay's recent pairs unknown below that sends it
+            down, in ``(0, 1]`` (1: never).
+        down_quantile: Plateau rule: the quantile of the level below's σ over its own pairs
+            above which a pair is unknown there, in ``(0, 1)``.
+        shared_torso: Ensemble members as heads on one torso (default) rather than ``K``
+            networks ([`PriorEnsemble`][mf_agents.deep.ensemble.PriorEnsemble]).
         **kwargs: Options of
             [`MultiFidelityAlgorithm`][mf_agents.common.base.MultiFidelityAlgorithm]
             (``top_only``, ``seed``, ``switching_rule``, ``cost_aware``, ...).
@@ -184,7 +212,8 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
     Raises:
         ValueError: On a non-Box observation space or a bad option (named): ``net_arch`` not a
             list of whole numbers >= 1 (``net_arch=64``), ``batch_size`` larger than
-            ``buffer_size``, a string or NaN where a number belongs.
+            ``buffer_size``, an unknown ``rule``, a share outside ``(0, 1]``, a string or NaN
+            where a number belongs.
     """
 
     #: MF-SAC acts in a ``Box``; MF-DQN checks for ``Discrete`` itself.
@@ -209,9 +238,32 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
         train_freq: int = 4,
         gradient_steps: int = 1,
         reward_range: tuple[float, float] | None = None,
+        rule: str = "plateau",
+        min_stay: float = 0.02,
+        patience: int = 10,
+        cheap_share: float = 0.5,
+        down_fraction: float = 0.5,
+        down_quantile: float = 0.9,
+        shared_torso: bool = True,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
+        if rule not in DEEP_RULES:
+            raise ValueError(f"rule must be one of {', '.join(DEEP_RULES)}, got {rule!r}")
+        if not isinstance(shared_torso, bool | np.bool_):
+            raise ValueError(f"shared_torso must be True or False, got {shared_torso!r}")
+        self.rule = str(rule)
+        self.shared_torso = bool(shared_torso)
+        self.min_stay = check_finite("min_stay", min_stay, minimum=0.0, maximum=1.0)
+        if self.min_stay == 0.0:
+            raise ValueError("min_stay must be in (0, 1], got 0.0")
+        self.rule_args: dict[str, Any] = {
+            "patience": patience,
+            "cheap_share": cheap_share,
+            "down_fraction": down_fraction,
+            "down_quantile": down_quantile,
+        }
+        PlateauSwitching(2, 1, **self.rule_args)  # validates, naming the option
         self.threshold_args = {
             "sigma_th": None
             if sigma_th is None
@@ -294,6 +346,56 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
     def _live(self) -> list[str]:
         return ["nets", "buffers", "_cache"]
 
+    # ------------------------------------------------------------------ switching
+    @property
+    def plateau(self) -> bool:
+        """Whether the plateau rule decides (not the paper's, nor a rule object passed)."""
+        return self.switching_rule is None and self.rule == "plateau"
+
+    def _make_switching(self) -> Any:
+        if not self.plateau:
+            return super()._make_switching()
+        return PlateauSwitching(max(self.n_fidelities, 1), 1, **self.rule_args)
+
+    def _exploring(self, level: int) -> bool:
+        """Whether ``level`` still explores on a schedule (it has not plateaued then)."""
+        return not self.calibrated
+
+    def learn(self, total_timesteps: int, *args: Any, **kwargs: Any) -> Any:
+        """As [`MultiFidelityAlgorithm.learn`][mf_agents.common.base.MultiFidelityAlgorithm.learn];
+        the plateau rule's minimum stay is ``min_stay`` of this call's samples."""
+        rule = self._switching
+        if isinstance(rule, PlateauSwitching) and isinstance(total_timesteps, int | np.integer):
+            rule.set_min_stay(max(1, round(self.min_stay * int(total_timesteps))))
+        self._stay_return, self._cut = 0.0, True  # the first episode may go on from before
+        return super().learn(total_timesteps, *args, **kwargs)
+
+    def _switch(self, chain: Any, level: int, target: int, reason: str) -> None:
+        rule = self._switching
+        if isinstance(rule, PlateauSwitching) and target > level and len(self.buffers[level]):
+            rule.set_reference(level, self._sigma_reference(level, rule.down_quantile))
+        self._cut = True
+        if isinstance(rule, PlateauSwitching):
+            reason = rule.reason
+        super()._switch(chain, level, target, reason)
+
+    def _sigma_reference(self, level: int, quantile: float) -> float:
+        """The ``quantile`` of σ (Q units) over the newest pairs of ``level``'s buffer."""
+        buf = self.buffers[level]
+        obs = th.as_tensor(buf.observations(), dtype=th.float32).reshape(len(buf), -1)
+        acts = th.as_tensor(buf.actions())
+        newest = slice(max(0, len(buf) - REFERENCE_PAIRS), None)
+        with th.no_grad():
+            std = self._member_std(level, obs[newest], acts[newest])
+        return float(th.quantile(std.double(), quantile)) * self.q_span
+
+    def _end_episode(self, info: dict[str, Any], log_interval: int) -> None:
+        rule = self._switching
+        if isinstance(rule, PlateauSwitching) and not self._cut:
+            rule.note_episode(self.chain.fidelity, self._stay_return)
+        self._stay_return, self._cut = 0.0, False
+        super()._end_episode(info, log_interval)
+
     @abstractmethod
     def _stored_action_space(self) -> spaces.Space[Any]:
         """The action space the buffers store."""
@@ -335,16 +437,27 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
         k = self._level_of(level)
         buf = self.buffers[k]
         buf.add(obs, self._store_action(action), reward, next_obs, terminated, self._rng)
+        self._stay_return = getattr(self, "_stay_return", 0.0) + reward
+        rule = self._switching
+        if isinstance(rule, PlateauSwitching):
+            cheap = int(np.sum(self.chain.samples_per_fidelity[: self.top]))
+            # uncalibrated (no gradient step yet): no budget to spend, so no switch
+            budget = int(getattr(self, "_total_timesteps", 0)) if self.calibrated else 0
+            rule.note_progress(self._exploring(k), cheap, budget)
         if not self.calibrated:
             if k == self.first_level and buf.n >= self.learning_starts:
                 self._calibrate()
             else:
                 return
         if len(buf) >= self.batch_size and buf.n % self.train_freq == 0:
+            self._start_round(k)
             for _ in range(self.gradient_steps):
                 self.losses[k] = self._train_level(k)
             self.revision += 1
             self._cache.clear()
+
+    def _start_round(self, level: int) -> None:
+        """Before a round of gradient steps at ``level`` (MF-DQN refreshes its target here)."""
 
     def _calibrate(self) -> None:
         """Set the Q span (when the chain declares no reward range) and the thresholds from
@@ -365,7 +478,7 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
         args = self.threshold_args
         self.sigma_th = sigma_th if args["sigma_th"] is None else args["sigma_th"]
         self.sigma_sum_th = sigma_sum_th if args["sigma_sum_th"] is None else args["sigma_sum_th"]
-        if self.switching_rule is None:
+        if self.switching_rule is None and not self.plateau:
             history = list(self._switching.history)
             self._switching = self._make_switching()
             self._switching.history = history
@@ -392,6 +505,9 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
             "buffers": {k: b.state_dict() for k, b in self.buffers.items()},
             "revision": self.revision,
             "losses": dict(self.losses),
+            "rule": self._switching.state_dict()
+            if isinstance(self._switching, PlateauSwitching)
+            else None,
         }
 
     def _restore_learned(self, state: dict[str, Any]) -> None:
@@ -401,4 +517,6 @@ class DeepMultiFidelity(MultiFidelityAlgorithm):
             self.buffers[int(k)].load_state_dict(s)
         self.revision = int(state["revision"])
         self.losses = {int(k): float(v) for k, v in state["losses"].items()}
+        if isinstance(self._switching, PlateauSwitching) and state.get("rule") is not None:
+            self._switching.load_state_dict(state["rule"])
         self._cache.clear()

@@ -34,6 +34,7 @@ class QLevel:
         net_arch: Hidden widths.
         prior_scale: Weight of the prior functions.
         learning_rate: Adam's step size.
+        shared_torso: Members as heads on one torso.
     """
 
     def __init__(
@@ -44,12 +45,16 @@ class QLevel:
         net_arch: list[int],
         prior_scale: float,
         learning_rate: float,
+        shared_torso: bool = True,
     ) -> None:
-        self.online = PriorEnsemble(n_members, obs_dim, n_actions, net_arch, prior_scale)
+        self.online = PriorEnsemble(
+            n_members, obs_dim, n_actions, net_arch, prior_scale, shared_torso
+        )
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = th.optim.Adam(self.online.trainable.parameters(), lr=learning_rate)
         self.updates = 0
+        self.refreshed_at = 0  # the level's sample count at the last copy into the target
 
     def state_dict(self) -> dict[str, Any]:
         """Weights (numpy), the optimiser's state and the update count."""
@@ -58,6 +63,7 @@ class QLevel:
             "target": to_numpy_state(self.target),
             "optimizer": self.optimizer.state_dict(),
             "updates": self.updates,
+            "refreshed_at": self.refreshed_at,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -66,6 +72,7 @@ class QLevel:
         from_numpy_state(self.target, state["target"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.updates = int(state["updates"])
+        self.refreshed_at = int(state.get("refreshed_at", 0))
 
 
 class MFDQN(DeepMultiFidelity):
@@ -164,6 +171,7 @@ class MFDQN(DeepMultiFidelity):
             self.net_arch,
             self.prior_scale,
             self.learning_rate_value,
+            self.shared_torso,
         )
 
     # ------------------------------------------------------------------ Q functions
@@ -172,12 +180,19 @@ class MFDQN(DeepMultiFidelity):
         without gradient."""
         net = self.nets[level]
         own = (net.target if target else net.online)(obs)
-        below = level - 1
-        if below not in self.nets:
-            return own
+        return own if level - 1 not in self.nets else own + self._base(level, obs)
+
+    def _base(self, level: int, obs: th.Tensor) -> th.Tensor:
+        """``mean Q_{level-1}(s, ·) + β_level`` in network units, shape ``(B, A)``, no gradient
+        (the priors cancel in a mean: only the trained parts of the levels below run)."""
         with th.no_grad():
-            base = self._members(below, obs).mean(dim=0) + float(self.beta[level]) / self.q_span
-        return own + base
+            return self._mean(level - 1, obs) + float(self.beta[level]) / self.q_span
+
+    def _mean(self, level: int, obs: th.Tensor, target: bool = False) -> th.Tensor:
+        """The members' mean of ``Q_level(s, ·)`` in network units, shape ``(B, A)``."""
+        net = self.nets[level]
+        own = (net.target if target else net.online).mean(obs)
+        return own if level - 1 not in self.nets else own + self._base(level, obs)
 
     def _member_std(self, level: int, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         q = self._members(level, obs)
@@ -214,7 +229,10 @@ class MFDQN(DeepMultiFidelity):
         ].copy()
 
     def q_estimate(self, obs: Any, level: int) -> NDArray[np.float64]:
-        """``chooseAction``'s values at ``level``, shape ``(A,)`` (see the class)."""
+        """The values the learner acts on at ``level``, shape ``(A,)``: the level's own mean
+        (plateau rule), ``chooseAction``'s (paper's rule; see the class)."""
+        if self.plateau:
+            return self.q_values(obs, level)
         return self._q_and_known(obs, level)[0]
 
     def _q_and_known(self, obs: Any, level: int) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
@@ -272,6 +290,8 @@ class MFDQN(DeepMultiFidelity):
         return float(self._predict_levels(obs)[self._level_of(level)][1][int(action)])
 
     def _greedy_action(self, obs: Any, deterministic: bool = True) -> int:
+        if self.plateau:
+            return self._argmax(self.q_values(obs), deterministic=deterministic)
         q, known = self._q_and_known(obs, self.top)
         if known.any():
             q = np.where(known, q, -np.inf)
@@ -296,15 +316,37 @@ class MFDQN(DeepMultiFidelity):
         }
 
     # ------------------------------------------------------------------ training
+    def _exploring(self, level: int) -> bool:
+        if not self.calibrated:
+            return True
+        return level == self.first_level and self.exploration_rate > self.exploration_final_eps
+
+    def _start_round(self, level: int) -> None:
+        """Copy ``f_level`` into its target once ``target_update_interval`` samples have come in
+        at the level since the last copy (as SB3's DQN counts them: never within a round)."""
+        net, n = self.nets[level], self.buffers[level].n
+        if n - net.refreshed_at >= self.target_update_interval:
+            polyak_update(net.online.parameters(), net.target.parameters(), 1.0)
+            net.refreshed_at = n
+
     def _train_level(self, level: int) -> float:
         net = self.nets[level]
-        data, masks = self.buffers[level].sample(self.batch_size, self._rng)
-        obs = data.observations.float().reshape(self.batch_size, -1)
-        next_obs = data.next_observations.float().reshape(self.batch_size, -1)
+        b = self.batch_size
+        data, masks = self.buffers[level].sample(b, self._rng)
+        obs = data.observations.float().reshape(b, -1)
+        next_obs = data.next_observations.float().reshape(b, -1)
+        base = None
+        if level - 1 in self.nets:  # the levels below, once for both halves of the batch
+            base = self._base(level, th.cat([obs, next_obs]))
         with th.no_grad():
-            next_q = self._members(level, next_obs, target=True).mean(dim=0).max(dim=1).values
-            y = data.rewards / self.q_span + (1.0 - data.dones) * self.gamma * next_q[:, None]
-        q = self._members(level, obs)
+            next_q = net.target.mean(next_obs)
+            if base is not None:
+                next_q = next_q + base[b:]
+            next_v = next_q.max(dim=1).values
+            y = data.rewards / self.q_span + (1.0 - data.dones) * self.gamma * next_v[:, None]
+        q = net.online(obs)
+        if base is not None:
+            q = q + base[:b]
         idx = data.actions.long().reshape(1, -1, 1).expand(q.shape[0], -1, 1)
         q = q.gather(2, idx)
         loss = (F.smooth_l1_loss(q, y.expand_as(q), reduction="none") * masks).sum() / masks.sum()
@@ -313,8 +355,6 @@ class MFDQN(DeepMultiFidelity):
         th.nn.utils.clip_grad_norm_(net.online.trainable.parameters(), self.max_grad_norm)
         net.optimizer.step()
         net.updates += 1
-        if self.buffers[level].n % self.target_update_interval < self.train_freq:
-            polyak_update(net.online.parameters(), net.target.parameters(), 1.0)
         return float(loss.item())
 
     def _train_stats(self) -> dict[str, float]:

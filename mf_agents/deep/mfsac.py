@@ -34,6 +34,7 @@ class CriticLevel:
         net_arch: Hidden widths of critics and actor.
         prior_scale: Weight of the critics' prior functions.
         learning_rate: Adam's step size.
+        shared_torso: Critic members as heads on one torso.
     """
 
     def __init__(
@@ -44,10 +45,13 @@ class CriticLevel:
         net_arch: list[int],
         prior_scale: float,
         learning_rate: float,
+        shared_torso: bool = True,
     ) -> None:
         obs_dim = int(np.prod(observation_space.shape))
         act_dim = int(np.prod(action_space.shape))
-        self.critic = PriorEnsemble(n_members, obs_dim + act_dim, 1, net_arch, prior_scale)
+        self.critic = PriorEnsemble(
+            n_members, obs_dim + act_dim, 1, net_arch, prior_scale, shared_torso
+        )
         self.critic_target = copy.deepcopy(self.critic)
         self.critic_target.requires_grad_(False)
         extractor = FlattenExtractor(observation_space)
@@ -157,6 +161,7 @@ class MFSAC(DeepMultiFidelity):
             self.net_arch,
             self.prior_scale,
             self.learning_rate_value,
+            self.shared_torso,
         )
 
     # ------------------------------------------------------------------ actions
@@ -211,15 +216,19 @@ class MFSAC(DeepMultiFidelity):
         """``Q_level^k(s, a)`` in network units, shape ``(K, B, 1)``; the levels below add their
         mean (no gradient into their weights)."""
         net = self.nets[level]
-        x = th.cat([obs, actions], dim=1)
-        own = (net.critic_target if target else net.critic)(x)
-        below = level - 1
-        if below not in self.nets:
-            return own
-        base = self._members(below, obs, actions).mean(dim=0)
-        if target or not actions.requires_grad:
-            base = base.detach()
-        return own + base + float(self.beta[level]) / self.q_span
+        own = (net.critic_target if target else net.critic)(th.cat([obs, actions], dim=1))
+        return own if level - 1 not in self.nets else own + self._base(level, obs, actions)
+
+    def _base(self, level: int, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """``mean Q_{level-1}(s, a) + β_level`` in network units, shape ``(B, 1)``: the trained
+        parts of the levels below (the centred priors cancel in a mean), differentiable in the
+        actions only (no gradient reaches the lower levels' weights: they take none)."""
+        return self._mean(level - 1, obs, actions) + float(self.beta[level]) / self.q_span
+
+    def _mean(self, level: int, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """The members' mean of ``Q_level(s, a)`` in network units, shape ``(B, 1)``."""
+        own = self.nets[level].critic.mean(th.cat([obs, actions], dim=1))
+        return own if level - 1 not in self.nets else own + self._base(level, obs, actions)
 
     def _member_std(self, level: int, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
         return self._members(level, obs, actions.float()).squeeze(2).std(dim=0)
@@ -272,13 +281,21 @@ class MFSAC(DeepMultiFidelity):
         next_obs = data.next_observations.float().reshape(self.batch_size, -1)
         actions = data.actions.float()
         alpha = th.exp(net.log_ent_coef.detach())
+        b, below = self.batch_size, level - 1 in self.nets
         with th.no_grad():
             next_a, next_logp = net.actor.action_log_prob(next_obs)
-            next_q = self._members(level, next_obs, next_a, target=True)[:, :, 0]
+            # the levels below once, for both halves of the batch
+            both = (th.cat([obs, next_obs]), th.cat([actions, next_a]))
+            base = self._base(level, *both) if below else None
+            next_q = net.critic_target(th.cat([next_obs, next_a], dim=1))[:, :, 0]
+            if base is not None:
+                next_q = next_q + base[b:, 0]
             pair = self._rng.choice(self.n_members, size=2, replace=False)
             next_v = next_q[th.as_tensor(pair)].min(dim=0).values - alpha * next_logp
             y = data.rewards[:, 0] / self.q_span + (1.0 - data.dones[:, 0]) * self.gamma * next_v
-        q = self._members(level, obs, actions)[:, :, 0]
+        q = net.critic(th.cat([obs, actions], dim=1))[:, :, 0]
+        if base is not None:
+            q = q + base[:b, 0]
         m = masks[:, :, 0]
         critic_loss = (((q - y) ** 2) * m).sum() / m.sum()
         net.critic_optimizer.zero_grad()
@@ -286,7 +303,7 @@ class MFSAC(DeepMultiFidelity):
         net.critic_optimizer.step()
 
         a_pi, logp = net.actor.action_log_prob(obs)
-        q_pi = self._members(level, obs, a_pi).mean(dim=0)[:, 0]
+        q_pi = self._mean(level, obs, a_pi)[:, 0]
         actor_loss = (alpha * logp - q_pi).mean()
         net.actor_optimizer.zero_grad()
         actor_loss.backward()

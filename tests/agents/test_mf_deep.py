@@ -113,7 +113,7 @@ def test_prior_ensemble_spread_stays_away_from_the_data() -> None:
 
 
 def test_mf_dqn_calibrates_its_thresholds_from_the_ensembles_spread() -> None:
-    model = MFDQN(gym.make("mf_gym/ChainWalk-v0"), seed=0, **SMALL)
+    model = MFDQN(gym.make("mf_gym/ChainWalk-v0"), rule="paper", seed=0, **SMALL)
     assert not model.calibrated and model.sigma_th == 0.0
     model.learn(SMALL["learning_starts"])
     assert model.calibrated
@@ -136,7 +136,7 @@ def test_thresholds_given_are_kept_and_a_chain_without_a_reward_range_is_measure
 
 
 def test_mf_dqn_feeds_its_spread_to_the_rule_and_switches_both_ways() -> None:
-    model = MFDQN(gym.make("mf_gym/ChainWalk-v0"), seed=0, **SMALL).learn(600)
+    model = MFDQN(gym.make("mf_gym/ChainWalk-v0"), rule="paper", seed=0, **SMALL).learn(600)
     reasons = {e.reason.split(":")[0] for e in model.switch_history}
     assert reasons == {"up", "down"}, model.switch_history
     spf = model.samples_per_fidelity
