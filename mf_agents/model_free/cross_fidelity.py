@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -28,9 +29,10 @@ from numpy.typing import NDArray
 
 from mf_agents.gp import AR1GP, SEKernel
 from mf_agents.gp.ar1 import check_cross_fidelity_options, default_delta_kernel
+from mf_agents.model_free.q_functions import QFunctionSet, QSetting
 from mf_agents.model_free.qmodel import bootstrap_targets
 
-__all__ = ["CrossFidelityQFunction", "CrossFidelityQFunctions"]
+__all__ = ["CrossFidelityGPs", "CrossFidelityQFunction", "CrossFidelityQFunctions"]
 
 FloatArray = NDArray[np.float64]
 
@@ -390,3 +392,54 @@ class CrossFidelityQFunction:
         if int(state["level"]) != self.level:
             raise ValueError(f"state of level {state['level']} loaded into level {self.level}")
         self.models.load_level_state_dict(state)
+
+
+@dataclass(frozen=True)
+class CrossFidelityGPs:
+    """GPQ-MFRL's ``q_function`` with ``Q̂_k`` the AR1 GP over the transitions of levels
+    ``0 … k`` (`CrossFidelityQFunctions`; beyond the paper). Exact GPs only; switching is
+    unchanged (one level at a time), and there are no pessimistic twins (``up_when_settled``
+    then goes up as the paper's rule does).
+
+    Args:
+        kernel: SE kernel of ``Q_0`` (default: the learner's `default_kernel`).
+        delta_kernel: Kernel of each discrepancy ``δ_k`` (default ``kernel``'s length scales
+            and noise with a tenth of its output scale).
+        rho: ``ρ_k``, one float or one per level above the lowest (default 1).
+        action_scale: Scale of the action input.
+
+    Raises:
+        ValueError: From `check`, on a chain of one level (or a ``top_only`` learner) or a
+            ``rho`` of the wrong length or sign.
+    """
+
+    kernel: SEKernel | None = None
+    delta_kernel: SEKernel | None = None
+    rho: float | Sequence[float] = 1.0
+    action_scale: float = 1.0
+
+    @property
+    def fits_kernel(self) -> bool:
+        """ρ and the kernels take fitted values (``"online"``: by the joint likelihood)."""
+        return True
+
+    def check(self, n_levels: int, fit_every: int | None) -> None:
+        """Refuse fewer than two levels, or a bad ``rho`` or ``fit_every``."""
+        check_cross_fidelity_options(n_levels, self.rho, fit_every)
+
+    def build(self, setting: QSetting) -> QFunctionSet:
+        """The joint Q functions of every level of the chain, one view per level."""
+        assert setting.kernel is not None
+        joint = CrossFidelityQFunctions(
+            setting.obs_dim,
+            setting.n_actions,
+            setting.n_levels,
+            setting.kernel.copy(),
+            q_init=setting.q_init,
+            gamma=setting.gamma,
+            action_scale=self.action_scale,
+            delta_kernel=self.delta_kernel,
+            rho=self.rho,
+            fit_every=setting.fit_every,
+        )
+        return QFunctionSet({k: joint.view(k) for k in setting.levels}, joint=joint)

@@ -90,6 +90,13 @@ class KnownTargetsQFunctionGP(QFunctionGP):
         super().__init__(*args, **kwargs)
         self._var_next = np.zeros((0, self.n_actions))
 
+    @property
+    def values_unknown_by_prior(self) -> bool:
+        """``True``: the targets value a next pair the level does not know by its prior, so
+        ``chooseAction`` values a pair no level from here up knows by that prior too
+        ([`PriorValuedQFunction`][mf_agents.model_free.q_functions.PriorValuedQFunction])."""
+        return True
+
     # ------------------------------------------------------------------ the variances
     def next_known(self) -> np.ndarray:
         """Whether the level knows each next pair ``(s'_j, a)``, shape ``(n, A)`` (``known_from``'s,

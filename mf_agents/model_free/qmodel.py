@@ -464,6 +464,17 @@ class QFunctionGP:
         kernel: SEKernel = self.gp.kernel
         return kernel
 
+    @property
+    def observations(self) -> FloatArray:
+        """The observations of the level's transitions, ``(n, d)`` (a view)."""
+        return np.asarray(self.gp.X[: self.n, : self.obs_dim])
+
+    @property
+    def values_unknown_by_prior(self) -> bool:
+        """``False``: the targets use the posterior mean at every next pair
+        ([`PriorValuedQFunction`][mf_agents.model_free.q_functions.PriorValuedQFunction])."""
+        return False
+
     def memory_report(self) -> dict[str, int]:
         """Bytes of the arrays this level holds, by part (allocated capacity): ``gp`` (the GP's
         data, factors and query caches), ``blocks`` (the factored means' observations and

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from mf_agents.common.validation import check_finite, check_integer
+
 __all__ = [
     "NOISE_STD_FRACTION",
     "PAPER_NN_SPACING",
@@ -38,6 +40,7 @@ __all__ = [
     "SIGMA_TH_FRACTION",
     "SIGNAL_STD_FRACTION",
     "QScale",
+    "RewardScale",
     "nn_spacing",
     "reach_factor",
 ]
@@ -167,3 +170,75 @@ class QScale:
     def noise_std(self) -> float:
         """The kernel's noise standard deviation: `NOISE_STD_FRACTION` of the span."""
         return NOISE_STD_FRACTION * self.span
+
+
+@dataclass(frozen=True)
+class RewardScale:
+    """Where GPQ-MFRL's numbers on the scale of Q come from: the reward range and what you set.
+
+    The optimistic prior ``q_init``, σ_th, σ_th^sum and the default kernel's signal and noise
+    scales are derived from the reward range of one step and γ (`QScale`) unless given here.
+    The range is ``reward_range``, else the chain's (``MultiFidelityEnv.reward_range``); a chain
+    that declares none gets it estimated on the first ``learn`` from ``reward_probe`` random-policy
+    samples at the lowest level (the top for GPQ), which are real samples.
+
+    Args:
+        reward_range: ``(r_min, r_max)`` of one step's reward (default: the chain's).
+        reward_probe: Random-policy samples that estimate the range when neither this nor the
+            chain gives one.
+        q_init: Constant prior mean of the lowest level's ``Q̂`` (every level's with the
+            paper's prior), in reward units (default ``QScale.q_init``).
+        sigma_th: σ_th, the std of ``Q̂`` at which a pair is known (default ``QScale.sigma_th``).
+        sigma_sum_th: σ_th^sum of the up rule (default ``QScale.sigma_sum_th``).
+
+    Raises:
+        ValueError: Naming the field, on a range that is not ``(low, high)`` with finite
+            ``low <= high``, ``reward_probe < 1``, a threshold below 0 or a value that is not
+            finite.
+
+    Example:
+        >>> RewardScale(reward_range=(-1.0, 0.0)).q_scale(0.9, None)
+        QScale(r_min=-1.0, r_max=0.0, gamma=0.9)
+        >>> RewardScale(sigma_th=-1.0)
+        Traceback (most recent call last):
+        ...
+        ValueError: sigma_th must be >= 0.0, got -1.0
+    """
+
+    reward_range: tuple[float, float] | None = None
+    reward_probe: int = 200
+    q_init: float | None = None
+    sigma_th: float | None = None
+    sigma_sum_th: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.reward_range is not None:
+            try:
+                lo, hi = (float(v) for v in self.reward_range)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(
+                    f"reward_range must be (low, high), got {self.reward_range!r}"
+                ) from exc
+            QScale(lo, hi, 0.0)  # validates the bounds
+            object.__setattr__(self, "reward_range", (lo, hi))
+        object.__setattr__(
+            self, "reward_probe", check_integer("reward_probe", self.reward_probe, minimum=1)
+        )
+        if self.q_init is not None:
+            object.__setattr__(self, "q_init", check_finite("q_init", self.q_init))
+        for name in ("sigma_th", "sigma_sum_th"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, check_finite(name, value, minimum=0.0))
+
+    @property
+    def derives(self) -> bool:
+        """Whether any of ``q_init``, σ_th, σ_th^sum is left to the reward range (with the
+        kernel's scales, which a `LevelGPs` without a kernel derives too)."""
+        return self.q_init is None or self.sigma_th is None or self.sigma_sum_th is None
+
+    def q_scale(self, gamma: float, chain_range: tuple[float, float] | None) -> QScale | None:
+        """The scale of Q: from ``reward_range``, else ``chain_range``; ``None`` without either
+        (the learner then probes)."""
+        reward_range = self.reward_range or chain_range
+        return None if reward_range is None else QScale(*reward_range, gamma)
