@@ -17,6 +17,7 @@ __version__ = "0.1.0"
 _LAZY = {
     **{entry.class_name: entry.module for entry in _LEARNERS.values()},
     "MultiFidelityAlgorithm": "mf_agents.common",
+    "GreedyEvaluation": "mf_agents.common.callbacks",
     "LearningCurveCallback": "mf_agents.common.callbacks",
 }
 

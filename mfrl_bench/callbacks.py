@@ -1,4 +1,5 @@
-"""The callbacks a trial learns with: greedy evaluations, and the switch history as it happens.
+"""The callbacks a trial learns with: the library's greedy evaluation with the trial's settings
+(:func:`trial_evaluation`), and the switch history as it happens (:class:`SwitchLog`).
 
 Loaded only where a trial runs (they import Stable-Baselines3). Both read the learner through its
 public API (:class:`~mf_agents.common.MultiFidelityAlgorithm`: ``value``, ``level_stats``,
@@ -8,7 +9,6 @@ public API (:class:`~mf_agents.common.MultiFidelityAlgorithm`: ``value``, ``leve
 from __future__ import annotations
 
 import csv
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -18,9 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.callbacks import BaseCallback
 
-from mf_agents.baselines import PinnedFidelity
-from mf_agents.common import MultiFidelityAlgorithm, SwitchEvent
-from mf_agents.model_based.base import ModelBasedAlgorithm
+from mf_agents.common import SwitchEvent
+from mf_agents.common.callbacks import GreedyEvaluation
 from mfrl_bench.spec import HOLD_EXTRA, STOP_EXTRA, Trial, hold_extra, parse_hold
 
 if TYPE_CHECKING:
@@ -30,12 +29,13 @@ __all__ = [
     "HOLD_EXTRA",
     "STOP_EXTRA",
     "SWITCH_FIELDS",
-    "GreedyEvaluation",
     "SwitchLog",
     "hold_extra",
     "parse_hold",
     "probe_grid",
+    "probe_states",
     "switch_record",
+    "trial_evaluation",
 ]
 
 #: The columns of ``switches.csv`` (and the keys of a result's ``switches`` records).
@@ -103,176 +103,74 @@ def switch_record(event: SwitchEvent) -> dict[str, Any]:
     return {k: getattr(event, k) for k in SWITCH_FIELDS}
 
 
-class GreedyEvaluation(BaseCallback):
-    """Every ``trial.eval_every`` samples: the greedy top-level return and what the plots need.
+def _stop_return(env: gym.Env) -> float:
+    """The near-optimal return of a chain that has a reference (`mf_gym.GeneratedChain`)."""
+    reference = getattr(env.unwrapped, "reference", None)
+    if not callable(reference):
+        raise ValueError(
+            f"the {STOP_EXTRA!r} extra needs a chain with a reference return "
+            f"(mf_gym.random_chain), got {type(env.unwrapped).__name__}"
+        )
+    return float(reference().near_optimal)
 
-    The greedy policy runs on a separate copy of the chain pinned at the top level (those samples
-    are not counted). Learning stops once ``trial.top_steps`` top-level samples were taken.
+
+def probe_states(trial: Trial, env: gym.Env) -> NDArray[np.float64]:
+    """The ``levels`` extra's probe observations on ``env`` (a copy of the trial's chain): the
+    paper's probe grid (`probe_grid`; at most ``trial.max_probes`` of it, evenly spaced); where
+    it does not apply, observations of a seeded random walk at the lowest level, shape
+    ``(N_PROBES, d)``."""
+    grid = probe_grid(env.observation_space)
+    if grid is not None:
+        limit = trial.max_probes
+        if limit is not None and limit < len(grid):
+            return grid[np.linspace(0, len(grid) - 1, max(int(limit), 1)).round().astype(int)]
+        return grid
+    seed = trial.seed
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed + 20_000, options={"fidelity": 0})
+    n_actions = int(env.action_space.n)  # type: ignore[attr-defined]
+    out = []
+    for _ in range(N_PROBES):
+        out.append(np.asarray(obs, dtype=np.float64))
+        obs, _, term, trunc, _ = env.step(int(rng.integers(n_actions)))
+        if term or trunc:
+            obs, _ = env.reset(options={"fidelity": 0})
+    return np.stack(out)
+
+
+def trial_evaluation(
+    trial: Trial, chain: MultiFidelityEnv, act: Callable[[Any], Any] | None = None
+) -> GreedyEvaluation:
+    """The library's [`GreedyEvaluation`][mf_agents.common.callbacks.GreedyEvaluation] with the
+    trial's settings: every ``trial.eval_every`` samples, ``trial.eval_episodes`` episodes on a
+    fresh copy of the trial's chain from seed ``trial.seed + 10_000`` on, at most
+    ``trial.eval_max_steps`` steps each, learning stopped at ``trial.top_steps`` real samples;
+    the extras ``levels`` (at :func:`probe_states`), ``std_map``, :data:`STOP_EXTRA` (at the
+    chain's near-optimal return) and :func:`~mfrl_bench.spec.hold_extra`.
 
     Args:
-        trial: The trial being run (its evaluation settings and extras).
+        trial: The trial being run.
         chain: The chain the learner acts in: the only source of sample counts.
-        act: The greedy action for a top-level observation (``None``: the calling learner's
-            ``predict(obs, deterministic=True)``); an agent that switches levels itself is
-            evaluated with its best non-switching action at the top this way.
+        act: As `GreedyEvaluation` takes it (``None``: the learner's ``predict``).
 
-    Attributes:
-        records: One dict per evaluation: ``step`` (samples, all levels), ``top``, ``samples``
-            (per level), ``greedy_return``, ``value`` (``V(s0)``, NaN for a learner without
-            one), ``wall`` and the trial's extras (``std_map``; ``sum_v`` and ``mean_std``).
+    Raises:
+        ValueError: With :data:`STOP_EXTRA` on a chain without a reference return.
     """
-
-    def __init__(
-        self,
-        trial: Trial,
-        chain: MultiFidelityEnv,
-        act: Callable[[Any], Any] | None = None,
-    ) -> None:
-        super().__init__()
-        self.trial = trial
-        self.chain = chain
-        self.act = act
-        self.top = chain.n_fidelities - 1
-        eval_env = gym.make(trial.env_id, **trial.env_kwargs)
-        self.eval_env = PinnedFidelity(eval_env, self.top)
-        self.s0 = self.eval_env.reset(seed=trial.seed + 10_000)[0]
-        self.records: list[dict[str, Any]] = []
-        self.probes = self._probe_states(eval_env) if "levels" in trial.extras else None
-        self.stop_return = self._stop_return(eval_env) if STOP_EXTRA in trial.extras else None
-        self.reached: dict[str, Any] | None = None
-        self.hold = parse_hold(trial.extras)
-        self.start = time.perf_counter()
-        self._last = -1
-
-    @staticmethod
-    def _stop_return(env: gym.Env) -> float:
-        """The near-optimal return of a chain that has a reference (`mf_gym.GeneratedChain`)."""
-        reference = getattr(env.unwrapped, "reference", None)
-        if not callable(reference):
-            raise ValueError(
-                f"the {STOP_EXTRA!r} extra needs a chain with a reference return "
-                f"(mf_gym.random_chain), got {type(env.unwrapped).__name__}"
-            )
-        return float(reference().near_optimal)
-
-    def _probe_states(self, env: gym.Env) -> Any:
-        """The paper's probe grid (`probe_grid`; at most ``trial.max_probes`` of it, evenly
-        spaced); where it does not apply, observations of a seeded random walk at the lowest
-        level, shape ``(N_PROBES, d)``."""
-        grid = probe_grid(env.observation_space)
-        if grid is not None:
-            limit = self.trial.max_probes
-            if limit is not None and limit < len(grid):
-                return grid[np.linspace(0, len(grid) - 1, max(int(limit), 1)).round().astype(int)]
-            return grid
-        seed = self.trial.seed
-        rng = np.random.default_rng(seed)
-        obs, _ = env.reset(seed=seed + 20_000, options={"fidelity": 0})
-        n_actions = int(env.action_space.n)  # type: ignore[attr-defined]
-        out = []
-        for _ in range(N_PROBES):
-            out.append(np.asarray(obs, dtype=np.float64))
-            obs, _, term, trunc, _ = env.step(int(rng.integers(n_actions)))
-            if term or trunc:
-                obs, _ = env.reset(options={"fidelity": 0})
-        return np.stack(out)
-
-    def _env_action(self, action: Any) -> Any:
-        """The learner's action as the evaluation level takes it: an ``int`` for ``Discrete``,
-        an array of the space's shape for ``Box`` (continuous-action learners such as MF-SAC)."""
-        if isinstance(self.eval_env.action_space, gym.spaces.Discrete):
-            return int(np.asarray(action))
-        space = self.eval_env.action_space
-        return np.asarray(action, dtype=space.dtype).reshape(space.shape)
-
-    def _greedy_return(self) -> float:
-        trial = self.trial
-        total = 0.0
-        for ep in range(trial.eval_episodes):
-            obs, _ = self.eval_env.reset(seed=trial.seed + 10_000 + ep)
-            t = 0
-            while True:
-                if self.act is not None:
-                    action = self.act(obs)
-                else:
-                    action, _ = self.model.predict(obs, deterministic=True)
-                obs, r, term, trunc, _ = self.eval_env.step(self._env_action(action))
-                total += float(r)
-                t += 1
-                cap = trial.eval_max_steps is not None and t >= trial.eval_max_steps
-                if term or trunc or cap:
-                    break
-        return total / trial.eval_episodes
-
-    def record(self) -> None:
-        """Evaluate now, unless nothing was sampled since the last evaluation."""
-        samples = np.asarray(self.chain.samples_per_fidelity, dtype=np.int64)
-        if int(samples.sum()) == self._last:
-            return
-        if self.stop_return is not None and self.records:
-            # judged on top-level samples: the policy is only checked again once it has new ones
-            if int(samples[self.top]) == self.records[-1]["top"]:
-                return
-        self._last = int(samples.sum())
-        # the learner that calls back: a baseline's inner learner (GPQ, DQN) for a baseline
-        model = self.model
-        learner = model if isinstance(model, MultiFidelityAlgorithm) else None
-        rec: dict[str, Any] = {
-            "step": int(samples.sum()),
-            "top": int(samples[self.top]),
-            "samples": samples.tolist(),
-            "greedy_return": self._greedy_return(),
-            "value": float(learner.value(self.s0)) if learner is not None else np.nan,
-            "wall": time.perf_counter() - self.start,
-        }
-        extras = self.trial.extras
-        if "std_map" in extras and isinstance(model, ModelBasedAlgorithm):
-            rec["std_map"] = np.asarray(model.std_table()).mean(axis=1)
-        if "levels" in extras and learner is not None:
-            stats = learner.level_stats(self.probes)
-            rec["sum_v"] = [float(x) for x in stats["sum_v"]]
-            rec["mean_std"] = [float(x) for x in stats["mean_std"]]
-        self.records.append(rec)
-        if self.stop_return is not None and self.reached is None:
-            if rec["greedy_return"] >= self.stop_return:
-                self.reached = rec
-
-    def checkpoint_state(self) -> dict[str, Any]:
-        """What a resumed run needs to go on evaluating as this one would (records so far)."""
-        return {
-            "records": list(self.records),
-            "last": self._last,
-            "reached": self.reached,
-            "elapsed": time.perf_counter() - self.start,
-        }
-
-    def restore_state(self, state: dict[str, Any]) -> None:
-        """Take over what `checkpoint_state` returned (a run resumed from a checkpoint)."""
-        self.records = list(state["records"])
-        self._last = int(state["last"])
-        self.reached = state["reached"]
-        self.start = time.perf_counter() - float(state["elapsed"])
-
-    def _held(self) -> bool:
-        """Whether the hold extra's last ``checks`` evaluations all reached its target."""
-        if self.hold is None:
-            return False
-        target, checks = self.hold
-        last = self.records[-checks:]
-        return len(last) == checks and all(r["greedy_return"] >= target for r in last)
-
-    def _on_training_start(self) -> None:
-        if not self.records:
-            self.record()
-
-    def _on_step(self) -> bool:
-        samples = np.asarray(self.chain.samples_per_fidelity)
-        if int(samples.sum()) % self.trial.eval_every == 0:
-            self.record()
-        if self.reached is not None or self._held():
-            return False
-        top_steps = self.trial.top_steps
-        return not (top_steps is not None and samples[self.top] >= top_steps)
+    eval_env = gym.make(trial.env_id, **trial.env_kwargs)
+    return GreedyEvaluation(
+        chain,
+        eval_env,
+        eval_every=trial.eval_every,
+        n_eval_episodes=trial.eval_episodes,
+        seed=trial.seed + 10_000,
+        max_steps=trial.eval_max_steps,
+        act=act,
+        top_steps=trial.top_steps,
+        probes=probe_states(trial, eval_env) if "levels" in trial.extras else None,
+        std_map="std_map" in trial.extras,
+        stop_return=_stop_return(eval_env) if STOP_EXTRA in trial.extras else None,
+        hold=parse_hold(trial.extras),
+    )
 
 
 class SwitchLog(BaseCallback):

@@ -21,7 +21,7 @@ baseline's comes with a paired percentile bootstrap CI over seeds
 ([`bootstrap_ratio`][mfrl_bench.tables.bootstrap_ratio]).
 
 **MF-SAC** (Box actions, PendulumMF) runs outside ``mfrl reproduce``: the greedy evaluation of
-[`GreedyEvaluation`][mfrl_bench.callbacks.GreedyEvaluation] casts an action to an
+[`GreedyEvaluation`][mf_agents.common.callbacks.GreedyEvaluation] casts an action to an
 ``int``, which a ``Box`` chain refuses. ``python -m mfrl_bench.deep sac`` runs its
 trials with the same learners and budgets through :func:`run_reward_trial` (the per-step reward
 of the real samples, no greedy evaluation) and writes the same tables.

@@ -2,7 +2,7 @@
 
 :func:`run_trial` is what every backend executes: picklable input, plain arrays and records out,
 the same output for the same trial (wall-clock times aside). While the learner learns, a
-:class:`~mfrl_bench.callbacks.GreedyEvaluation` callback runs its greedy policy on a
+:class:`~mf_agents.common.callbacks.GreedyEvaluation` callback runs its greedy policy on a
 separate copy of the chain pinned at the top level every ``eval_every`` samples (those samples
 are not counted) and records the return, ``V(s0)``, the samples per level and, when asked,
 per-level statistics of the models; :class:`TopRewards` records the reward of every real sample.
@@ -22,7 +22,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
-from mfrl_bench.callbacks import GreedyEvaluation, SwitchLog, switch_record
+from mfrl_bench.callbacks import SwitchLog, switch_record, trial_evaluation
 from mfrl_bench.registry import INNER_DEFAULTS, check_chain, inner_learner, learner_spec
 from mfrl_bench.spec import Experiment, Result, Trial, UsageError
 
@@ -329,7 +329,7 @@ def _run(trial: Trial, out_dir: str | None, checkpoint_every: int | None, resume
         env = _find_wrapper(_learner_env(model), TopRewards)
     chain = env.unwrapped
     assert isinstance(chain, mf_gym.MultiFidelityEnv)
-    evaluation = GreedyEvaluation(trial, chain, act=_top_action(model, chain.n_fidelities - 1))
+    evaluation = trial_evaluation(trial, chain, act=_top_action(model, chain.n_fidelities - 1))
     done_before = 0.0
     if restored is not None:
         evaluation.restore_state(restored.extra["evaluation"])

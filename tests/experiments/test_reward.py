@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import mf_gym
-from mfrl_bench.callbacks import GreedyEvaluation, probe_grid
+from mfrl_bench.callbacks import probe_grid, trial_evaluation
 from mfrl_bench.model_free import (
     LEVEL_SHARE,
     LEVEL_WINDOW,
@@ -215,18 +215,18 @@ def test_probe_grid_is_the_papers_on_seven_beams_and_sectors_on_more() -> None:
 
 def test_levels_extra_uses_the_paper_probes_on_lasernav_and_a_walk_elsewhere() -> None:
     lasernav = gym.make("mf_gym/LaserNav-v0").unwrapped
-    ev = GreedyEvaluation(
+    ev = trial_evaluation(
         Trial("t", "gpq-mfrl", "mf_gym/LaserNav-v0", 10, 0, extras=("levels",)), lasernav
     )
     assert ev.probes is not None and ev.probes.shape == (2187, 7)
-    few = GreedyEvaluation(
+    few = trial_evaluation(
         Trial("t", "gpq-mfrl", "mf_gym/LaserNav-v0", 10, 0, extras=("levels",), max_probes=27),
         lasernav,
     )
     assert few.probes.shape == (27, 7)
     np.testing.assert_array_equal(few.probes[[0, -1]], ev.probes[[0, -1]])  # spread over all
     walk = gym.make("mf_gym/GridNav-v0").unwrapped
-    ev = GreedyEvaluation(
+    ev = trial_evaluation(
         Trial("t", "gpq-mfrl", "mf_gym/GridNav-v0", 10, 0, extras=("levels",)), walk
     )
     assert ev.probes is not None and ev.probes.shape[0] == 32
