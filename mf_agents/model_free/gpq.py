@@ -24,7 +24,12 @@ from mf_agents.common.base import MultiFidelityAlgorithm
 from mf_agents.common.validation import check_finite
 from mf_agents.gp import SEKernel
 from mf_agents.model_free.fitting import KernelFitting, fit_on_returns
-from mf_agents.model_free.options import OPTIONS, options_from_archive, resolve_parts
+from mf_agents.model_free.options import (
+    OPTIONS,
+    options_from_archive,
+    resolve_parts,
+    with_options,
+)
 from mf_agents.model_free.q_functions import QFunctionKind, QSetting, values_unknown_by_prior
 from mf_agents.model_free.scales import QScale, RewardScale, reach_factor
 
@@ -237,6 +242,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
         True
     """
 
+    @with_options
     def __init__(
         self,
         env: gym.Env | str | None,

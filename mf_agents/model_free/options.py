@@ -30,7 +30,9 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import fields
+import inspect
+from collections.abc import Callable
+from dataclasses import MISSING, fields
 from typing import Any
 
 from mf_agents.model_free.cross_fidelity import CrossFidelityGPs
@@ -39,7 +41,13 @@ from mf_agents.model_free.level_gps import LevelGPs
 from mf_agents.model_free.q_functions import QFunctionKind
 from mf_agents.model_free.scales import RewardScale
 
-__all__ = ["OPTIONS", "options_from_archive", "parts_from_options", "resolve_parts"]
+__all__ = [
+    "OPTIONS",
+    "options_from_archive",
+    "parts_from_options",
+    "resolve_parts",
+    "with_options",
+]
 
 #: The flat keywords of one GP per level (`LevelGPs`' fields).
 GP_OPTIONS = tuple(f.name for f in fields(LevelGPs))
@@ -47,6 +55,8 @@ GP_OPTIONS = tuple(f.name for f in fields(LevelGPs))
 CROSS_OPTIONS = tuple(f.name for f in fields(CrossFidelityGPs))
 #: The flat keywords of the fitting schedule, by `KernelFitting` field.
 FIT_OPTIONS = {"hyperparameters": "mode", "fit_samples": "samples", "fit_fidelity": "fidelity"}
+#: ``fit_every``: `KernelFitting`'s ``every``.
+FIT_EVERY = ("fit_every", "every")
 #: The flat keywords of the reward scale (`RewardScale`' fields).
 SCALE_OPTIONS = ("reward_range", "reward_probe", "q_init", "sigma_th", "sigma_sum_th")
 #: Every flat keyword `parts_from_options` takes.
@@ -219,3 +229,39 @@ def options_from_archive(state: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
 def _refuse(given: dict[str, Any], where: str) -> None:
     if given:
         raise ValueError(f"{', '.join(sorted(given))}: not used {where}")
+
+
+def with_options(init: Callable[..., Any]) -> Callable[..., Any]:
+    """``init`` with the flat keywords in its signature (keyword-only, after its own), so that
+    ``inspect.signature`` lists what it takes: the command line's ``--param`` checks names
+    and kinds against it. Each keyword has the default and annotation of the part's field it
+    sets (``cross_fidelity``: ``bool``, ``False``); ``init`` itself is unchanged.
+    """
+    own = inspect.signature(init)
+    fitting = dict(FIT_OPTIONS.items() | {FIT_EVERY})
+    by_name: dict[str, inspect.Parameter] = {}
+    for part, names in (
+        (LevelGPs, {n: n for n in GP_OPTIONS}),
+        (CrossFidelityGPs, {n: n for n in CROSS_OPTIONS}),
+        (KernelFitting, fitting),
+        (RewardScale, {n: n for n in SCALE_OPTIONS}),
+    ):
+        field_of = {f.name: f for f in fields(part)}
+        for name, field_name in names.items():
+            f = field_of[field_name]
+            default = None if f.default is MISSING else f.default
+            by_name.setdefault(
+                name,
+                inspect.Parameter(
+                    name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=f.type
+                ),
+            )
+    by_name["cross_fidelity"] = inspect.Parameter(
+        "cross_fidelity", inspect.Parameter.KEYWORD_ONLY, default=False, annotation="bool"
+    )
+    params = list(own.parameters.values())
+    tail = [p for p in params if p.kind is p.VAR_KEYWORD]
+    head = [p for p in params if p.kind is not p.VAR_KEYWORD]
+    extra = [by_name[n] for n in sorted(by_name) if n not in own.parameters]
+    init.__signature__ = own.replace(parameters=[*head, *extra, *tail])  # type: ignore[attr-defined]
+    return init
