@@ -25,6 +25,7 @@ import numpy as np
 
 from mfrl_bench.convergence import convergence_index, trial_convergence
 from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mfrl_bench.settings import hyperparams
 from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
@@ -39,19 +40,13 @@ from mfrl_bench.tables import (
 
 __all__ = ["CROSS_CHAINS", "EXPERIMENTS", "VARIANTS", "cross_fidelity_trials"]
 
-#: Variant name → learner parameters over the defaults.
-VARIANTS: dict[str, dict[str, Any]] = {
-    "paper": {},
-    "cross": {"cross_fidelity": True},
-    "cost": {"cost_aware": True},
-    "cross+cost": {"cross_fidelity": True, "cost_aware": True},
-}
+_SETTINGS = hyperparams("cross_fidelity")
+#: Variant name → learner parameters over the defaults (``hyperparams/cross_fidelity.yml``).
+VARIANTS: dict[str, dict[str, Any]] = _SETTINGS["variants"]
 
-#: GridNav3's pybullet level moves about 0.94 cells a step, with lag: the default kernel (length
-#: scale 2.5) smooths its wall hits over whole corridors, the learner settles at the top on a
-#: model with no way to the goal and spends most of its budget there (measured: 5435 of 6000
-#: samples at the top, greedy return 0 throughout), so GridNav3 keeps the short kernel.
-_SHORT_KERNEL: dict[str, Any] = {"kernel_lengthscale": 0.7, "sigma_th": 0.3, "sigma_sum_th": 1.0}
+#: GridNav3's short kernel (``hyperparams/cross_fidelity.yml`` says why: with the default one
+#: the learner settles at the top on a model with no way to the goal).
+_SHORT_KERNEL: dict[str, Any] = _SETTINGS["short_kernel"]
 
 #: Chain id → (learner, budget over all levels, greedy-evaluation cap per episode, parameters).
 CROSS_CHAINS: dict[str, tuple[str, int, int | None, dict[str, Any]]] = {

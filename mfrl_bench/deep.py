@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from mfrl_bench.plotting import save, shaded, subplots, write_csv, write_summary
+from mfrl_bench.settings import hyperparams
 from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
@@ -71,32 +72,14 @@ __all__ = [
 #: row's final level.
 LEVEL_SHARE = 0.9
 
+_SETTINGS = hyperparams("deep")
 #: DQN settings of every DQN row and of MF-DQN (whose defaults they are): 64x64 networks,
 #: Adam 1e-3, batches of 64 every 4 samples after 200, a target copy every 250 samples,
-#: ε from 1 to 0.05 over the first 20 % of the budget, γ = 0.99.
-DQN_SETTINGS: dict[str, Any] = {
-    "learning_rate": 1e-3,
-    "batch_size": 64,
-    "buffer_size": 20_000,
-    "learning_starts": 200,
-    "train_freq": 4,
-    "target_update_interval": 250,
-    "exploration_fraction": 0.2,
-    "exploration_final_eps": 0.05,
-    "gamma": 0.99,
-    "policy_kwargs": {"net_arch": [64, 64]},
-}
+#: ε from 1 to 0.05 over the first 20 % of the budget, γ = 0.99 (``hyperparams/deep.yml``).
+DQN_SETTINGS: dict[str, Any] = _SETTINGS["dqn"]
 #: SAC settings of every SAC row and of MF-SAC: 64x64 networks, Adam 1e-3, a batch of 64 every
-#: sample after 200, τ = 0.005, automatic entropy, γ = 0.99.
-SAC_SETTINGS: dict[str, Any] = {
-    "learning_rate": 1e-3,
-    "batch_size": 64,
-    "buffer_size": 20_000,
-    "learning_starts": 200,
-    "train_freq": 1,
-    "gamma": 0.99,
-    "policy_kwargs": {"net_arch": [64, 64]},
-}
+#: sample after 200, τ = 0.005, automatic entropy, γ = 0.99 (``hyperparams/deep.yml``).
+SAC_SETTINGS: dict[str, Any] = _SETTINGS["sac"]
 
 
 @dataclass(frozen=True)

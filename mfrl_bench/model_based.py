@@ -23,6 +23,7 @@ import numpy as np
 from mfrl_bench.convergence import trial_convergence
 from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
 from mfrl_bench.registry import VALUE_TOP, VALUE_TOTAL
+from mfrl_bench.settings import hyperparams
 from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
@@ -41,14 +42,15 @@ __all__ = ["EXPERIMENTS", "FITTED", "GRIDNAV", "PAPER", "value_analyse", "value_
 
 GRIDNAV = "mf_gym/GridNav-v0"
 
+_GPVI = hyperparams("gpvi")
 #: GP-VI-MFRL's options for the paper's Algorithm 1 (`mf_agents.model_based.gpvi.PAPER_ALGORITHM`,
-#: written out here so that listing the experiments imports no learner).
-PAPER: dict[str, Any] = {"self_correcting": False, "fit_kernel": False}
+#: written out in ``hyperparams/gpvi.yml`` so that listing the experiments imports no learner).
+PAPER: dict[str, Any] = _GPVI["paper"]
 #: The label suffix of the paper's variant where an experiment runs both.
 PAPER_LABEL = "paper"
 #: GP-VI-MFRL's former defaults, beyond the paper: kernels fitted from data and knowledge that
 #: corrects itself (`mf_agents.model_based.gpvi.FITTED_SELF_CORRECTING`), run beside the defaults.
-FITTED: dict[str, Any] = {"self_correcting": True, "fit_kernel": True}
+FITTED: dict[str, Any] = _GPVI["fitted"]
 #: The label suffix of that variant.
 FITTED_LABEL = "fitted"
 

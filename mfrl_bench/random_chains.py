@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from mfrl_bench import plotting
+from mfrl_bench.settings import hyperparams
 from mfrl_bench.spec import Experiment, Result, Trial
 
 __all__ = [
@@ -54,35 +55,10 @@ EVAL_EVERY = 25
 #: Greedy episodes per check.
 EVAL_EPISODES = 3
 
-#: GP-VI-MFRL's defaults until 2026-12-22 (`mf_agents.model_based.gpvi.FITTED_SELF_CORRECTING`,
-#: written out so that listing the experiments imports no learner).
-_FITTED = {"self_correcting": True, "fit_kernel": True}
-#: The learners by label: (command-line learner, parameters).
+#: The learners by label: (command-line learner, parameters), in the tables' order
+#: (``hyperparams/random_chains.yml``, whose comments say what each row is for).
 LEARNERS: dict[str, tuple[str, dict[str, Any]]] = {
-    # GP-VI-MFRL's defaults are the paper's Algorithm 1; its former defaults beside them
-    "GP-VI-MFRL": ("gpvi-mfrl", {}),
-    "GP-VI": ("gpvi", {}),
-    "GP-VI-MFRL (fitted, self-correcting)": ("gpvi-mfrl", dict(_FITTED)),
-    "GP-VI (fitted, self-correcting)": ("gpvi", dict(_FITTED)),
-    "GP-VI-MFRL (cross-fidelity)": ("gpvi-mfrl", {"cross_fidelity": True}),
-    # the two former defaults one at a time (ablations, not in PAIRS)
-    "GP-VI-MFRL (fitted kernel)": ("gpvi-mfrl", {"fit_kernel": True}),
-    "GP-VI-MFRL (self-correcting)": ("gpvi-mfrl", {"self_correcting": True}),
-    "GPQ-MFRL": ("gpq-mfrl", {}),
-    "GPQ": ("gpq", {}),
-    # Algorithm 2 as published: the constant prior (and the paper's up rule, the default)
-    "GPQ-MFRL (paper)": ("gpq-mfrl", {"prior_from_below": False}),
-    # up once a level has settled (chosen on the tuning chains, not confirmed held out)
-    "GPQ-MFRL (settled)": ("gpq-mfrl", {"up_when_settled": True}),
-    "GPQ-MFRL (cross-fidelity)": ("gpq-mfrl", {"cross_fidelity": True}),
-    # ablations of GPQ-MFRL's defaults
-    "GPQ-MFRL (paper targets)": ("gpq-mfrl", {"known_targets": False}),
-    "GPQ-MFRL (width kernel)": ("gpq-mfrl", {"reach_samples": None}),
-    # the up rule the settled test was chosen against on the tuning chains (not in PAIRS)
-    "GPQ-MFRL (window 20)": ("gpq-mfrl", {"window": 20}),
-    # the deep family (not in PAIRS by default: see DEEP_PAIRS)
-    "MF-DQN": ("mf-dqn", {}),
-    "Direct DQN": ("direct", {"learner": "dqn"}),
+    label: (row["learner"], row["params"]) for label, row in hyperparams("random_chains").items()
 }
 
 #: (multi-fidelity label, single-level label) per comparison.

@@ -20,6 +20,7 @@ from typing import Any
 
 from mf_agents.registry import LEARNERS as _LIBRARY
 from mf_gym.suite import SUITE as _SUITE
+from mfrl_bench.settings import hyperparams
 from mfrl_bench.spec import Experiment, UnknownNameError, UsageError
 
 __all__ = [
@@ -183,25 +184,13 @@ _INNER: dict[str, LearnerSpec] = {
     ),
 }
 
+#: Defaults of each inner learner, under the user's parameters (``hyperparams/inner.yml``).
+INNER_DEFAULTS: dict[str, dict[str, Any]] = hyperparams("inner")
 #: DQN settings for short budgets (the SB3 defaults wait 100 samples and explore for 10%).
-DQN_DEFAULTS: dict[str, Any] = {
-    "learning_starts": 50,
-    "buffer_size": 20_000,
-    "exploration_fraction": 0.3,
-}
-
-#: PPO settings for short budgets: SB3's default rollout of 2048 steps would update a policy
-#: only a few times in a few thousand samples; 256-step rollouts in minibatches of 64 update
-#: it every 256 samples (4 epochs each), with a little entropy bonus to keep exploring.
-PPO_DEFAULTS: dict[str, Any] = {
-    "n_steps": 256,
-    "batch_size": 64,
-    "n_epochs": 4,
-    "ent_coef": 0.01,
-}
-
-#: Defaults of each inner learner, under the user's parameters.
-INNER_DEFAULTS: dict[str, dict[str, Any]] = {"dqn": DQN_DEFAULTS, "ppo": PPO_DEFAULTS}
+DQN_DEFAULTS: dict[str, Any] = INNER_DEFAULTS["dqn"]
+#: PPO settings for short budgets: 256-step rollouts in minibatches of 64, 4 epochs each, a
+#: little entropy bonus (``hyperparams/inner.yml`` says why).
+PPO_DEFAULTS: dict[str, Any] = INNER_DEFAULTS["ppo"]
 
 
 def inner_learner(name: str) -> LearnerSpec:

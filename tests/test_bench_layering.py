@@ -128,3 +128,25 @@ def test_spec_is_the_benchmarks_leaf() -> None:
     path = ROOT / BENCH / "spec.py"
     names = imported_modules(path, BENCH)
     assert not {n for n in names if n.split(".")[0] in (BENCH, *LIBRARY)}
+
+
+def test_settings_files_are_package_data_and_read_back() -> None:
+    import tomllib
+
+    from mfrl_bench.settings import available, hyperparams
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    globs = config["tool"]["setuptools"]["package-data"][BENCH]
+    files = sorted((ROOT / BENCH / "hyperparams").glob("*.yml"))
+    assert files and all(any(f.match(f"{BENCH}/{g}") for g in globs) for f in files)
+    assert available() == [f.stem for f in files]
+    settings = hyperparams("deep")
+    settings["dqn"]["policy_kwargs"]["net_arch"].append(1)  # a copy: the next read is intact
+    assert hyperparams("deep")["dqn"]["policy_kwargs"]["net_arch"] == [64, 64]
+
+
+def test_an_unknown_settings_file_lists_the_files() -> None:
+    from mfrl_bench.settings import hyperparams
+
+    with pytest.raises(KeyError, match="no settings file 'dqn'; choose from: cross_fidelity, deep"):
+        hyperparams("dqn")
