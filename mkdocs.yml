@@ -30,6 +30,7 @@ nav:
       - GPQ-MFRL: learners/gpq-mfrl.md
       - GPQ: learners/gpq.md
       - MF-DQN and MF-SAC: learners/mf-dqn.md
+      - MF-PPO: learners/mf-ppo.md
       - Direct, Frozen, Transferred: learners/baselines.md
       - Write your own learner: learners/your-own.md
   - Tutorials:

@@ -186,6 +186,14 @@ LEARNERS: dict[str, Learner] = {
             actions=("Box",),
         ),
         Learner(
+            "mf-ppo",
+            "mf_agents.deep.mfppo:MFPPO",
+            "deep",
+            "MF-PPO: SB3's PPO up the chain, a control variate from paired cheap episodes",
+            "learners/mf-ppo.md",
+            actions=("Discrete", "Box"),
+        ),
+        Learner(
             "tabular-q-mfrl",
             "mf_agents.model_free.tabular_q:TabularQMFRL",
             "model-free",
