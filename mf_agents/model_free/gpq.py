@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from mf_agents.common.base import MultiFidelityAlgorithm
+from mf_agents.common.protocols import QFunctionFactory
 from mf_agents.common.validation import check_finite
 from mf_agents.gp import SEKernel
 from mf_agents.model_free.fitting import KernelFitting, fit_on_returns
@@ -246,7 +247,7 @@ class GPQMFRL(MultiFidelityAlgorithm):
     def __init__(
         self,
         env: gym.Env | str | None,
-        q_function: QFunctionKind | Any = None,
+        q_function: QFunctionKind | QFunctionFactory | None = None,
         fitting: KernelFitting | None = None,
         reward_scale: RewardScale | None = None,
         window: int = 5,
