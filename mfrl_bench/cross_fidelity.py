@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from mfrl_bench.convergence import convergence_index, trial_convergence
+from mfrl_bench.grid import Row, trial_grid
 from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
 from mfrl_bench.settings import hyperparams
 from mfrl_bench.spec import Experiment, Trial
@@ -80,28 +81,24 @@ def cross_fidelity_trials(
     variants: Sequence[str] = tuple(VARIANTS),
 ) -> list[Trial]:
     """Every (chain, variant, seed) trial; labels are ``"<chain> <variant>"``."""
-    trials = []
+    rows = []
     for env_id in chains:
         learner, budget, cap, chain_params = CROSS_CHAINS[env_id]
         every = 100
         if smoke:
             budget, every, cap = _SMOKE
-        for variant in variants:
-            for s in seeds:
-                trials.append(
-                    Trial(
-                        "cross-fidelity",
-                        learner,
-                        env_id,
-                        budget,
-                        s,
-                        params={**_params(chain_params), **VARIANTS[variant]},
-                        label=f"{_short(env_id)} {variant}",
-                        eval_every=every,
-                        eval_max_steps=cap,
-                    )
-                )
-    return trials
+        rows += [
+            Row(
+                learner,
+                env_id,
+                budget,
+                f"{_short(env_id)} {variant}",
+                {**_params(chain_params), **VARIANTS[variant]},
+                {"eval_every": every, "eval_max_steps": cap},
+            )
+            for variant in variants
+        ]
+    return trial_grid("cross-fidelity", rows, seeds)
 
 
 def _costs(env_id: str) -> Any:

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from mfrl_bench.grid import chain_rows, trial_grid
 from mfrl_bench.plotting import save, shaded, subplots, write_csv, write_summary
 from mfrl_bench.settings import hyperparams
 from mfrl_bench.spec import Experiment, Trial
@@ -207,25 +208,12 @@ def _trials(
     experiment: str,
     smoke: bool = False,
 ) -> list[Trial]:
-    trials = []
+    rows = []
     for env_id, b in budgets.items():
-        for label, learner, steps, params, top in _rows(env_id, b, family, smoke):
-            for s in list(seeds)[: b.seeds]:
-                trials.append(
-                    Trial(
-                        experiment,
-                        learner,
-                        env_id,
-                        steps,
-                        s,
-                        params=params,
-                        label=f"{_label(env_id)}: {label}",
-                        top_steps=top,
-                        eval_every=b.eval_every,
-                        eval_max_steps=b.eval_max_steps,
-                    )
-                )
-    return trials
+        settings = {"eval_every": b.eval_every, "eval_max_steps": b.eval_max_steps}
+        table = _rows(env_id, b, family, smoke)
+        rows += chain_rows(env_id, _label(env_id), table, settings, b.seeds)
+    return trial_grid(experiment, rows, seeds)
 
 
 def _deep_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:

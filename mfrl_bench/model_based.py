@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from mfrl_bench.convergence import trial_convergence
+from mfrl_bench.grid import Row, trial_grid
 from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
 from mfrl_bench.registry import VALUE_TOP, VALUE_TOTAL
 from mfrl_bench.settings import hyperparams
@@ -61,7 +62,8 @@ PAPER_MODEL_BASED = "up to 40% fewer real samples than the baselines"
 # ---------------------------------------------------------------------- switching
 def _switching_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     steps = 150 if smoke else 3000
-    return [Trial("switching", "gpvi-mfrl", GRIDNAV, steps, seeds[0], params=PAPER, eval_every=50)]
+    row = Row("gpvi-mfrl", GRIDNAV, steps, params=PAPER, settings={"eval_every": 50}, seeds=1)
+    return trial_grid("switching", [row], seeds)
 
 
 def _switching_analyse(results: Sequence[Result], out: Path) -> list[str]:
@@ -122,18 +124,9 @@ def _switching_analyse(results: Sequence[Result], out: Path) -> list[str]:
 # ---------------------------------------------------------------------- heatmap
 def _heatmap_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     steps = 150 if smoke else 3000
-    return [
-        Trial(
-            "heatmap",
-            "gpvi-mfrl",
-            GRIDNAV,
-            steps,
-            seeds[0],
-            params=PAPER,
-            eval_every=50,
-            extras=("std_map",),
-        )
-    ]
+    settings = {"eval_every": 50, "extras": ("std_map",)}
+    row = Row("gpvi-mfrl", GRIDNAV, steps, params=PAPER, settings=settings, seeds=1)
+    return trial_grid("heatmap", [row], seeds)
 
 
 def _heatmap_analyse(results: Sequence[Result], out: Path) -> list[str]:
@@ -207,22 +200,19 @@ GOAL_RETURN = 95.0
 def _fidelity_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     # GP-VI-MFRL reaches GridNav's goal after about 640 samples without noise, more with noise
     steps, noises = (150, NOISES[::2]) if smoke else (4000, NOISES)
-    return [
-        Trial(
-            "fidelity",
+    rows = [
+        Row(
             "gpvi-mfrl",
             GRIDNAV,
             steps,
-            s,
-            env_kwargs={"noise": x},
-            params=params,
-            label=f"{prefix}noise={x}",
-            eval_every=50 if smoke else 100,
+            f"{prefix}noise={x}",
+            params,
+            {"env_kwargs": {"noise": x}, "eval_every": 50 if smoke else 100},
         )
         for prefix, params in (("", {}), (f"{FITTED_LABEL}, ", FITTED))
         for x in noises
-        for s in seeds
     ]
+    return trial_grid("fidelity", rows, seeds)
 
 
 def _sweep_figure(
@@ -317,21 +307,19 @@ def _thresholds_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     steps = 120 if smoke else 1000
     sig = SIGMA_TH[::3] if smoke else SIGMA_TH
     sums = SIGMA_SUM_TH[::3] if smoke else SIGMA_SUM_TH
-    return [
-        Trial(
-            "thresholds",
+    rows = [
+        Row(
             "gpvi-mfrl",
             GRIDNAV,
             steps,
-            s,
-            params={**PAPER, "sigma_th": a, "sigma_sum_th": b},
-            label=f"sigma_th={a},sigma_sum_th={b}",
-            eval_every=100,
+            f"sigma_th={a},sigma_sum_th={b}",
+            {**PAPER, "sigma_th": a, "sigma_sum_th": b},
+            {"eval_every": 100},
         )
         for b in sums
         for a in sig
-        for s in seeds
     ]
+    return trial_grid("thresholds", rows, seeds)
 
 
 def _thresholds_analyse(results: Sequence[Result], out: Path) -> list[str]:
@@ -391,29 +379,23 @@ def value_trials(
     if smoke:
         top, total = 60, 200
     every = 20 if smoke else 100
-    trials = []
     runs: list[tuple[str, dict[str, Any], str]] = [(learner, {}, "") for learner in VALUE_LEARNERS]
     runs.insert(2, ("rmax-mfrl", {"m": 2}, "rmax-mfrl m=2"))  # is a pair known after one visit?
     # the former defaults (fitted kernels, self-correction) beside the defaults (the paper's)
     runs.insert(1, ("gpvi-mfrl", FITTED, f"gpvi-mfrl {FITTED_LABEL}"))
     runs.insert(5, ("gpvi", FITTED, f"gpvi {FITTED_LABEL}"))
-    for learner, params, label in runs:
-        mf = learner.endswith("-mfrl")
-        for s in seeds:
-            trials.append(
-                Trial(
-                    name,
-                    learner,
-                    GRIDNAV,
-                    total if mf else top,
-                    s,
-                    params=params,
-                    label=label,
-                    top_steps=top if mf else None,
-                    eval_every=every,
-                )
-            )
-    return trials
+    rows = [
+        Row(
+            learner,
+            GRIDNAV,
+            total if learner.endswith("-mfrl") else top,
+            label,
+            params,
+            {"top_steps": top if learner.endswith("-mfrl") else None, "eval_every": every},
+        )
+        for learner, params, label in runs
+    ]
+    return trial_grid(name, rows, seeds)
 
 
 def value_analyse(results: Sequence[Result], out: Path, name: str = "value") -> list[str]:
@@ -489,11 +471,11 @@ GRIDNAV3 = "mf_gym/GridNav3-v0"
 def _gridnav3_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     """GP-VI-MFRL (``steps`` over the three levels) and GP-VI (``steps`` at the top), defaults."""
     steps, every = (60, 20) if smoke else (3000, 100)
-    return [
-        Trial("gridnav3", learner, GRIDNAV3, steps, s, eval_every=every)
+    rows = [
+        Row(learner, GRIDNAV3, steps, settings={"eval_every": every})
         for learner in ("gpvi-mfrl", "gpvi")
-        for s in seeds
     ]
+    return trial_grid("gridnav3", rows, seeds)
 
 
 def _gridnav3_analyse(results: Sequence[Result], out: Path) -> list[str]:
@@ -524,46 +506,18 @@ def _kernel_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     from mf_agents.gp import SEKernel
 
     top, total, kernels = (60, 200, KERNELS[::2]) if smoke else (1500, 6000, KERNELS)
+    settings = {"top_steps": top, "eval_every": 20 if smoke else 100}
     fixed = [
-        Trial(
-            "kernel",
-            "gpvi-mfrl",
-            GRIDNAV,
-            total,
-            s,
-            params={
-                **PAPER,
-                "kernel": SEKernel(ls, 1.0, 1e-2),
-                "sigma_th": th,
-                "sigma_sum_th": th_sum,
-            },
-            label=f"length scale {ls}, sigma_th {th}",
-            top_steps=top,
-            eval_every=20 if smoke else 100,
+        (
+            f"length scale {ls}, sigma_th {th}",
+            {**PAPER, "kernel": SEKernel(ls, 1.0, 1e-2), "sigma_th": th, "sigma_sum_th": th_sum},
         )
         for ls, th, th_sum in kernels
-        for s in seeds
     ]
     # the fitted kernel, with and without self-correction
-    fitted = [
-        Trial(
-            "kernel",
-            "gpvi-mfrl",
-            GRIDNAV,
-            total,
-            s,
-            params=params,
-            label=label,
-            top_steps=top,
-            eval_every=20 if smoke else 100,
-        )
-        for label, params in (
-            ("fitted, sigma_th 0.5", {"fit_kernel": True}),
-            ("fitted, self-correcting", FITTED),
-        )
-        for s in seeds
-    ]
-    return fixed + fitted
+    fitted = [("fitted, sigma_th 0.5", {"fit_kernel": True}), ("fitted, self-correcting", FITTED)]
+    rows = [Row("gpvi-mfrl", GRIDNAV, total, label, p, settings) for label, p in fixed + fitted]
+    return trial_grid("kernel", rows, seeds)
 
 
 def _kernel_csv_rows(

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from mfrl_bench.grid import Row, chain_rows, trial_grid
 from mfrl_bench.plotting import (
     on_grid,
     save,
@@ -189,26 +190,12 @@ def _reward_rows(
 
 
 def _reward_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
-    trials = []
+    rows = []
     for env_id, budgets in REWARD_BUDGETS.items():
         b = (_SMOKE_180 if env_id == LASERNAV180 else _SMOKE_BUDGETS) if smoke else budgets
-        for label, learner, steps, params, top in _reward_rows(env_id, b):
-            for s in seeds:
-                trials.append(
-                    Trial(
-                        "reward",
-                        learner,
-                        env_id,
-                        steps,
-                        s,
-                        params=params,
-                        label=f"{_chain_label(env_id)}: {label}",
-                        top_steps=top,
-                        eval_every=b.eval_every,
-                        eval_max_steps=b.eval_max_steps,
-                    )
-                )
-    return trials
+        settings = {"eval_every": b.eval_every, "eval_max_steps": b.eval_max_steps}
+        rows += chain_rows(env_id, _chain_label(env_id), _reward_rows(env_id, b), settings)
+    return trial_grid("reward", rows, seeds)
 
 
 def _row_name(label: str) -> str:
@@ -443,20 +430,13 @@ _SMOKE_PROBES = 27
 
 def _value_change_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     total, every = (150, 30) if smoke else (2000, 250)
-    return [
-        Trial(
-            "value-change",
-            "gpq-mfrl",
-            LASERNAV,
-            total,
-            s,
-            eval_every=every,
-            eval_max_steps=30 if smoke else 200,
-            extras=("levels",),
-            max_probes=_SMOKE_PROBES if smoke else None,
-        )
-        for s in seeds
-    ]
+    settings = {
+        "eval_every": every,
+        "eval_max_steps": 30 if smoke else 200,
+        "extras": ("levels",),
+        "max_probes": _SMOKE_PROBES if smoke else None,
+    }
+    return trial_grid("value-change", [Row("gpq-mfrl", LASERNAV, total, settings=settings)], seeds)
 
 
 def _value_change_analyse(results: Sequence[Result], out: Path) -> list[str]:

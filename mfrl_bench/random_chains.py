@@ -26,8 +26,9 @@ from typing import Any
 import numpy as np
 
 from mfrl_bench import plotting
+from mfrl_bench.grid import Row, trial_grid
 from mfrl_bench.settings import hyperparams
-from mfrl_bench.spec import Experiment, Result, Trial
+from mfrl_bench.spec import STOP_EXTRA, Experiment, Result, Trial
 
 __all__ = [
     "DEEP_PAIRS",
@@ -104,31 +105,25 @@ def chain_trials(
     top, total = (40, 80) if smoke else (TOP_BUDGET, TOTAL_BUDGET)
     if smoke:  # chains of neither set: a smoke run looks at no chain of the protocol
         base += SMOKE_OFFSET
-    out = []
     if labels is None:  # the learners of the pairs, in order
         labels = list(dict.fromkeys(label for pair in PAIRS for label in pair))
+    evaluation = {
+        "top_steps": top,
+        "eval_every": 10 if smoke else EVAL_EVERY,
+        "eval_episodes": 1 if smoke else EVAL_EPISODES,
+        "extras": (STOP_EXTRA,),
+    }
+    rows = []
     for i in range(n_chains):
         env_id, kwargs = chain_of(i, base)
         for label in labels:
             learner, params = LEARNERS[label]
             multi = learner.endswith("-mfrl") or learner.startswith("mf-")
-            out.append(
-                Trial(
-                    experiment,
-                    learner,
-                    env_id,
-                    total if multi else top,
-                    0,
-                    env_kwargs=kwargs,
-                    params=params,
-                    label=label,
-                    top_steps=top,
-                    eval_every=10 if smoke else EVAL_EVERY,
-                    eval_episodes=1 if smoke else EVAL_EPISODES,
-                    extras=("stop_near_optimal",),
-                )
-            )
-    return out
+            steps = total if multi else top
+            settings = {"env_kwargs": kwargs, **evaluation}
+            rows.append(Row(learner, env_id, steps, label, params, settings))
+    # one seed: the chain (seeded by its index) is what varies
+    return trial_grid(experiment, rows, [0])
 
 
 def _outcome(result: Result, near_optimal: float) -> tuple[bool, int]:

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from mfrl_bench.grid import Row, trial_grid
 from mfrl_bench.plotting import save, subplots, write_csv, write_summary
 from mfrl_bench.registry import INNER_DEFAULTS
 from mfrl_bench.spec import Experiment, Trial, hold_extra, parse_hold
@@ -240,34 +241,33 @@ def solve_trials(
     the ``mild`` chain and serves every chain of its task. ``smoke``: CartPole's mild chain, 60
     real samples, one-episode evaluations of at most 20 steps."""
     names = ["CartPole"] if smoke else list(tasks or SOLVE_SPECS)
-    trials = []
+    rows = []
     for name in names:
         n, _ = _task_settings(name)
-        extras = (hold_extra(target_of(name), HOLD),)
+        evaluation = {
+            "eval_every": 20 if smoke else max(n // EVALS_PER_BUDGET, 1),
+            "eval_episodes": 1 if smoke else EVAL_EPISODES,
+            "eval_max_steps": 20 if smoke else None,
+            "extras": (hold_extra(target_of(name), HOLD),),
+        }
         for chain, label, learner, steps, params, top in _rows(name, smoke):
             if (chains and label != "Direct" and chain not in chains) or (
                 learners and label not in learners
             ):
                 continue
-            for s in list(seeds)[: SOLVE_SPECS[name].seeds]:
-                trials.append(
-                    Trial(
-                        "solve",
-                        learner,
-                        CHAIN,
-                        steps,
-                        s,
-                        env_kwargs={"task": name, "chain": chain},
-                        params=params,
-                        label=f"{name} {chain}: {label}",
-                        top_steps=top,
-                        eval_every=20 if smoke else max(n // EVALS_PER_BUDGET, 1),
-                        eval_episodes=1 if smoke else EVAL_EPISODES,
-                        eval_max_steps=20 if smoke else None,
-                        extras=extras,
-                    )
+            settings = {"env_kwargs": {"task": name, "chain": chain}, "top_steps": top}
+            rows.append(
+                Row(
+                    learner,
+                    CHAIN,
+                    steps,
+                    f"{name} {chain}: {label}",
+                    params,
+                    {**settings, **evaluation},
+                    seeds=SOLVE_SPECS[name].seeds,
                 )
-    return trials
+            )
+    return trial_grid("solve", rows, seeds)
 
 
 def _experiment_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:

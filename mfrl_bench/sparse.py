@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from mfrl_bench.grid import Row, trial_grid
 from mfrl_bench.plotting import (
     save,
     shaded_ragged,
@@ -51,27 +52,24 @@ def label_of(fraction: float | None) -> str:
 
 def _trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     total, top, every = BUDGET[smoke]
-    return [
-        Trial(
-            "sparse",
+    settings = {"top_steps": top, "eval_every": every, "eval_max_steps": 30 if smoke else 50}
+    rows = [
+        Row(
             "gpq-mfrl",
             LASERNAV180,
             total,
-            s,
-            params={
+            label_of(f),
+            {
                 "inducing_fraction": f,
                 "refresh_every": REFIT_EVERY,
                 "hyperparameters": "online",
                 "fit_every": REFIT_EVERY,
             },
-            label=label_of(f),
-            top_steps=top,
-            eval_every=every,
-            eval_max_steps=30 if smoke else 50,
+            settings,
         )
         for f in FRACTIONS
-        for s in seeds
     ]
+    return trial_grid("sparse", rows, seeds)
 
 
 def middle_rewards(result: Result) -> np.ndarray:

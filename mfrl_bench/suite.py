@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from mfrl_bench.deep import DQN_SETTINGS, SAC_SETTINGS
+from mfrl_bench.grid import chain_rows, trial_grid
 from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
 from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
@@ -279,26 +280,15 @@ def _trials(
     seeds: Sequence[int],
     env_kwargs: dict[str, Any] | None = None,
 ) -> list[Trial]:
-    trials = []
+    rows = []
     for env_id, b in budgets.items():
-        for label, learner, steps, params, top in _rows(env_id, b):
-            for s in list(seeds)[: b.seeds]:
-                trials.append(
-                    Trial(
-                        experiment,
-                        learner,
-                        env_id,
-                        steps,
-                        s,
-                        env_kwargs=dict(env_kwargs or {}),
-                        params=params,
-                        label=f"{_chain_label(env_id)}: {label}",
-                        top_steps=top,
-                        eval_every=b.eval_every,
-                        eval_max_steps=b.eval_max_steps,
-                    )
-                )
-    return trials
+        settings = {
+            "env_kwargs": dict(env_kwargs or {}),
+            "eval_every": b.eval_every,
+            "eval_max_steps": b.eval_max_steps,
+        }
+        rows += chain_rows(env_id, _chain_label(env_id), _rows(env_id, b), settings, b.seeds)
+    return trial_grid(experiment, rows, seeds)
 
 
 def _suite_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from mfrl_bench.grid import Row, trial_grid
 from mfrl_bench.model_based import GRIDNAV
 from mfrl_bench.model_free import LASERNAV, _cum_rows, _reward_figure
 from mfrl_bench.plotting import (
@@ -56,38 +57,19 @@ def _label(learner: str, chain: str) -> str:
 
 def _vi_vs_q_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     total, top, every, cap = (40, 10, 20, 20) if smoke else LASER_BUDGET
-    trials = [
-        Trial(
-            "vi-vs-q",
-            learner,
-            LASERNAV,
-            total,
-            s,
-            label=_label(learner, "LaserNav"),
-            top_steps=top,
-            eval_every=every,
-            eval_max_steps=cap,
-        )
+    laser = {"top_steps": top, "eval_every": every, "eval_max_steps": cap}
+    rows = [
+        Row(learner, LASERNAV, total, _label(learner, "LaserNav"), settings=laser)
         for learner in LEARNERS
-        for s in seeds
     ]
     # GP-VI-MFRL reaches GridNav's goal after about 600 top-level samples (2500 in all)
     top, total, every = (30, 150, 30) if smoke else (1000, 5000, 100)
-    trials += [
-        Trial(
-            "vi-vs-q",
-            learner,
-            GRIDNAV,
-            total,
-            s,
-            label=_label(learner, "GridNav"),
-            top_steps=top,
-            eval_every=every,
-        )
+    grid = {"top_steps": top, "eval_every": every}
+    rows += [
+        Row(learner, GRIDNAV, total, _label(learner, "GridNav"), settings=grid)
         for learner in LEARNERS
-        for s in seeds
     ]
-    return trials
+    return trial_grid("vi-vs-q", rows, seeds)
 
 
 def _chain_groups(results: Sequence[Result], chain: str) -> dict[str, list[Result]]:
