@@ -103,14 +103,15 @@ def parts_from_options(options: dict[str, Any], q_function: Any = None) -> dict[
     if scale:
         out["reward_scale"] = RewardScale(**scale)
     if q_function is not None and not hasattr(q_function, "build"):  # a factory
-        if cross or given.get("kernel") is not None or fitting.get("mode", "fixed") != "fixed":
+        if cross or fitting.get("mode", "fixed") != "fixed":
             raise ValueError(
                 "q_function replaces the GP: it takes neither cross_fidelity nor fitted "
                 "hyperparameters"
             )
         from mf_agents.model_free.q_functions import FactoryQFunctions
 
-        given.pop("kernel", None)
+        if given.get("kernel") is None:
+            given.pop("kernel", None)
         _refuse(given, "with your own q_function (a factory)")
         out["q_function"] = FactoryQFunctions(q_function)
         return out
@@ -132,9 +133,10 @@ def parts_from_options(options: dict[str, Any], q_function: Any = None) -> dict[
         if given:
             out["q_function"] = LevelGPs(**given)
     if "q_function" in out and q_function is not None:
+        kind_keys = set(options) & {*GP_OPTIONS, *CROSS_OPTIONS, "cross_fidelity"}
         raise ValueError(
             f"q_function={type(q_function).__name__}(...) is given: pass "
-            f"{', '.join(sorted(options))} to it, not to the learner"
+            f"{', '.join(sorted(kind_keys))} to it, not to the learner"
         )
     return out
 
@@ -162,11 +164,11 @@ def resolve_parts(
                     f"see QFunctionKind) or a factory, got {type(q_function).__name__}"
                 )
         built = parts_from_options(options, q_function)
+        keys = {"fitting": {*FIT_OPTIONS, FIT_EVERY[0]}, "reward_scale": set(SCALE_OPTIONS)}
         for name, given in (("fitting", fitting), ("reward_scale", reward_scale)):
             if given is not None and name in built:
-                raise ValueError(
-                    f"{name}={given!r} is given: pass its options to it, not to the learner"
-                )
+                clash = ", ".join(sorted(keys[name] & set(options)))
+                raise ValueError(f"{name}={given!r} is given: pass {clash} to it, not the learner")
         q_function = built.get("q_function", q_function)
         fitting = built.get("fitting", fitting)
         reward_scale = built.get("reward_scale", reward_scale)
