@@ -79,7 +79,7 @@ def test_parts_and_their_flat_keywords_make_the_same_decisions() -> None:
 def test_a_part_beside_the_keywords_that_build_it_is_refused() -> None:
     with pytest.raises(ValueError, match="prior_from_below"):
         GPQMFRL(_walk(), LevelGPs(), prior_from_below=False)
-    with pytest.raises(ValueError, match="fitting=.* pass hyperparameters to it"):
+    with pytest.raises(ValueError, match=r"fitting=.* pass hyperparameters to it"):
         GPQMFRL(_walk(), fitting=KernelFitting(), hyperparameters="online")
     with pytest.raises(ValueError, match="reward_scale"):
         GPQMFRL(_walk(), reward_scale=RewardScale(), q_init=1.0)
