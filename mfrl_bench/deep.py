@@ -40,7 +40,7 @@ import numpy as np
 
 from mfrl_bench.grid import chain_rows, trial_grid
 from mfrl_bench.plotting import save, shaded, subplots, write_csv, write_summary
-from mfrl_bench.settings import hyperparams
+from mfrl_bench.settings import budgets, hyperparams
 from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
@@ -108,25 +108,13 @@ class DeepBudget:
     seeds: int = 5
 
 
-#: The DQN family's chains (measured choices: docs/results.md, "deep").
-BUDGETS: dict[str, DeepBudget] = {
-    "mf_gym/LaserNav-v0": DeepBudget(1500, 1500, 12_000, "reward", 100, 10_000, 100),
-    "mf_gym/AcrobotMF-v0": DeepBudget(4000, 2000, 8000, "return", 3, 500),
-    "mf_gym/MountainCarMF-v0": DeepBudget(4000, 2000, 8000, "return", 3, 500),
-    # about 1 s a real sample on the shared machine: the fewest samples and seeds
-    "mf_gym/Highway-v0": DeepBudget(60, 200, 300, "reward", 20, 10_000, 10, 2),
-}
-_SMOKE: dict[str, DeepBudget] = {
-    "mf_gym/LaserNav-v0": DeepBudget(40, 30, 120, "reward", 10, 10_000, 10),
-    "mf_gym/AcrobotMF-v0": DeepBudget(40, 30, 120, "return", 2, 40, 50),
-}
+#: The DQN family's chains (measured choices: docs/results.md, "deep"; the budgets of this
+#: module are ``hyperparams/deep_budgets.yml``).
+BUDGETS: dict[str, DeepBudget] = budgets("deep_budgets", "dqn", DeepBudget)
+_SMOKE: dict[str, DeepBudget] = budgets("deep_budgets", "dqn_smoke", DeepBudget)
 #: The SAC family's chain (``python -m mfrl_bench.deep sac``).
-SAC_BUDGETS: dict[str, DeepBudget] = {
-    "mf_gym/PendulumMF-v0": DeepBudget(2000, 2000, 4000, "reward", 200, 10**9, None, 3),
-}
-_SAC_SMOKE: dict[str, DeepBudget] = {
-    "mf_gym/PendulumMF-v0": DeepBudget(40, 30, 120, "reward", 10, 10**9, None),
-}
+SAC_BUDGETS: dict[str, DeepBudget] = budgets("deep_budgets", "sac", DeepBudget)
+_SAC_SMOKE: dict[str, DeepBudget] = budgets("deep_budgets", "sac_smoke", DeepBudget)
 
 
 #: Columns of ``ratios.csv`` (written with its header even when no run has a ratio, as in a

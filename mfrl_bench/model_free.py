@@ -23,6 +23,7 @@ from mfrl_bench.plotting import (
     write_csv,
     write_summary,
 )
+from mfrl_bench.settings import budgets
 from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
@@ -142,15 +143,11 @@ class RewardBudgets:
     deep_paper_sim: bool = True
 
 
-#: Budgets per chain for the full run and for ``--smoke``.
-REWARD_BUDGETS: dict[str, RewardBudgets] = {
-    LASERNAV: RewardBudgets(1000, 6000, 4_000, 4_000, 3_000, 500, 100),
-    LASERNAV180: RewardBudgets(
-        300, 3000, 3_000, 3_000, 3_000, 500, 100, ("gpq", "dqn"), False, False
-    ),
-}
-_SMOKE_BUDGETS = RewardBudgets(30, 120, 60, 60, 60, 30, 10)
-_SMOKE_180 = RewardBudgets(20, 60, 30, 30, 30, 30, 10, ("gpq", "dqn"), False, False)
+#: Budgets per chain for the full run and for ``--smoke`` (``hyperparams/reward_budgets.yml``).
+REWARD_BUDGETS: dict[str, RewardBudgets] = budgets("reward_budgets", "full", RewardBudgets)
+_SMOKE_BUDGETS, _SMOKE_180 = (
+    budgets("reward_budgets", "smoke", RewardBudgets)[k] for k in ("default", LASERNAV180)
+)
 
 #: Display names of the inner learners.
 _FAMILY = {"gpq": "GPQ", "dqn": "DQN", "ppo": "PPO"}
@@ -191,8 +188,8 @@ def _reward_rows(
 
 def _reward_trials(seeds: Sequence[int], smoke: bool) -> list[Trial]:
     rows = []
-    for env_id, budgets in REWARD_BUDGETS.items():
-        b = (_SMOKE_180 if env_id == LASERNAV180 else _SMOKE_BUDGETS) if smoke else budgets
+    for env_id, full in REWARD_BUDGETS.items():
+        b = (_SMOKE_180 if env_id == LASERNAV180 else _SMOKE_BUDGETS) if smoke else full
         settings = {"eval_every": b.eval_every, "eval_max_steps": b.eval_max_steps}
         rows += chain_rows(env_id, _chain_label(env_id), _reward_rows(env_id, b), settings)
     return trial_grid("reward", rows, seeds)

@@ -4,7 +4,9 @@ In rl-baselines3-zoo's style, the learners' settings of each experiment are data
 with the package (read with :mod:`importlib.resources`, so they are found in an installed wheel
 as in a checkout), not Python dicts: ``hyperparams/inner.yml`` (the learners inside a baseline),
 ``deep.yml`` (the deep family), ``gpvi.yml`` (GP-VI-MFRL's named option sets),
-``cross_fidelity.yml`` and ``random_chains.yml``. A module reads its file once, at import.
+``cross_fidelity.yml`` and ``random_chains.yml``; and the budgets per chain of the experiments
+that have a table of them (``deep_budgets.yml``, ``reward_budgets.yml``, ``suite_budgets.yml``).
+A module reads its file once, at import.
 """
 
 from __future__ import annotations
@@ -12,15 +14,17 @@ from __future__ import annotations
 import copy
 import functools
 from importlib import resources
-from typing import Any
+from typing import Any, TypeVar
 
 import yaml
 
-__all__ = ["available", "hyperparams"]
+__all__ = ["available", "budgets", "hyperparams"]
 
 #: The folder of the settings files, inside the package.
 FOLDER = "hyperparams"
 SUFFIX = ".yml"
+
+T = TypeVar("T")
 
 
 def available() -> list[str]:
@@ -57,3 +61,36 @@ def hyperparams(name: str) -> dict[str, Any]:
         50
     """
     return copy.deepcopy(_read(name))
+
+
+def budgets(name: str, section: str, cls: type[T]) -> dict[str, T]:
+    """The ``section`` of ``hyperparams/NAME.yml``: chain id → ``cls(**fields)`` (YAML lists as
+    tuples), e.g. a budgets dataclass.
+
+    Raises:
+        KeyError: For a file or section that is not there (the message lists what is).
+        ValueError: For an entry that ``cls`` does not take (the message names file, section
+            and entry).
+
+    Example:
+        >>> from dataclasses import dataclass
+        >>> @dataclass
+        ... class B:
+        ...     real: int
+        ...     families: tuple[str, ...] = ()
+        >>> budgets("reward_budgets", "full", B)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: hyperparams/reward_budgets.yml, full, mf_gym/LaserNav-v0: ...'gp_real'
+    """
+    data = hyperparams(name)
+    if section not in data:
+        raise KeyError(f"{name}{SUFFIX} has no section {section!r}; choose from: {', '.join(data)}")
+    out: dict[str, T] = {}
+    for key, fields in data[section].items():
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
+        try:
+            out[key] = cls(**values)
+        except TypeError as exc:
+            raise ValueError(f"{FOLDER}/{name}{SUFFIX}, {section}, {key}: {exc}") from None
+    return out

@@ -37,6 +37,7 @@ import numpy as np
 from mfrl_bench.deep import DQN_SETTINGS, SAC_SETTINGS
 from mfrl_bench.grid import chain_rows, trial_grid
 from mfrl_bench.plotting import on_grid, save, shaded, subplots, write_csv, write_summary
+from mfrl_bench.settings import budgets
 from mfrl_bench.spec import Experiment, Trial
 from mfrl_bench.tables import (
     Result,
@@ -106,46 +107,16 @@ class ChainBudgets:
     seeds: int = 5
 
 
-_PPO, _SAC = ("ppo",), ("sac",)
 #: Budgets per chain of ``suite``, sized for a two-core machine shared with four other jobs
-#: (measured CPU rates there: PPO about 800 samples a second, DQN 300, SAC 50-100, a GP Q
-#: learner about 50 at a thousand samples): docs/chains-from-gymnasium.md gives the run's
-#: wall-clock. CartPole: a chain without a gap; Acrobot, MountainCar, LunarLander, Pendulum,
-#: HalfCheetah and Hopper: cheap levels whose policies are wrong at the top by the measured gaps
-#: (docs/chains-from-gymnasium.md). No GP Q rows on LunarLander (a GP Q function over its 8
-#: dimensions needs more samples than the budget) nor on the Box-action chains (GPQ-MFRL
-#: enumerates its actions). MuJoCo: SAC takes about 50 samples a CPU second there, so those
-#: chains run fewer real samples and 3 seeds.
-SUITE_BUDGETS: dict[str, ChainBudgets] = {
-    "mf_gym/CartPoleMF-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
-    "mf_gym/AcrobotMF-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
-    "mf_gym/MountainCarMF-v0": ChainBudgets(
-        1_500, 3_000, 4_500, 600, 1_800, 250, None, 1_000, 2_000, 0.99, _PPO
-    ),
-    # the 3-level chains take their two-level version's budgets
-    "mf_gym/MountainCarMF3-v0": ChainBudgets(
-        1_500, 3_000, 4_500, 600, 1_800, 250, None, 1_000, 2_000, 0.99, _PPO
-    ),
-    "mf_gym/CartPoleMF3-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
-    "mf_gym/AcrobotMF3-v0": ChainBudgets(1_500, 3_000, 4_500, 600, 1_800, 250, families=_PPO),
-    "mf_gym/PendulumMF3-v0": ChainBudgets(1_000, 1_000, 2_000, 0, 0, 250, families=_SAC),
-    "mf_gym/LunarLanderMF-v0": ChainBudgets(1_500, 3_000, 4_500, 0, 0, 500, 400, families=_PPO),
-    "mf_gym/PendulumMF-v0": ChainBudgets(1_000, 1_000, 2_000, 0, 0, 250, families=_SAC),
-    "mf_gym/HalfCheetahMF-v0": ChainBudgets(
-        1_000, 1_000, 2_000, 0, 0, 250, 300, families=_SAC, seeds=3
-    ),
-    "mf_gym/HopperMF-v0": ChainBudgets(1_000, 1_000, 2_000, 0, 0, 250, 300, families=_SAC, seeds=3),
-}
+#: (``hyperparams/suite_budgets.yml`` gives the measured rates and why each chain has its rows);
+#: docs/chains-from-gymnasium.md gives the run's wall-clock.
+SUITE_BUDGETS: dict[str, ChainBudgets] = budgets("suite_budgets", "full", ChainBudgets)
 #: ``--smoke``: one discrete and one Box-action chain, a few dozen samples.
-_SMOKE_SUITE: dict[str, ChainBudgets] = {
-    "mf_gym/MountainCarMF-v0": ChainBudgets(30, 40, 80, 20, 40, 30, 20, 20, 40, 0.99, _PPO),
-    "mf_gym/PendulumMF-v0": ChainBudgets(30, 40, 80, 0, 0, 30, 20, families=_SAC),
-}
-#: Highway's budget: its full level (15 Hz simulation, 50 vehicles) takes 2–4 samples a second
-#: on a busy two-core machine, its fast level about 20, and every greedy evaluation drives the
-#: full level; 60 real samples (1.5 episodes of 40) per row is what a few minutes per run allow.
-HIGHWAY_BUDGETS = ChainBudgets(60, 500, 300, 40, 200, 200, 15, deep=False)
-_SMOKE_HIGHWAY = ChainBudgets(8, 8, 16, 6, 12, 8, 4, deep=False)
+_SMOKE_SUITE: dict[str, ChainBudgets] = budgets("suite_budgets", "smoke", ChainBudgets)
+#: Highway's budget: every greedy evaluation drives its full level (2–4 samples a second on a
+#: busy two-core machine), so 60 real samples (1.5 episodes of 40) per row.
+HIGHWAY_BUDGETS = budgets("suite_budgets", "highway", ChainBudgets)["mf_gym/Highway-v0"]
+_SMOKE_HIGHWAY = budgets("suite_budgets", "highway_smoke", ChainBudgets)["mf_gym/Highway-v0"]
 #: ``--smoke`` drives Highway with 5 other vehicles: the chain's cost is its traffic.
 _SMOKE_HIGHWAY_KWARGS: dict[str, Any] = {"config": {"vehicles_count": 5}}
 

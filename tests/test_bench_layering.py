@@ -150,3 +150,13 @@ def test_an_unknown_settings_file_lists_the_files() -> None:
 
     with pytest.raises(KeyError, match="no settings file 'dqn'; choose from: cross_fidelity, deep"):
         hyperparams("dqn")
+
+
+def test_budgets_build_the_dataclass_and_name_a_missing_section() -> None:
+    from mfrl_bench.deep import BUDGETS, DeepBudget
+    from mfrl_bench.settings import budgets
+
+    assert budgets("deep_budgets", "dqn", DeepBudget) == BUDGETS
+    assert all(isinstance(b, DeepBudget) for b in BUDGETS.values())
+    with pytest.raises(KeyError, match=r"deep_budgets\.yml has no section 'ppo'; choose from: dqn"):
+        budgets("deep_budgets", "ppo", DeepBudget)
