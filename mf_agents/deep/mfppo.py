@@ -4,8 +4,9 @@ cheap-level episodes at every level above the lowest. Beyond Suryan, Gondhalekar
 Neary, Gupta, Suttle, Ellis, Topcu & Fridovich-Keil (arXiv 2503.05696).
 
 **Schedule.** PPO learns at the lowest level until the return of its episodes there stops
-improving (``patience`` updates in a row without a gain of ``min_improvement`` of the best
-mean return so far), then at the next level, and so on; the top is never left. One policy and
+improving (``patience`` updates in a row in which the mean return of its last ``return_window``
+episodes does not beat that of the ``return_window`` before them by ``min_improvement``), then
+at the next level, and so on; the top is never left. One policy and
 one value network serve every level: what a level learnt is where the next one starts.
 
 **Estimator.** At a level ``k > 0`` each update's real batch ``H`` (whole episodes at level
@@ -177,7 +178,7 @@ class MFPPO(MultiFidelityAlgorithm):
         normalize_advantage: bool = True,
         net_arch: Sequence[int] = (64, 64),
         activation_fn: str = "tanh",
-        patience: int = 10,
+        patience: int = 30,
         min_improvement: float = 0.01,
         return_window: int = 20,
         plateau: str = "windows",
