@@ -78,16 +78,17 @@ def tuning_factor(chain_seed: int) -> float:
     return float(np.random.default_rng(chain_seed).uniform(0.2, 0.9))
 
 
-def make_chain(chain_seed: int | None) -> Any:
-    """The benchmark's chain (``None``), or tuning chain ``chain_seed``: CartPole-v1 under a
-    cheap level at `tuning_factor` of the gravity, costs (1, 100)."""
+def make_chain(chain_seed: int | None, solve_chain: str = "mild") -> Any:
+    """The benchmark's chain ``solve_chain`` (``chain_seed`` ``None``), or tuning chain
+    ``chain_seed``: CartPole-v1 under a cheap level at `tuning_factor` of the gravity, costs
+    (1, 100)."""
     import gymnasium as gym
 
     import mf_gym
     from mf_gym.shift import shifted_chain
 
     if chain_seed is None:
-        return gym.make("mf_gym/Solve-v0", task="CartPole", chain="mild")
+        return gym.make("mf_gym/Solve-v0", task="CartPole", chain=solve_chain)
     assert mf_gym
     gravity = 9.8 * tuning_factor(chain_seed)
     return shifted_chain("CartPole-v1", [{"gravity": gravity}, {}], costs=(1.0, 100.0))
@@ -99,6 +100,7 @@ def run(
     budget_scale: float = 1.0,
     chain_seed: int | None = None,
     overrides: dict[str, Any] | None = None,
+    solve_chain: str = "mild",
 ) -> dict[str, Any]:
     """One run; returns its record."""
     import gymnasium as gym
@@ -151,7 +153,7 @@ def run(
         model.learn(budget, callback=cb)
         real, cheap = model.num_timesteps, 0
     else:
-        chain_env = make_chain(chain_seed)
+        chain_env = make_chain(chain_seed, solve_chain)
         settings["n_steps"] = int(zoo["n_steps"]) * int(zoo["n_envs"])
         settings.update(overrides or {})
         model = MFPPO(chain_env, seed=seed, control_variate=learner == "mfppo", **settings)
@@ -175,6 +177,7 @@ def run(
         "wall_s": time.time() - start_wall,
         "budget": budget,
         "chain_seed": chain_seed,
+        "solve_chain": solve_chain,
         "overrides": dict(overrides or {}),
         "settings": {k: repr(v) for k, v in settings.items()},
     }
@@ -220,7 +223,10 @@ def summarise(records: list[dict[str, Any]]) -> str:
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in records:
         c = r.get("chain_seed")
-        chain = "Solve CartPole mild" if c is None else f"tuning {c} (g x {tuning_factor(c):.3f})"
+        solve = r.get("solve_chain", "mild") if r["learner"] != "ppo" else "mild"
+        chain = (
+            f"Solve CartPole {solve}" if c is None else f"tuning {c} (g x {tuning_factor(c):.3f})"
+        )
         groups.setdefault((chain, _label(r)), []).append(r)
     for (chain, label), rs in sorted(groups.items()):
         rs = sorted(rs, key=lambda r: r["seed"])
@@ -267,27 +273,48 @@ def main() -> None:
         metavar="KEY=VALUE",
         help="MF-PPO options over its defaults (values read as Python literals)",
     )
+    parser.add_argument(
+        "--chain", default="mild", choices=("mild", "strong"), help="the solve chain (CartPole)"
+    )
     args = parser.parse_args()
     overrides = {k: ast.literal_eval(v) for k, v in (item.split("=", 1) for item in args.set)}
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "runs.jsonl"
     done = [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
-    def key(name: str, seed: int, chain_seed: int | None, extra: dict[str, Any]) -> str:
-        return json.dumps([name, seed, chain_seed, sorted(extra.items())])
+    def key(name: str, seed: int, chain_seed: int | None, extra: dict[str, Any], solve: str) -> str:
+        solve = "mild" if name == "ppo" or chain_seed is not None else solve
+        return json.dumps([name, seed, chain_seed, sorted(extra.items()), solve])
 
-    have = {key(r["learner"], r["seed"], r.get("chain_seed"), r.get("overrides", {})) for r in done}
+    have = {
+        key(
+            r["learner"],
+            r["seed"],
+            r.get("chain_seed"),
+            r.get("overrides", {}),
+            r.get("solve_chain", "mild"),
+        )
+        for r in done
+    }
     chains = args.tune or [None]
     todo = [
         (name, s, c)
         for c in chains
         for s in args.seeds
         for name in args.learners
-        if key(name, s, c, overrides if name != "ppo" else {}) not in have
+        if key(name, s, c, overrides if name != "ppo" else {}, args.chain) not in have
     ]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         futures = [
-            pool.submit(run, name, s, args.budget_scale, c, overrides if name != "ppo" else {})
+            pool.submit(
+                run,
+                name,
+                s,
+                args.budget_scale,
+                c,
+                overrides if name != "ppo" else {},
+                args.chain,
+            )
             for name, s, c in todo
         ]
         for future in futures:
