@@ -263,6 +263,7 @@ def test_trials_are_deterministic_per_seed() -> None:
     _assert_same(run_trial(trial), run_trial(trial))
 
 
+@pytest.mark.slow  # starting Ray costs about 8 s of one worker; the local backend is tested here
 def test_ray_backend_equals_local(tmp_path: Path) -> None:
     ray = pytest.importorskip("ray")
     trials = [Trial("t", "gpvi-mfrl", "mf_gym/ChainWalk-v0", 80, s, eval_every=20) for s in (0, 1)]
